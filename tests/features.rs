@@ -612,3 +612,103 @@ fn mesh_synchronous_residual_separates_a_periodic_mesh_from_a_once_per_revolutio
         (0.0, 0.0)
     );
 }
+
+/// One second of a 19-tooth mesh at 30 Hz, with a once-per-revolution tooth defect of
+/// `defect` amplitude and white noise of `noise_std`.
+fn averaged_record(defect: f64, noise_std: f64, seed: u64) -> Vec<f64> {
+    let (fs, shaft, teeth) = (20_000.0, 30.0, 19.0);
+    let n = fs as usize;
+    let mut x: Vec<f64> = (0..n)
+        .map(|i| {
+            let t = i as f64 / fs;
+            let w = 2.0 * PI * teeth * shaft * t;
+            let rev = (t * shaft).fract();
+            // The tooth's ringing starts at the same angle every revolution.
+            let burst = if (0.2..0.25).contains(&rev) {
+                defect * (2.0 * PI * 2_500.0 * (rev - 0.2) / shaft).sin()
+            } else {
+                0.0
+            };
+            w.sin() + 0.4 * (2.0 * w + 0.3).sin() + burst
+        })
+        .collect();
+    for (v, e) in x.iter_mut().zip(noise(n, seed)) {
+        *v += noise_std * e;
+    }
+    x
+}
+
+#[test]
+fn synchronous_averaging_keeps_the_defect_and_takes_the_noise_out_of_the_residual() {
+    let config = FeatureConfig {
+        synchronous_average: true,
+        ..FeatureConfig::default()
+    };
+    let ex = config.build().unwrap();
+    let names = ex.feature_names(&["y"]);
+    let at = |name: &str| names.iter().position(|n| n == name).unwrap();
+    let (residual, excess, fraction) = (
+        at("y.ind.tsa_residual"),
+        at("y.ind.tsa_excess"),
+        at("y.ind.asynchronous_fraction"),
+    );
+    let rate = SampleRate::from_hz(FS).unwrap();
+    let features = |defect: f64, noise_std: f64| {
+        let mut record = vec![averaged_record(defect, noise_std, 11)];
+        let noise = ex.prepare_record(&mut record, rate, Some(30.0)).unwrap();
+        let window =
+            gearbox_diag::features::Window::new(&[("y", &record[0][..N])], rate, 64).unwrap();
+        let mut out = Vec::new();
+        ex.extract_window_in_record(
+            &window,
+            Some(30.0),
+            &noise,
+            &mut Default::default(),
+            &mut out,
+        )
+        .unwrap();
+        out
+    };
+    // Signal power 0.58; noise std 0.24 is 10 dB SNR.
+    let (clean, noisy) = (features(0.0, 0.0), features(0.0, 0.24));
+    let (cracked_clean, cracked_noisy) = (features(0.3, 0.0), features(0.3, 0.24));
+    assert!(
+        clean[fraction] < 1e-6 && noisy[fraction] > 0.05,
+        "{} {}",
+        clean[fraction],
+        noisy[fraction]
+    );
+    // The residual of the averaged record rises with the noise; the excess does not.
+    assert!(
+        noisy[residual] > clean[residual] + 0.02,
+        "{} {}",
+        noisy[residual],
+        clean[residual]
+    );
+    assert!(
+        noisy[excess] < 0.5 * noisy[residual],
+        "{} {}",
+        noisy[excess],
+        noisy[residual]
+    );
+    // The defect stands out in the excess at 10 dB as it does without noise.
+    assert!(
+        cracked_clean[excess] > 0.05,
+        "{} {} {}",
+        cracked_clean[excess],
+        cracked_clean[residual],
+        cracked_clean[fraction]
+    );
+    assert!(
+        (cracked_noisy[excess] - cracked_clean[excess]).abs() < 0.25 * cracked_clean[excess],
+        "{} {}",
+        cracked_noisy[excess],
+        cracked_clean[excess]
+    );
+    assert!(cracked_noisy[excess] > 3.0 * noisy[excess].max(0.01));
+    // Too short to average: nothing is done and the record is left alone.
+    let mut short = vec![averaged_record(0.3, 0.24, 11)[..2000].to_vec()];
+    let before = short.clone();
+    assert!(ex.prepare_record(&mut short, rate, Some(30.0)).is_none());
+    assert_eq!(short, before);
+}

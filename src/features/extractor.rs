@@ -29,6 +29,7 @@ use super::kde::{BandwidthRule, KdeEstimator, KdeEvaluator, KdeScratch};
 use super::legendre::LegendreProjection;
 use super::phase_space::PhaseSpaceMethod;
 use super::statistics::{Statistic, Statistics};
+use super::synchronous::{refine_shaft_speed, synchronous_part_in_place};
 use super::window::{FeatureError, SampleRate, Window};
 
 /// Which feature sets the extractor produces.
@@ -143,6 +144,10 @@ pub struct FeatureConfig {
     pub indicator_mesh_harmonics: usize,
     /// Fewest samples per window (default 64).
     pub min_samples: usize,
+    /// Replace each record by its pinion-synchronous average before it is cut into windows
+    /// (see [`super::synchronous`]; needs the sample rate and the shaft speed, and records of at
+    /// least four revolutions; shorter records are used as they are). Default off.
+    pub synchronous_average: bool,
 }
 
 impl Default for FeatureConfig {
@@ -161,6 +166,7 @@ impl Default for FeatureConfig {
             indicator_band_bins: ind.band_halfwidth_bins,
             indicator_mesh_harmonics: ind.mesh_harmonics,
             min_samples: 64,
+            synchronous_average: false,
         }
     }
 }
@@ -214,6 +220,39 @@ impl FeatureConfig {
     }
 }
 
+/// What [`FeatureExtractor::prepare_record`] found in one channel of a record.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ChannelNoise {
+    /// The pinion speed the channel was averaged with: the given one refined from the
+    /// channel's own mesh lines (see [`refine_shaft_speed`]); its windows use it too.
+    pub shaft_speed_hz: f64,
+    /// Revolutions averaged.
+    pub revolutions: f64,
+    /// Energy outside the synchronous part over the record's energy (the noise level).
+    pub asynchronous_fraction: f64,
+    /// Power per sample of the noise left in the averaged record outside the mesh harmonics,
+    /// i.e. the noise's expected share of a window's mesh-synchronous residual.
+    pub residual_noise_power: f64,
+}
+
+/// Names of [`noise_aware`]'s features, in order.
+const NOISE_AWARE_NAMES: [&str; 2] = ["tsa_excess", "asynchronous_fraction"];
+
+/// The noise-aware indicators of one averaged window: the mesh-synchronous residual with the
+/// averaged noise's expected share taken out (what is left is the crack's own energy, so its
+/// healthy baseline does not rise with the noise), and the record's noise level itself.
+fn noise_aware(x: &[f64], tsa_residual: f64, noise: ChannelNoise) -> [f64; 2] {
+    let n = x.len() as f64;
+    let mean = x.iter().sum::<f64>() / n;
+    let var = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
+    let excess = if var > 0.0 {
+        (tsa_residual * tsa_residual - noise.residual_noise_power / var).max(0.0)
+    } else {
+        0.0
+    };
+    [excess.sqrt(), noise.asynchronous_fraction]
+}
+
 /// Buffers reused across windows by [`FeatureExtractor::extract_with`].
 #[derive(Debug, Default)]
 pub struct ExtractScratch {
@@ -237,6 +276,43 @@ impl FeatureExtractor {
     /// The configuration this extractor was built from (to store with a model).
     pub fn config(&self) -> &FeatureConfig {
         &self.config
+    }
+
+    /// The record-level step of the recipe, before windowing: with `synchronous_average` on and
+    /// a known rate and shaft speed, replaces every channel by its pinion-synchronous part.
+    ///
+    /// Returns what was found per channel (pass it to [`Self::extract_window_in_record`]), or
+    /// `None` when nothing was done (off, rate or speed unknown, or the record shorter than
+    /// [`super::synchronous::MIN_REVOLUTIONS`] revolutions).
+    pub fn prepare_record(
+        &self,
+        channels: &mut [Vec<f64>],
+        rate: SampleRate,
+        shaft_speed_hz: Option<f64>,
+    ) -> Option<Vec<ChannelNoise>> {
+        if !self.config.synchronous_average {
+            return None;
+        }
+        let shaft = shaft_speed_hz.filter(|f| f.is_finite() && *f > 0.0)?;
+        let fs = rate.hz()?;
+        // Share of the synchronous noise outside the mesh harmonics (what the mesh-synchronous
+        // residual of a window sees): all shaft harmonics but every `teeth`-th.
+        let teeth = f64::from(self.config.pinion_teeth);
+        channels
+            .iter_mut()
+            .map(|x| {
+                let shaft_speed_hz = refine_shaft_speed(x, fs, shaft, self.config.pinion_teeth);
+                let fit = synchronous_part_in_place(x, fs / shaft_speed_hz)?;
+                let k = fit.harmonics as f64;
+                let outside_mesh = 1.0 - (2.0 * (k / teeth).floor() + 1.0) / (2.0 * k + 1.0);
+                Some(ChannelNoise {
+                    shaft_speed_hz,
+                    revolutions: fit.revolutions,
+                    asynchronous_fraction: fit.asynchronous_fraction,
+                    residual_noise_power: fit.noise_power * outside_mesh,
+                })
+            })
+            .collect()
     }
 
     /// Whether [`Self::extract`] includes gear indicators for this rate and shaft speed.
@@ -301,6 +377,20 @@ impl FeatureExtractor {
         scratch: &mut ExtractScratch,
         out: &mut Vec<f64>,
     ) -> Result<(), FeatureError> {
+        self.extract_window_in_record(window, shaft_speed_hz, &[], scratch, out)
+    }
+
+    /// [`Self::extract_window`] for a window of a record that [`Self::prepare_record`] averaged:
+    /// `noise` (one per channel, or empty when the record was not averaged) feeds the
+    /// noise-aware features.
+    pub fn extract_window_in_record(
+        &self,
+        window: &Window<'_>,
+        shaft_speed_hz: Option<f64>,
+        noise: &[ChannelNoise],
+        scratch: &mut ExtractScratch,
+        out: &mut Vec<f64>,
+    ) -> Result<(), FeatureError> {
         out.clear();
         if window.len() < self.config.min_samples {
             return Err(FeatureError::TooShort {
@@ -313,7 +403,7 @@ impl FeatureExtractor {
         let rate = window.sample_rate();
         let with_indicators =
             self.config.sets.indicators && self.indicators.applicable(rate, shaft_speed_hz).is_ok();
-        for &(_, x) in window.channels() {
+        for (c, &(_, x)) in window.channels().iter().enumerate() {
             if self.config.sets.pst {
                 self.pst_into(x, rate, scratch, out);
             }
@@ -322,11 +412,18 @@ impl FeatureExtractor {
                 out.extend(Statistic::ALL.iter().map(|&k| s.get(k)));
             }
             if with_indicators {
+                let shaft = noise.get(c).map(|n| n.shaft_speed_hz).or(shaft_speed_hz);
                 match self
                     .indicators
-                    .compute_with(x, rate, shaft_speed_hz, &mut scratch.indicators)
+                    .compute_with(x, rate, shaft, &mut scratch.indicators)
                 {
-                    Ok(g) => out.extend(Indicator::ALL.iter().map(|&k| g.get(k))),
+                    Ok(g) => {
+                        out.extend(Indicator::ALL.iter().map(|&k| g.get(k)));
+                        if self.config.synchronous_average {
+                            let noise = noise.get(c).copied().unwrap_or_default();
+                            out.extend(noise_aware(x, g.tsa_residual, noise));
+                        }
+                    }
                     // applicable() passed above and len >= min_samples >= 8 (build() checks).
                     Err(e) => unreachable!("gear indicators became inapplicable: {e}"),
                 }
@@ -360,6 +457,15 @@ impl FeatureExtractor {
         }
     }
 
+    /// Names of the noise-aware indicators that follow the others when records are averaged.
+    fn noise_aware_names(&self) -> &'static [&'static str] {
+        if self.config.synchronous_average {
+            &NOISE_AWARE_NAMES
+        } else {
+            &[]
+        }
+    }
+
     /// Features per channel, with or without the indicator block.
     pub fn features_per_channel(&self, indicators_applicable: bool) -> usize {
         let sets = self.config.sets;
@@ -371,7 +477,7 @@ impl FeatureExtractor {
             n += Statistic::ALL.len();
         }
         if sets.indicators && indicators_applicable {
-            n += Indicator::ALL.len();
+            n += Indicator::ALL.len() + self.noise_aware_names().len();
         }
         n
     }
@@ -427,8 +533,12 @@ impl FeatureExtractor {
                 }
             }
             if sets.indicators && indicators_applicable {
-                for i in Indicator::ALL {
-                    push(format!("{channel}.ind.{}", i.name()), FeatureSet::Indicator);
+                for name in Indicator::ALL
+                    .iter()
+                    .map(|i| i.name())
+                    .chain(self.noise_aware_names().iter().copied())
+                {
+                    push(format!("{channel}.ind.{name}"), FeatureSet::Indicator);
                 }
             }
         }

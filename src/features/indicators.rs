@@ -414,7 +414,7 @@ impl GearIndicatorEngine {
 }
 
 /// Mesh-synchronous residual of one window: what is left after a least-squares fit of the mean
-/// and the mesh harmonics up to 0.45 fs (at most 24) at their exact frequencies.
+/// and every mesh harmonic below Nyquist (at most 40) at its exact frequency.
 ///
 /// A healthy pair is periodic at the mesh period (every tooth alike), whatever the speed and load;
 /// a cracked tooth breaks that periodicity once per revolution. Unlike the FFT split above, the
@@ -433,9 +433,13 @@ pub fn mesh_synchronous_residual(x: &[f64], period_samples: f64, buf: &mut Vec<f
         return (0.0, 0.0);
     }
     let w = std::f64::consts::TAU / period_samples;
-    // Harmonics up to 0.45 fs (above it the DAQ's anti-alias filter has removed the content),
-    // at most 24: the cost grows with the cube of the count.
-    let harmonics = ((0.9 * std::f64::consts::PI / w).floor() as usize).clamp(1, 24);
+    // Every harmonic below Nyquist, kept two resolution bins away from it (there the cos and
+    // sin regressors become collinear). Stopping at 0.45 fs instead left the mesh harmonics
+    // between 0.45 and 0.5 fs in the residual, so its healthy baseline swung with the speed
+    // (0.012 to 0.086 over 20-40 Hz) as a harmonic crossed 0.45 fs. At most 40 (the Cholesky
+    // cost grows with the cube of the count; 40 covers 19 teeth down to 13 Hz at 20 kHz).
+    let nyquist_margin = std::f64::consts::PI * (1.0 - 4.0 / n as f64);
+    let harmonics = ((nyquist_margin / w).floor() as usize).clamp(1, 40);
     let m = 2 * harmonics + 1;
     // Regressor j: 0 -> 1, 2h-1 -> cos(h w n), 2h -> sin(h w n).
     // Dirichlet sums C(a) = sum_n cos(a w n), S(a) = sum_n sin(a w n), a = 0..=2H.

@@ -10,6 +10,8 @@
 //! - [`legendre`]: Legendre polynomials and the precomputed least-squares fit whose coefficients
 //!   are the phase-space topology (PST) features of the paper.
 //! - [`statistics`]: RMS, kurtosis, crest factor and the other time-domain statistics.
+//! - [`synchronous`]: optional time-synchronous averaging of a whole record over the pinion's
+//!   revolutions before windowing (noise that does not repeat with the shaft is removed).
 //! - [`indicators`]: FM0, FM4, NA4, energy ratio and sideband level.
 //! - [`extractor`]: [`FeatureConfig`] -> [`FeatureExtractor`], one window in, one named
 //!   feature vector out.
@@ -20,10 +22,12 @@ pub mod kde;
 pub mod legendre;
 pub mod phase_space;
 pub mod statistics;
+pub mod synchronous;
 pub mod window;
 
 pub use extractor::{
-    ExtractScratch, FeatureConfig, FeatureDescriptor, FeatureExtractor, FeatureSet, FeatureSets,
+    ChannelNoise, ExtractScratch, FeatureConfig, FeatureDescriptor, FeatureExtractor, FeatureSet,
+    FeatureSets,
 };
 pub use window::{split_windows, FeatureError, SampleRate, Window};
 

@@ -363,9 +363,10 @@ impl DiagnosisModel {
     pub fn diagnose(&self, request: &DiagnoseRequest) -> Result<DiagnoseResponse, DiagnoseError> {
         let t0 = Instant::now();
         let contract = self.input_contract();
-        let record = contract.prepare(request)?;
+        let mut record = contract.prepare(request)?;
         let rate = SampleRate::from_option(contract.sample_rate_hz)
             .expect("the contract's rate was checked when the model was loaded");
+        let noise = self.prepare_record(&mut record, rate);
         let n = contract.window_samples;
         let names = self.channel_names();
         let mut features: Vec<Vec<f64>> = Vec::with_capacity(record.windows);
@@ -379,7 +380,13 @@ impl DiagnosisModel {
                     .collect();
                 let window = Window::new(&slices, rate, 1)
                     .expect("prepare() checked lengths, names and finiteness");
-                features.push(self.selected_features(&window, record.shaft_speed_hz, scratch, out));
+                features.push(self.selected_features_in_record(
+                    &window,
+                    record.shaft_speed_hz,
+                    &noise,
+                    scratch,
+                    out,
+                ));
             }
         });
         let t1 = Instant::now();

@@ -29,13 +29,14 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use super::config::{ClassSpec, TrainingConfig};
-use super::contract::InputContract;
+use super::contract::{InputContract, PreparedRecord};
 use super::diagnose::WindowPrediction;
 use super::evaluate::ModelMetrics;
 use super::scaler::Standardiser;
 use super::svm::{KernelExpansion, OvoClassifier, SvmHyper};
+use crate::features::synchronous::MIN_REVOLUTIONS;
 use crate::features::{
-    ExtractScratch, FeatureConfig, FeatureExtractor, FeatureSet, FeatureSets, Window,
+    ChannelNoise, ExtractScratch, FeatureConfig, FeatureExtractor, FeatureSet, FeatureSets, Window,
 };
 
 /// The `format` field of every model file.
@@ -303,6 +304,7 @@ impl DiagnosisModel {
         self.raw_features(
             &window,
             Some(PROBE_SHAFT_HZ),
+            &[],
             &mut ExtractScratch::default(),
             &mut Vec::new(),
         )
@@ -313,15 +315,17 @@ impl DiagnosisModel {
         &self,
         window: &Window<'_>,
         shaft_speed_hz: Option<f64>,
+        noise: &[ChannelNoise],
         scratch: &mut ExtractScratch,
         all: &mut Vec<f64>,
     ) -> Vec<f64> {
         let mut v = vec![0.0; self.payload.selected_features.len()];
-        for (ce, &channel) in self.extractors.iter().zip(window.channels()) {
+        for (c, (ce, &channel)) in self.extractors.iter().zip(window.channels()).enumerate() {
             let single = Window::new(&[channel], window.sample_rate(), 1)
                 .expect("a channel of a valid window is a valid window");
+            let channel_noise = noise.get(c).map(std::slice::from_ref).unwrap_or_default();
             ce.extractor
-                .extract_window(&single, shaft_speed_hz, scratch, all)
+                .extract_window_in_record(&single, shaft_speed_hz, channel_noise, scratch, all)
                 .expect("the contract guarantees at least min_samples per window");
             for &(from, to) in &ce.picks {
                 v[to] = all[from];
@@ -655,6 +659,58 @@ impl DiagnosisModel {
         &self.channel_names
     }
 
+    /// The record-level step of the feature recipe (synchronous averaging, when the model was
+    /// trained with it), applied to a prepared request before it is cut into windows; returns
+    /// what the windows' features need of it (empty when nothing was averaged). Adds a warning
+    /// when the model averages records but this one is too short to be averaged.
+    pub fn prepare_record(
+        &self,
+        record: &mut PreparedRecord,
+        rate: crate::features::SampleRate,
+    ) -> Vec<ChannelNoise> {
+        if !self.payload.feature_config.synchronous_average {
+            return Vec::new();
+        }
+        let mut noise = Vec::with_capacity(self.extractors.len());
+        for (ce, channel) in self.extractors.iter().zip(record.channels.iter_mut()) {
+            match ce.extractor.prepare_record(
+                std::slice::from_mut(channel),
+                rate,
+                record.shaft_speed_hz,
+            ) {
+                Some(n) => noise.extend(n),
+                None => break,
+            }
+        }
+        if noise.len() == self.extractors.len() {
+            if let (Some(given), Some(first)) = (record.shaft_speed_hz, noise.first()) {
+                if (first.shaft_speed_hz / given - 1.0).abs() > 5e-4 {
+                    record.warnings.push(format!(
+                        "shaft_speed_hz {given} Hz was refined to {:.4} Hz from the mesh lines of \
+                         the record (the synchronous average needs the speed to about 1e-5)",
+                        first.shaft_speed_hz
+                    ));
+                }
+            }
+            return noise;
+        }
+        let needed = record
+            .shaft_speed_hz
+            .zip(rate.hz())
+            .map_or(String::new(), |(f, fs)| {
+                format!(
+                    ", i.e. at least {:.0} samples at this speed",
+                    MIN_REVOLUTIONS * fs / f
+                )
+            });
+        record.warnings.push(format!(
+            "the record is too short to be averaged over the pinion's revolutions (the model \
+             needs shaft_speed_hz and {MIN_REVOLUTIONS} revolutions{needed}); sensor noise is \
+             not suppressed and the verdict is less reliable under noise"
+        ));
+        Vec::new()
+    }
+
     /// Standardised selected features of one validated window (channels in contract order).
     pub fn selected_features(
         &self,
@@ -663,7 +719,20 @@ impl DiagnosisModel {
         scratch: &mut ExtractScratch,
         all: &mut Vec<f64>,
     ) -> Vec<f64> {
-        let mut v = self.raw_features(window, shaft_speed_hz, scratch, all);
+        self.selected_features_in_record(window, shaft_speed_hz, &[], scratch, all)
+    }
+
+    /// [`Self::selected_features`] of a window of a record that [`Self::prepare_record`]
+    /// averaged (`noise` is what it returned).
+    pub fn selected_features_in_record(
+        &self,
+        window: &Window<'_>,
+        shaft_speed_hz: Option<f64>,
+        noise: &[ChannelNoise],
+        scratch: &mut ExtractScratch,
+        all: &mut Vec<f64>,
+    ) -> Vec<f64> {
+        let mut v = self.raw_features(window, shaft_speed_hz, noise, scratch, all);
         self.payload.scaler.apply(&mut v);
         v
     }

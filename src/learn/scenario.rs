@@ -13,6 +13,7 @@
 //! added per channel and per record (SNR = signal variance over noise variance), after the
 //! clean simulation, so evaluation can add several noise levels to one simulated run.
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
@@ -303,16 +304,30 @@ pub fn record_features(
     let n = config.window_samples();
     let windows = record.samples[0].len() / n;
     let rate = SampleRate::from_hz(config.sample_rate_hz)?;
+    let mut samples = Cow::Borrowed(&record.samples);
+    let noise = if extractor.config().synchronous_average {
+        extractor
+            .prepare_record(samples.to_mut(), rate, Some(shaft_speed_hz))
+            .unwrap_or_default()
+    } else {
+        Vec::new()
+    };
     (0..windows)
         .map(|w| {
             let slices: Vec<(&str, &[f64])> = names
                 .iter()
-                .zip(&record.samples)
+                .zip(samples.iter())
                 .map(|(&name, s)| (name, &s[w * n..(w + 1) * n]))
                 .collect();
             let window = Window::new(&slices, rate, config.features.min_samples)?;
             let mut out = Vec::new();
-            extractor.extract_window(&window, Some(shaft_speed_hz), scratch, &mut out)?;
+            extractor.extract_window_in_record(
+                &window,
+                Some(shaft_speed_hz),
+                &noise,
+                scratch,
+                &mut out,
+            )?;
             Ok(out)
         })
         .collect()

@@ -1,0 +1,448 @@
+//! Time-synchronous averaging of a whole record over the pinion's revolutions, before windowing.
+//!
+//! In the data flow record -> windows -> features this is an optional step in front of the
+//! windowing. A root crack on one pinion tooth repeats once per pinion revolution, and so does
+//! the whole healthy mesh signal (the mesh frequency is 19 times the pinion speed); white sensor
+//! noise does not repeat at all. The revolution-periodic part of a record therefore keeps the
+//! crack and keeps only a small share of the noise: with `K` shaft harmonics and `n` samples the
+//! noise that survives is `(2 K + 1) / n` of it, about the reciprocal of the number of
+//! revolutions (1 s at 30 Hz: 30 revolutions, 14.6 dB less noise). This is the classical
+//! time-synchronous average (McFadden 1987; the TSA that FM4 and NA4 were defined on), done as an
+//! exact least-squares fit of the shaft harmonics, so the record need not hold a whole number of
+//! revolutions and no angular resampling or interpolation is needed.
+//!
+//! The fit: `x[t] ~ sum over k in -K..=K of c_k exp(i k w t)` with `w = 2 pi / P`, `P` samples
+//! per revolution, harmonics up to 0.45 of the sample rate (above it the anti-alias filter of
+//! any DAQ has removed the content). Its normal equations `G c = b` have a Hermitian Toeplitz
+//! Gram matrix `G[j][l] = D(l - j)`, `D` the Dirichlet sum, which is diagonally dominant once the
+//! record holds a few revolutions; conjugate gradients solve it in a few dozen iterations.
+//! Cost per channel of a 1 s record at 20 kHz and 30 Hz (K = 300): two passes of K rotations
+//! over the record and about 20 Toeplitz products of size 601: a few milliseconds.
+
+use std::f64::consts::{PI, TAU};
+
+/// Fewest revolutions a record must hold to be averaged: below it the harmonics are barely
+/// resolved, the fit is ill-conditioned and the averaging gains less than 6 dB.
+pub const MIN_REVOLUTIONS: f64 = 4.0;
+
+/// Highest harmonic frequency fitted, as a fraction of the sample rate.
+pub const MAX_HARMONIC_FRACTION: f64 = 0.45;
+
+/// Samples between exact re-evaluations of the rotating phasors (bounds their rounding drift).
+const REANCHOR_SAMPLES: usize = 512;
+
+/// What the synchronous fit of one channel found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SynchronousFit {
+    /// Revolutions in the record (`n / P`).
+    pub revolutions: f64,
+    /// Shaft harmonics fitted (`K`).
+    pub harmonics: usize,
+    /// Energy left outside the synchronous part over the energy about the mean (0 for a
+    /// perfectly periodic record; close to 1 - (2 K + 1) / n for white noise).
+    pub asynchronous_fraction: f64,
+    /// Estimated power per sample of the white noise that the synchronous part still holds:
+    /// the asynchronous power per degree of freedom times the (2 K + 1) the fit keeps, over n.
+    /// It assumes the asynchronous part is white noise (true of sensor noise; a plant's other
+    /// shafts add to it, which makes the estimate conservative).
+    pub noise_power: f64,
+}
+
+/// Replaces `x` by its revolution-synchronous part (see the module docs).
+///
+/// `period_samples` is the pinion revolution in samples (`fs / f_shaft`). Returns `None` and
+/// leaves `x` unchanged when the record holds fewer than [`MIN_REVOLUTIONS`] revolutions or the
+/// period is not usable.
+pub fn synchronous_part_in_place(x: &mut [f64], period_samples: f64) -> Option<SynchronousFit> {
+    let n = x.len();
+    if !(period_samples.is_finite() && period_samples > 4.0)
+        || (n as f64) < MIN_REVOLUTIONS * period_samples
+    {
+        return None;
+    }
+    let w = TAU / period_samples;
+    let harmonics = ((MAX_HARMONIC_FRACTION * period_samples).floor() as usize).max(1);
+    let b = harmonic_projections(x, w, harmonics);
+    let dirichlet = dirichlet_sums(n, w, 2 * harmonics);
+    let c = solve_toeplitz_cg(&dirichlet, &b, harmonics);
+    let energy: f64 = {
+        let mean = x.iter().sum::<f64>() / n as f64;
+        x.iter().map(|v| (v - mean) * (v - mean)).sum()
+    };
+    let mut residual = 0.0;
+    synthesise(&c, w, harmonics, n, |t, v| {
+        let r = x[t] - v;
+        residual += r * r;
+        x[t] = v;
+    });
+    let kept = (2 * harmonics + 1) as f64;
+    Some(SynchronousFit {
+        revolutions: n as f64 / period_samples,
+        harmonics,
+        noise_power: residual / (n as f64 - kept).max(1.0) * kept / n as f64,
+        asynchronous_fraction: if energy > 0.0 { residual / energy } else { 0.0 },
+    })
+}
+
+/// Largest relative correction [`refine_shaft_speed`] makes to a given speed (a plant's speed
+/// reading is rarely further off; beyond it another spectral line could be taken for the mesh).
+pub const MAX_SPEED_CORRECTION: f64 = 0.005;
+
+/// The pinion speed, refined from the record itself, near a given `shaft_speed_hz`.
+///
+/// The average needs the speed to about 1e-5 (a 1 s record at 30 Hz averages harmonics up to
+/// the 300th over 30 revolutions), far finer than a tachometer reading or a nominal speed. The
+/// mesh lines give it: the strongest peak within [`MAX_SPEED_CORRECTION`] of the given mesh
+/// frequency in a Hann-windowed, 4x zero-padded spectrum (parabolic interpolation of the log
+/// magnitude), then the strongest of the first mesh harmonics below 0.45 fs located the same way
+/// near its predicted place, which divides the error by the harmonic number. Returns the given
+/// speed when no usable peak is found (record shorter than 64 samples, no rate, a flat spectrum).
+pub fn refine_shaft_speed(x: &[f64], sample_rate_hz: f64, shaft_speed_hz: f64, teeth: u32) -> f64 {
+    let n = x.len();
+    let mesh = f64::from(teeth) * shaft_speed_hz;
+    if n < 64 || !(mesh > 0.0 && mesh < MAX_HARMONIC_FRACTION * sample_rate_hz) {
+        return shaft_speed_hz;
+    }
+    let size = (4 * n).next_power_of_two();
+    let mean = x.iter().sum::<f64>() / n as f64;
+    let mut buf: Vec<rustfft::num_complex::Complex<f64>> = x
+        .iter()
+        .enumerate()
+        .map(|(t, v)| {
+            let hann = 0.5 - 0.5 * (TAU * t as f64 / (n - 1) as f64).cos();
+            rustfft::num_complex::Complex::new((v - mean) * hann, 0.0)
+        })
+        .collect();
+    buf.resize(size, rustfft::num_complex::Complex::new(0.0, 0.0));
+    rustfft::FftPlanner::new()
+        .plan_fft_forward(size)
+        .process(&mut buf);
+    let bin_hz = sample_rate_hz / size as f64;
+    let power = |k: usize| buf[k].norm_sqr();
+    // The strongest bin within `half_hz` of `f`, refined by a parabola through its log power.
+    let peak = |f: f64, half_hz: f64| -> Option<(f64, f64)> {
+        let lo = ((f - half_hz) / bin_hz).floor().max(1.0) as usize;
+        let hi = (((f + half_hz) / bin_hz).ceil() as usize).min(size / 2 - 1);
+        let k = (lo..=hi).max_by(|&a, &b| power(a).total_cmp(&power(b)))?;
+        // A maximum on the edge of the band is the skirt of a line outside it, not a line.
+        if k == lo || k == hi {
+            return None;
+        }
+        let (a, b, c) = (power(k - 1).ln(), power(k).ln(), power(k + 1).ln());
+        let curvature = a - 2.0 * b + c;
+        let offset = if curvature < 0.0 {
+            (0.5 * (a - c) / curvature).clamp(-0.5, 0.5)
+        } else {
+            0.0
+        };
+        (power(k) > 0.0).then_some(((k as f64 + offset) * bin_hz, power(k)))
+    };
+    // Searched over twice the allowed correction, accepted only within it: a stronger line
+    // just outside the allowed band wins the search and is then refused.
+    let Some((first, _)) = peak(mesh, 2.0 * MAX_SPEED_CORRECTION * mesh + bin_hz) else {
+        return shaft_speed_hz;
+    };
+    if (first / mesh - 1.0).abs() > MAX_SPEED_CORRECTION {
+        return shaft_speed_hz;
+    }
+    let harmonics = ((MAX_HARMONIC_FRACTION * sample_rate_hz / first).floor() as usize).clamp(1, 5);
+    let best = (1..=harmonics)
+        .filter_map(|h| {
+            let (f, p) = peak(h as f64 * first, 2.0 * bin_hz * h as f64)?;
+            Some((f / h as f64, p))
+        })
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map_or(first, |(f, _)| f);
+    let refined = best / f64::from(teeth);
+    if (refined / shaft_speed_hz - 1.0).abs() <= MAX_SPEED_CORRECTION + bin_hz / mesh {
+        refined
+    } else {
+        shaft_speed_hz
+    }
+}
+
+/// A complex number as (re, im); the few operations here do not warrant a dependency.
+type Cx = (f64, f64);
+
+fn conj(a: Cx) -> Cx {
+    (a.0, -a.1)
+}
+
+/// Phasor `exp(i k w t)` for k = 1..=K at sample t, and the per-sample rotations, advanced in
+/// independent lanes (the inner loops vectorise) and re-anchored every [`REANCHOR_SAMPLES`].
+struct Phasors {
+    w: f64,
+    re: Vec<f64>,
+    im: Vec<f64>,
+    rot_re: Vec<f64>,
+    rot_im: Vec<f64>,
+}
+
+impl Phasors {
+    fn new(w: f64, harmonics: usize) -> Self {
+        let (rot_im, rot_re) = (1..=harmonics).map(|k| (k as f64 * w).sin_cos()).unzip();
+        Self {
+            w,
+            re: vec![1.0; harmonics],
+            im: vec![0.0; harmonics],
+            rot_re,
+            rot_im,
+        }
+    }
+
+    /// Sets the phasors to their exact values at sample t.
+    fn anchor(&mut self, t: usize) {
+        for (k, (re, im)) in self.re.iter_mut().zip(self.im.iter_mut()).enumerate() {
+            // Reduce the phase before sin_cos so large t keeps full precision.
+            let phase = ((k + 1) as f64 * self.w * t as f64) % TAU;
+            (*im, *re) = phase.sin_cos();
+        }
+    }
+
+    fn advance(&mut self) {
+        for k in 0..self.re.len() {
+            let (re, im) = (self.re[k], self.im[k]);
+            self.re[k] = re * self.rot_re[k] - im * self.rot_im[k];
+            self.im[k] = re * self.rot_im[k] + im * self.rot_re[k];
+        }
+    }
+}
+
+/// `b_k = sum_t x[t] exp(-i k w t)` for k = -K..=K, stored at index k + K.
+fn harmonic_projections(x: &[f64], w: f64, harmonics: usize) -> Vec<Cx> {
+    let mut ph = Phasors::new(w, harmonics);
+    let (mut acc_re, mut acc_im) = (vec![0.0; harmonics], vec![0.0; harmonics]);
+    let mut sum = 0.0;
+    for (t, &v) in x.iter().enumerate() {
+        if t % REANCHOR_SAMPLES == 0 {
+            ph.anchor(t);
+        }
+        sum += v;
+        for k in 0..harmonics {
+            acc_re[k] += v * ph.re[k];
+            acc_im[k] -= v * ph.im[k];
+        }
+        ph.advance();
+    }
+    let mut b = vec![(0.0, 0.0); 2 * harmonics + 1];
+    b[harmonics] = (sum, 0.0);
+    for k in 0..harmonics {
+        let bk = (acc_re[k], acc_im[k]);
+        b[harmonics + k + 1] = bk;
+        b[harmonics - k - 1] = conj(bk);
+    }
+    b
+}
+
+/// `D(m) = sum_{t < n} exp(i m w t)` for m = 0..=max_m, in closed form.
+fn dirichlet_sums(n: usize, w: f64, max_m: usize) -> Vec<Cx> {
+    let nf = n as f64;
+    (0..=max_m)
+        .map(|m| {
+            let a = m as f64 * w;
+            let half = (0.5 * a).sin();
+            if half.abs() < 1e-12 {
+                return (nf, 0.0);
+            }
+            let amp = ((0.5 * nf * a) % (2.0 * PI)).sin() / half;
+            let phase = (0.5 * (nf - 1.0) * a) % TAU;
+            (amp * phase.cos(), amp * phase.sin())
+        })
+        .collect()
+}
+
+/// Solves `G c = b`, `G[j][l] = D(l - j)` (D(-m) = conj D(m)), by conjugate gradients.
+fn solve_toeplitz_cg(dirichlet: &[Cx], b: &[Cx], harmonics: usize) -> Vec<Cx> {
+    let m = 2 * harmonics + 1;
+    let d = |k: isize| -> Cx {
+        if k >= 0 {
+            dirichlet[k as usize]
+        } else {
+            conj(dirichlet[(-k) as usize])
+        }
+    };
+    // The whole Toeplitz band as one vector: row j is band[m - 1 - j ..][..m].
+    let band: Vec<Cx> = (-(m as isize - 1)..=(m as isize - 1)).map(d).collect();
+    let matvec = |v: &[Cx], out: &mut [Cx]| {
+        for (j, o) in out.iter_mut().enumerate() {
+            let row = &band[m - 1 - j..][..m];
+            let (mut re, mut im) = (0.0, 0.0);
+            for (g, x) in row.iter().zip(v) {
+                re += g.0 * x.0 - g.1 * x.1;
+                im += g.0 * x.1 + g.1 * x.0;
+            }
+            *o = (re, im);
+        }
+    };
+    let dot =
+        |a: &[Cx], b: &[Cx]| -> f64 { a.iter().zip(b).map(|(x, y)| x.0 * y.0 + x.1 * y.1).sum() };
+    let diag = dirichlet[0].0;
+    let mut c: Vec<Cx> = b.iter().map(|v| (v.0 / diag, v.1 / diag)).collect();
+    let mut gc = vec![(0.0, 0.0); m];
+    matvec(&c, &mut gc);
+    let mut r: Vec<Cx> = b
+        .iter()
+        .zip(&gc)
+        .map(|(x, y)| (x.0 - y.0, x.1 - y.1))
+        .collect();
+    let mut p = r.clone();
+    let mut rr = dot(&r, &r);
+    let tol = 1e-24 * dot(b, b).max(f64::MIN_POSITIVE);
+    let mut gp = vec![(0.0, 0.0); m];
+    for _ in 0..4 * m.min(100) {
+        if rr <= tol {
+            break;
+        }
+        matvec(&p, &mut gp);
+        let pgp = dot(&p, &gp);
+        if pgp <= 0.0 {
+            break;
+        }
+        let alpha = rr / pgp;
+        for i in 0..m {
+            c[i].0 += alpha * p[i].0;
+            c[i].1 += alpha * p[i].1;
+            r[i].0 -= alpha * gp[i].0;
+            r[i].1 -= alpha * gp[i].1;
+        }
+        let rr_new = dot(&r, &r);
+        let beta = rr_new / rr;
+        rr = rr_new;
+        for i in 0..m {
+            p[i] = (r[i].0 + beta * p[i].0, r[i].1 + beta * p[i].1);
+        }
+    }
+    c
+}
+
+/// Calls `sink(t, value)` with the fitted series at every sample t < n of the record.
+fn synthesise(c: &[Cx], w: f64, harmonics: usize, n: usize, mut sink: impl FnMut(usize, f64)) {
+    let c0 = c[harmonics].0;
+    // x[t] = c0 + 2 Re sum_k c_k exp(i k w t) for a real signal (c_{-k} = conj c_k).
+    let (ck_re, ck_im): (Vec<f64>, Vec<f64>) = c[harmonics + 1..]
+        .iter()
+        .map(|v| (2.0 * v.0, 2.0 * v.1))
+        .unzip();
+    let mut ph = Phasors::new(w, harmonics);
+    for t in 0..n {
+        if t % REANCHOR_SAMPLES == 0 {
+            ph.anchor(t);
+        }
+        let mut v = c0;
+        for k in 0..harmonics {
+            v += ck_re[k] * ph.re[k] - ck_im[k] * ph.im[k];
+        }
+        sink(t, v);
+        ph.advance();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_distr::StandardNormal;
+
+    /// A revolution-periodic test signal: a few harmonics and a once-per-revolution pulse.
+    fn periodic(n: usize, period: f64) -> Vec<f64> {
+        (0..n)
+            .map(|t| {
+                let phase = TAU * t as f64 / period;
+                let local = (phase / TAU).fract() - 0.3;
+                0.4 + (3.0 * phase).sin()
+                    + 0.5 * (19.0 * phase + 0.3).cos()
+                    + 0.8 * (-(local * local) * 400.0).exp()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_periodic_record_with_a_fractional_period_is_kept() {
+        let (n, period) = (6000, 157.3);
+        let x = periodic(n, period);
+        let mut y = x.clone();
+        let fit = synchronous_part_in_place(&mut y, period).expect("38 revolutions");
+        let err = x
+            .iter()
+            .zip(&y)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        // The pulse is not band-limited: what lies above 0.45 fs is lost, nothing else.
+        assert!(err < 2e-3, "max error {err}");
+        assert!(fit.asynchronous_fraction < 1e-5, "{fit:?}");
+        assert_eq!(fit.harmonics, 70);
+    }
+
+    #[test]
+    fn white_noise_is_reduced_by_the_number_of_revolutions() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let (n, period) = (20_000, 666.67);
+        let clean = periodic(n, period);
+        let noise: Vec<f64> = (0..n)
+            .map(|_| rng.sample::<f64, _>(StandardNormal))
+            .collect();
+        let mut y: Vec<f64> = clean.iter().zip(&noise).map(|(a, b)| a + b).collect();
+        let fit = synchronous_part_in_place(&mut y, period).unwrap();
+        let left: f64 = y
+            .iter()
+            .zip(&clean)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            / n as f64;
+        let expected = (2 * fit.harmonics + 1) as f64 / n as f64;
+        // Noise power 1 before; the fit keeps (2K + 1) / n of it (a chi-square share).
+        assert!(
+            (left / expected - 1.0).abs() < 0.15,
+            "left {left}, expected {expected}"
+        );
+        assert!(left < 0.04, "{left}");
+        // The fit's own estimate of that, from the asynchronous part alone.
+        assert!(
+            (fit.noise_power / left - 1.0).abs() < 0.15,
+            "{fit:?} vs {left}"
+        );
+        let mean = clean.iter().sum::<f64>() / n as f64;
+        let signal = clean.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64;
+        let fraction = fit.asynchronous_fraction * (signal + 1.0);
+        assert!((fraction - 1.0).abs() < 0.1, "{fit:?}");
+    }
+
+    #[test]
+    fn too_short_records_are_left_alone() {
+        let mut x = periodic(500, 157.3);
+        let before = x.clone();
+        assert!(synchronous_part_in_place(&mut x, 157.3).is_none());
+        assert_eq!(x, before);
+        assert!(synchronous_part_in_place(&mut x, f64::NAN).is_none());
+    }
+}
+
+#[cfg(test)]
+mod speed_tests {
+    use super::*;
+
+    fn mesh_record(n: usize, fs: f64, shaft: f64) -> Vec<f64> {
+        (0..n)
+            .map(|t| {
+                let w = TAU * 19.0 * shaft * t as f64 / fs;
+                w.sin() + 0.3 * (2.0 * w + 0.4).sin() + 0.1 * (TAU * 7.3 * t as f64 / fs).sin()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_nominal_speed_is_refined_to_the_mesh_lines() {
+        let (fs, true_hz) = (20_000.0, 29.87);
+        let x = mesh_record(20_000, fs, true_hz);
+        for nominal in [30.0, 29.87, 29.8] {
+            let refined = refine_shaft_speed(&x, fs, nominal, 19);
+            assert!(
+                (refined / true_hz - 1.0).abs() < 2e-6,
+                "{nominal} -> {refined}"
+            );
+        }
+        // Too far off: the given speed is kept rather than another line taken for the mesh.
+        assert_eq!(refine_shaft_speed(&x, fs, 31.0, 19), 31.0);
+        assert_eq!(refine_shaft_speed(&x[..10], fs, 30.0, 19), 30.0);
+    }
+}
