@@ -288,6 +288,17 @@ fn markdown(r: &EvaluationReport, model: &DiagnosisModel, args: &EvaluateArgs) -
     for (_, n) in &r.noise {
         let _ = writeln!(s, "{}", set_row(n));
     }
+    if !r.alone.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nThe same runs cut into 0.05 s windows and diagnosed one window per request (nothing \
+             to average over beyond the window itself; \"record\" equals \"window\" here):\n"
+        );
+        s.push_str(&set_header(r));
+        for a in &r.alone {
+            let _ = writeln!(s, "{}", set_row(a));
+        }
+    }
     let _ = writeln!(
         s,
         "\n## 4. Operating points outside the training ranges (clean)\n"

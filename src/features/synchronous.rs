@@ -23,7 +23,7 @@ use std::f64::consts::{PI, TAU};
 
 /// Fewest revolutions a record must hold to be averaged: below it the harmonics are barely
 /// resolved, the fit is ill-conditioned and the averaging gains less than 6 dB.
-pub const MIN_REVOLUTIONS: f64 = 4.0;
+pub const MIN_REVOLUTIONS: f64 = 1.2;
 
 /// Highest harmonic frequency fitted, as a fraction of the sample rate.
 pub const MAX_HARMONIC_FRACTION: f64 = 0.45;

@@ -209,6 +209,10 @@ pub struct EvaluationReport {
     pub clean: TestSetReport,
     /// The same runs at each SNR.
     pub noise: Vec<(f64, TestSetReport)>,
+    /// The clean, 20 dB and 10 dB runs cut into windows diagnosed one by one (no record to
+    /// average over).
+    #[serde(default)]
+    pub alone: Vec<TestSetReport>,
     /// Operating points outside the training ranges.
     pub outside: Vec<TestSetReport>,
     /// Crack depth errors.
@@ -439,6 +443,33 @@ fn noisy(records: &[Record], runs: &[RunSpec], snr_db: f64) -> Vec<Record> {
         .collect()
 }
 
+/// Every whole window of every record as a record of its own (a run per window), so that a
+/// record-level step (the synchronous average) sees only that window, as for a request of one
+/// window.
+fn windows_alone(
+    records: &[Record],
+    runs: &[RunSpec],
+    window_samples: usize,
+) -> (Vec<RunSpec>, Vec<Record>) {
+    let mut alone = (Vec::new(), Vec::new());
+    for (record, run) in records.iter().zip(runs) {
+        let windows = record.samples[0].len() / window_samples.max(1);
+        for w in 0..windows {
+            let mut r = run.clone();
+            r.id = alone.0.len();
+            alone.0.push(r);
+            alone.1.push(Record {
+                samples: record
+                    .samples
+                    .iter()
+                    .map(|s| s[w * window_samples..(w + 1) * window_samples].to_vec())
+                    .collect(),
+            });
+        }
+    }
+    alone
+}
+
 /// Runs the whole protocol (see the module docs); `progress` gets one fraction overall.
 pub fn evaluate_model(
     model: &DiagnosisModel,
@@ -545,6 +576,24 @@ pub fn evaluate_model(
         ));
         noise_data.push((snr, data));
     }
+    let mut alone = Vec::new();
+    let mut one_window = test.clone();
+    one_window.record_s = test.window_s;
+    for snr in [None, Some(20.0), Some(10.0)] {
+        let records = match snr {
+            Some(snr) => noisy(&test_records, &test_runs, snr),
+            None => test_records.clone(),
+        };
+        let (runs, records) = windows_alone(&records, &test_runs, test.window_samples());
+        let data = extract_dataset(&one_window, &runs, &records, &quiet, cancel)?;
+        let name = snr.map_or("clean".to_owned(), |s| format!("{s} dB"));
+        alone.push(test_set_report(
+            &format!("{name}, windows sent alone"),
+            model,
+            &trained,
+            &data,
+        ));
+    }
     let speed = measure_speed(model, &test, &test_runs, &test_records)?;
     drop(test_records);
     step(0.45);
@@ -645,6 +694,7 @@ pub fn evaluate_model(
         splits,
         clean,
         noise,
+        alone,
         outside,
         depth,
         ranking,
