@@ -385,7 +385,7 @@ impl Server {
         if let Some(task) = self.task.take() {
             task.await.unwrap().unwrap();
         }
-        let _ = std::fs::remove_dir_all(self.state.registry.dir());
+        let _ = std::fs::remove_dir_all(self.state.store.dir());
     }
 }
 
@@ -1108,7 +1108,7 @@ async fn retrain_activates_rolls_back_and_a_failing_job_leaves_the_model_alone()
     assert_eq!(cancel_late.status, 409);
 
     // On disk: the version file and the pointer.
-    let dir = server.state.registry.dir().to_path_buf();
+    let dir = server.state.store.dir().to_path_buf();
     assert_eq!(
         std::fs::read_to_string(dir.join("active")).unwrap().trim(),
         trained

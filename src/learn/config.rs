@@ -246,6 +246,18 @@ pub struct TrainingConfig {
     pub depth: DepthConfig,
     /// Class pairs whose binary confusion matrices the reports show.
     pub report_pairs: Vec<[String; 2]>,
+    /// Labelled recordings to train on (STUB from the `svc` branch for the service's retrain
+    /// hookup: the `rec` branch defines the real field; until then training ignores it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recordings: Option<RecordingsSource>,
+}
+
+/// Where labelled recordings come from (STUB, see `TrainingConfig::recordings`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecordingsSource {
+    /// The manifest listing the recordings (see `crate::recordings::Manifest`).
+    pub manifest: std::path::PathBuf,
 }
 
 impl Default for TrainingConfig {
@@ -286,6 +298,7 @@ impl Default for TrainingConfig {
                 ["healthy".to_owned(), "crack_1.3mm".to_owned()],
                 ["healthy".to_owned(), "crack_3.1mm".to_owned()],
             ],
+            recordings: None,
         }
     }
 }

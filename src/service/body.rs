@@ -15,10 +15,14 @@ use serde::de::DeserializeOwned;
 
 use super::AppError;
 
+/// What a JSON route expects, in its 415.
+const JSON_EXPECTED: &str = "a JSON body (content-type: application/json)";
+
 /// 415 unless the content type is `application/json` or `application/<something>+json`.
 pub fn require_json(headers: &HeaderMap) -> Result<(), AppError> {
     let Some(value) = headers.get(header::CONTENT_TYPE) else {
         return Err(AppError::UnsupportedMediaType {
+            expected: JSON_EXPECTED,
             found: "no content type".into(),
         });
     };
@@ -35,6 +39,7 @@ pub fn require_json(headers: &HeaderMap) -> Result<(), AppError> {
         Ok(())
     } else {
         Err(AppError::UnsupportedMediaType {
+            expected: JSON_EXPECTED,
             found: format!("`{text}`"),
         })
     }

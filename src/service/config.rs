@@ -25,12 +25,19 @@ pub struct ServeConfig {
     /// Address to listen on (use 0.0.0.0:8080 in a container).
     #[arg(long, env = "GEARBOX_ADDR", default_value = "127.0.0.1:8080")]
     pub addr: SocketAddr,
-    /// Model registry: versions as `<version>.model` files and an `active` pointer file.
+    /// Model directory: the registry of `default` (`active` + `versions/`), the other names under
+    /// `named/<name>/`, bundled `<name>.model` files and uploaded `datasets/`.
     #[arg(long, env = "GEARBOX_MODEL_DIR", default_value = "models")]
     pub model_dir: PathBuf,
     /// Largest accepted request body.
     #[arg(long, env = "GEARBOX_BODY_LIMIT_BYTES", default_value_t = 16 * 1024 * 1024)]
     pub body_limit_bytes: usize,
+    /// Largest multipart upload of recordings (POST /admin/datasets), streamed to disk.
+    #[arg(long, env = "GEARBOX_UPLOAD_LIMIT_BYTES", default_value_t = 256 * 1024 * 1024)]
+    pub upload_limit_bytes: usize,
+    /// Largest JSON upload of recordings (held in memory while it is checked).
+    #[arg(long, env = "GEARBOX_UPLOAD_JSON_LIMIT_BYTES", default_value_t = 32 * 1024 * 1024)]
+    pub upload_json_limit_bytes: usize,
     /// A request that takes longer is answered 503.
     #[arg(long, env = "GEARBOX_REQUEST_TIMEOUT_S", default_value_t = 30.0)]
     pub request_timeout_s: f64,
@@ -74,6 +81,8 @@ impl Default for ServeConfig {
             addr: SocketAddr::from(([127, 0, 0, 1], 8080)),
             model_dir: PathBuf::from("models"),
             body_limit_bytes: 16 * 1024 * 1024,
+            upload_limit_bytes: 256 * 1024 * 1024,
+            upload_json_limit_bytes: 32 * 1024 * 1024,
             request_timeout_s: 30.0,
             max_in_flight: 1024,
             workers: 0,
@@ -94,6 +103,10 @@ impl Default for ServeConfig {
 pub struct Limits {
     /// Largest accepted body.
     pub body_limit_bytes: usize,
+    /// Largest multipart upload.
+    pub upload_limit_bytes: usize,
+    /// Largest JSON upload.
+    pub upload_json_limit_bytes: usize,
     /// Per-request timeout.
     pub request_timeout: Duration,
     /// Requests in flight over all routes.
@@ -155,6 +168,11 @@ impl ServeConfig {
         };
         Ok(Limits {
             body_limit_bytes: at_least_one("body-limit-bytes", self.body_limit_bytes)?,
+            upload_limit_bytes: at_least_one("upload-limit-bytes", self.upload_limit_bytes)?,
+            upload_json_limit_bytes: at_least_one(
+                "upload-json-limit-bytes",
+                self.upload_json_limit_bytes,
+            )?,
             request_timeout: seconds("request-timeout-s", self.request_timeout_s, false)?,
             max_in_flight: at_least_one("max-in-flight", self.max_in_flight)?,
             workers,

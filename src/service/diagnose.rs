@@ -1,17 +1,19 @@
 //! `POST /diagnose`: one record or a batch in, verdicts out.
 //!
-//! The handler only checks the content type and takes the active model; parsing (a 40 kB body
+//! The handler only checks the content type and takes the model (`?model=NAME`, `default`
+//! without); parsing (a 40 kB body
 //! per 0.05 s window of two channels) and the diagnosis itself run together on a worker thread.
 //! The model is taken once, before the work starts: a swap during the request does not affect it.
 
 use std::sync::Arc;
 
 use axum::body::Body;
-use axum::extract::State;
+use axum::extract::{Query, State};
 use axum::http::HeaderMap;
 use axum::routing::{post, MethodRouter};
 use axum::Json;
 
+use super::models::ModelQuery;
 use super::{body, AppError, AppState};
 use crate::learn::{DiagnoseBody, DiagnoseReply, DiagnoseResponse};
 
@@ -22,12 +24,13 @@ pub fn routes() -> Vec<(&'static str, MethodRouter<Arc<AppState>>)> {
 
 async fn diagnose(
     State(state): State<Arc<AppState>>,
+    Query(query): Query<ModelQuery>,
     headers: HeaderMap,
     request_body: Body,
 ) -> Result<Json<DiagnoseReply>, AppError> {
+    let active = state.requested_model(query.model.as_deref())?;
     body::require_json(&headers)?;
     let bytes = body::read(request_body, state.limits.body_limit_bytes).await?;
-    let active = state.active.load_full();
     let reply = state
         .compute
         .run("diagnosis workers", move || {

@@ -23,9 +23,11 @@ const TYPE_PREFIX: &str = "urn:gearbox-diag:problem:";
 /// Everything a handler can fail with.
 #[derive(Debug, thiserror::Error)]
 pub enum AppError {
-    /// The body is not JSON by its content type.
-    #[error("expected a JSON body (content-type: application/json), got {found}")]
+    /// The body's content type is not one the route takes.
+    #[error("expected {expected}, got {found}")]
     UnsupportedMediaType {
+        /// What the route takes.
+        expected: &'static str,
         /// The content type sent, or "no content type".
         found: String,
     },
@@ -35,6 +37,9 @@ pub enum AppError {
     /// The body is not well-formed JSON (this includes NaN and Infinity, which JSON cannot spell).
     #[error("the body is not valid JSON: {0}")]
     InvalidJson(String),
+    /// A multipart/form-data body that does not parse.
+    #[error("the multipart body cannot be read: {0}")]
+    InvalidMultipart(String),
     /// Well-formed JSON of the wrong shape: a missing or unknown field, a wrong type.
     #[error("the body does not have the expected shape: {0}")]
     InvalidShape(String),
@@ -68,9 +73,18 @@ pub enum AppError {
     /// The admin API is off because no token is configured.
     #[error("the admin API is off: start the server with GEARBOX_ADMIN_TOKEN set to enable it")]
     AdminDisabled,
-    /// A job id or model version that does not exist.
+    /// A job id, model version or dataset that does not exist.
     #[error("{0}")]
     NotFound(String),
+    /// A model name that no model is served under (the message lists those that are).
+    #[error("{0}")]
+    UnknownModel(String),
+    /// A query parameter with a value it cannot take (e.g. a malformed model name).
+    #[error("{0}")]
+    InvalidParameter(String),
+    /// An uploaded recording or manifest that does not parse (the message names file and line).
+    #[error("{0}")]
+    InvalidRecording(String),
     /// The request conflicts with the current state (a job running, a job already finished).
     #[error("{0}")]
     Conflict(String),
@@ -95,15 +109,20 @@ impl AppError {
     fn status(&self) -> StatusCode {
         match self {
             AppError::UnsupportedMediaType { .. } => StatusCode::UNSUPPORTED_MEDIA_TYPE,
-            AppError::EmptyBody | AppError::InvalidJson(_) => StatusCode::BAD_REQUEST,
-            AppError::InvalidShape(_) | AppError::Unprocessable(_) => {
-                StatusCode::UNPROCESSABLE_ENTITY
-            }
+            AppError::EmptyBody
+            | AppError::InvalidJson(_)
+            | AppError::InvalidMultipart(_)
+            | AppError::InvalidParameter(_) => StatusCode::BAD_REQUEST,
+            AppError::InvalidShape(_)
+            | AppError::Unprocessable(_)
+            | AppError::InvalidRecording(_) => StatusCode::UNPROCESSABLE_ENTITY,
             AppError::BodyTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
             AppError::Overloaded { .. } => StatusCode::TOO_MANY_REQUESTS,
             AppError::NotReady(_) | AppError::AtCapacity { .. } => StatusCode::SERVICE_UNAVAILABLE,
             AppError::Unauthorized(_) => StatusCode::UNAUTHORIZED,
-            AppError::AdminDisabled | AppError::NotFound(_) => StatusCode::NOT_FOUND,
+            AppError::AdminDisabled | AppError::NotFound(_) | AppError::UnknownModel(_) => {
+                StatusCode::NOT_FOUND
+            }
             AppError::Conflict(_) => StatusCode::CONFLICT,
             AppError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
@@ -114,6 +133,7 @@ impl AppError {
             AppError::UnsupportedMediaType { .. } => "unsupported-media-type",
             AppError::EmptyBody => "empty-body",
             AppError::InvalidJson(_) => "invalid-json",
+            AppError::InvalidMultipart(_) => "invalid-multipart",
             AppError::InvalidShape(_) => "invalid-shape",
             AppError::Unprocessable(_) => "unprocessable-input",
             AppError::BodyTooLarge { .. } => "body-too-large",
@@ -123,6 +143,9 @@ impl AppError {
             AppError::Unauthorized(_) => "unauthorized",
             AppError::AdminDisabled => "admin-disabled",
             AppError::NotFound(_) => "not-found",
+            AppError::UnknownModel(_) => "unknown-model",
+            AppError::InvalidParameter(_) => "invalid-parameter",
+            AppError::InvalidRecording(_) => "invalid-recording",
             AppError::Conflict(_) => "conflict",
             AppError::Internal(_) => "internal",
         }

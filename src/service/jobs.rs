@@ -7,19 +7,52 @@
 //! written into the job's record under a std `Mutex` (held for a field update, never across an
 //! await or the training itself).
 //!
-//! The end of a job, in order: the model is written as a new version file (atomically); its
-//! held-out accuracy is compared with the gate; only if it passes does the `active` pointer move
-//! and the in-memory model swap. A failed or cancelled job stops before the first step.
+//! A job trains for one model name (its target, `default` unless the request names another) on
+//! either simulated runs or an uploaded dataset. The end of a job, in order: the model is written
+//! as a new version file (atomically) in the target's registry; its held-out accuracy is compared
+//! with the gate; only if it passes does the target's `active` pointer move and its in-memory
+//! model swap. A failed or cancelled job stops before the first step; other names are never
+//! touched.
 
 use std::collections::VecDeque;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Instant;
 
 use serde::Serialize;
 
+use super::models::ModelName;
 use super::{AppError, AppState};
 use crate::learn::{LearnError, Progress, Stage, TrainOutcome, TrainingConfig};
+
+/// A checked retrain request.
+#[derive(Debug, Clone)]
+pub struct RetrainRequest {
+    /// The model name the new version is for.
+    pub model: ModelName,
+    /// The uploaded dataset it trains on, if any (else simulated runs).
+    pub dataset: Option<String>,
+    /// The training configuration, with `recordings` set from the dataset.
+    pub config: TrainingConfig,
+}
+
+/// The one place a dataset becomes training input: `recordings` points at the stored manifest.
+///
+/// MERGE(rec): `RecordingsSource` is a stub in `src/learn/config.rs` on the `svc` branch (only
+/// `manifest`, ignored by training); the `rec` branch defines the real one. If its other fields
+/// have no `Default`, set them here.
+// The stub has only `manifest`, so the struct update is needless until the merge.
+#[allow(clippy::needless_update)]
+pub fn training_config(mut config: TrainingConfig, manifest: Option<PathBuf>) -> TrainingConfig {
+    if let Some(manifest) = manifest {
+        config.recordings = Some(crate::learn::config::RecordingsSource {
+            manifest,
+            ..Default::default()
+        });
+    }
+    config
+}
 
 /// States a job ends in, as /metrics labels them.
 pub const FINAL_STATES: [&str; 4] = ["succeeded", "rejected", "failed", "cancelled"];
@@ -61,6 +94,11 @@ impl JobState {
 pub struct JobStatus {
     /// Job id (a UUID).
     pub id: String,
+    /// The model name the job trains for.
+    pub model: ModelName,
+    /// The dataset it trains on (absent: simulated runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dataset: Option<String>,
     /// Where the job is.
     pub state: JobState,
     /// Training stage (while running, and the last one reached after).
@@ -148,12 +186,27 @@ impl JobRunner {
             .any(|j| j.status.state == JobState::Running)
     }
 
+    /// The running job that trains on `dataset`, if any.
+    pub fn running_on_dataset(&self, dataset: &str) -> Option<String> {
+        self.lock()
+            .iter()
+            .find(|j| {
+                j.status.state == JobState::Running && j.status.dataset.as_deref() == Some(dataset)
+            })
+            .map(|j| j.status.id.clone())
+    }
+
     /// Starts a job: 422 for an impossible configuration, 409 while another job runs.
     pub fn submit(
         &self,
         state: &Arc<AppState>,
-        config: TrainingConfig,
+        request: RetrainRequest,
     ) -> Result<JobStatus, AppError> {
+        let RetrainRequest {
+            model,
+            dataset,
+            config,
+        } = request;
         config
             .validate()
             .map_err(|e| AppError::Unprocessable(e.to_string()))?;
@@ -173,6 +226,8 @@ impl JobRunner {
         let job = Job {
             status: JobStatus {
                 id: id.clone(),
+                model: model.clone(),
+                dataset,
                 state: JobState::Running,
                 stage: None,
                 stage_progress: 0.0,
@@ -196,7 +251,7 @@ impl JobRunner {
         let threads = self.train_threads;
         std::thread::Builder::new()
             .name("retrain".into())
-            .spawn(move || run_job(&thread_state, &thread_id, &config, &cancel, threads))
+            .spawn(move || run_job(&thread_state, &thread_id, &model, &config, &cancel, threads))
             .map_err(|e| AppError::Internal(format!("cannot start the retrain thread: {e}")))?;
         jobs.push_back(job);
         while jobs.len() > KEPT_JOBS {
@@ -210,7 +265,7 @@ impl JobRunner {
                 None => break,
             }
         }
-        tracing::info!(job = %id, "retrain job started");
+        tracing::info!(job = %id, model = %status.model, "retrain job started");
         Ok(status)
     }
 
@@ -272,6 +327,7 @@ fn unknown_job(id: &str) -> AppError {
 fn run_job(
     state: &Arc<AppState>,
     id: &str,
+    model: &ModelName,
     config: &TrainingConfig,
     cancel: &AtomicBool,
     threads: usize,
@@ -298,7 +354,7 @@ fn run_job(
     let final_state = match trained {
         // A cancel wins over whatever training returned after it.
         _ if cancel.load(Ordering::Relaxed) => stop(jobs, id, JobState::Cancelled, None),
-        Ok(Ok(outcome)) => finish_trained(state, id, outcome),
+        Ok(Ok(outcome)) => finish_trained(state, id, model, outcome),
         Ok(Err(LearnError::Cancelled)) => stop(jobs, id, JobState::Cancelled, None),
         Ok(Err(e)) => stop(jobs, id, JobState::Failed, Some(e.to_string())),
         Err(_) => {
@@ -325,8 +381,13 @@ fn stop(jobs: &JobRunner, id: &str, state: JobState, error: Option<String>) -> J
     state
 }
 
-/// Saves the trained model as a new version and activates it if it passes the gate.
-fn finish_trained(state: &Arc<AppState>, id: &str, outcome: TrainOutcome) -> JobState {
+/// Saves the trained model as a new version of `target` and activates it if it passes the gate.
+fn finish_trained(
+    state: &Arc<AppState>,
+    id: &str,
+    target: &ModelName,
+    outcome: TrainOutcome,
+) -> JobState {
     let jobs = &state.jobs;
     let TrainOutcome { model, report } = outcome;
     let accuracy = model.held_out_accuracy();
@@ -338,7 +399,7 @@ fn finish_trained(state: &Arc<AppState>, id: &str, outcome: TrainOutcome) -> Job
         job.status.stage = Some(Stage::Done);
         job.status.stage_progress = 1.0;
     });
-    if let Err(e) = state.registry.save(&model) {
+    if let Err(e) = state.store.registry(target).save(&model) {
         tracing::error!(job = %id, error = %e, "cannot save the trained model");
         jobs.update(id, |job| {
             job.status.state = JobState::Failed;
@@ -354,8 +415,8 @@ fn finish_trained(state: &Arc<AppState>, id: &str, outcome: TrainOutcome) -> Job
             job.status.state = JobState::Rejected;
             job.status.error = Some(format!(
                 "held-out accuracy {accuracy:.4} is below the quality gate {gate}; the model is \
-                 saved as version {version} but not activated (POST \
-                 /admin/models/{version}/activate to use it anyway)"
+                 saved as version {version} of `{target}` but not activated (POST \
+                 /admin/models/{version}/activate?model={target} to use it anyway)"
             ));
         });
         return JobState::Rejected;
@@ -368,7 +429,7 @@ fn finish_trained(state: &Arc<AppState>, id: &str, outcome: TrainOutcome) -> Job
         });
         return JobState::Cancelled;
     }
-    match state.activate_trained(model) {
+    match state.activate_trained(target, model) {
         Ok(()) => {
             jobs.update(id, |job| {
                 job.status.state = JobState::Succeeded;

@@ -7,10 +7,12 @@
 //! - [`diagnose`]: `POST /diagnose`, parsing and diagnosis on a worker thread.
 //! - [`simulate`]: `GET|POST /simulate`, a synthetic record in the `/diagnose` request shape.
 //! - [`ops`]: `/health`, `/ready`, `/model`, `/metrics`.
-//! - [`admin`]: retrain jobs ([`jobs`]) and the model registry ([`registry`]), behind [`auth`].
+//! - [`admin`]: retrain jobs ([`jobs`]), named models ([`models`]) each with its registry of
+//!   versions ([`registry`]), and uploaded recordings ([`upload`] over [`datasets`]), behind
+//!   [`auth`].
 //!
-//! Around them: [`config`] (flags and env), [`state`] (the shared [`AppState`], the active model
-//! in an `ArcSwap`), [`admission`] (worker pools and the in-flight cap), [`body`] (JSON bodies),
+//! Around them: [`config`] (flags and env), [`state`] (the shared [`AppState`], the models in
+//! service in an `ArcSwap`), [`admission`] (worker pools and the in-flight cap), [`body`] (JSON bodies),
 //! [`error`] (the one mapping to status codes), [`metrics`] (Prometheus text) and [`shutdown`].
 //!
 //! [`app`] builds the router (tests drive it with `tower::ServiceExt::oneshot`); [`run`] serves it
@@ -21,15 +23,18 @@ pub mod admission;
 pub mod auth;
 pub mod body;
 pub mod config;
+pub mod datasets;
 pub mod diagnose;
 pub mod error;
 pub mod jobs;
 pub mod metrics;
+pub mod models;
 pub mod ops;
 pub mod registry;
 pub mod shutdown;
 pub mod simulate;
 pub mod state;
+pub mod upload;
 
 use std::future::Future;
 use std::sync::Arc;

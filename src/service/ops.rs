@@ -2,13 +2,14 @@
 
 use std::sync::Arc;
 
-use axum::extract::State;
+use axum::extract::{Query, State};
 use axum::http::header;
 use axum::response::IntoResponse;
 use axum::routing::{get, MethodRouter};
 use axum::Json;
 use serde_json::{json, Value};
 
+use super::models::{ModelName, ModelQuery};
 use super::{AppError, AppState};
 
 /// The routes of this module.
@@ -33,25 +34,32 @@ async fn ready(State(state): State<Arc<AppState>>) -> Result<Json<Value>, AppErr
             "the server is shutting down and finishing in-flight requests",
         ));
     }
-    let active = state.active.load();
+    let active = state.default_model();
     Ok(Json(json!({
         "status": "ready",
         "model": {"name": active.model.name(), "version": active.model.version()},
     })))
 }
 
-/// The active model: metadata, input contract and training metrics.
-async fn model(State(state): State<Arc<AppState>>) -> Json<Value> {
-    let active = state.active.load();
+/// A served model (`?model=NAME`, `default` without): metadata, input contract, training metrics.
+async fn model(
+    State(state): State<Arc<AppState>>,
+    Query(query): Query<ModelQuery>,
+) -> Result<Json<Value>, AppError> {
+    let active = state.requested_model(query.model.as_deref())?;
+    let model_name = query
+        .model
+        .unwrap_or_else(|| ModelName::default_name().to_string());
     let m = &active.model;
-    Json(json!({
+    Ok(Json(json!({
+        "model": model_name,
         "name": m.name(),
         "version": m.version(),
         "source": active.source,
         "held_out_accuracy": m.held_out_accuracy(),
         "input_contract": m.input_contract(),
         "metadata": m.metadata(),
-    }))
+    })))
 }
 
 /// Prometheus text exposition.

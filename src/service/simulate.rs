@@ -160,7 +160,7 @@ async fn run(
     state: Arc<AppState>,
     request: SimulateRequest,
 ) -> Result<Json<DiagnoseRequest>, AppError> {
-    let contract = state.active.load().model.input_contract().clone();
+    let contract = state.default_model().model.input_contract().clone();
     let max_duration_s = state.limits.simulate_max_duration_s;
     let worker_state = state.clone();
     let record = state

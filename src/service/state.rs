@@ -1,9 +1,10 @@
 //! Shared state: one [`AppState`] behind an `Arc`, handed to every handler.
 //!
-//! The active model sits in an [`ArcSwap`]: a request takes an `Arc` to the model once, at its
-//! start, and keeps it to the end, so a swap in between changes nothing for it; the next request
-//! sees the new model. Nothing is ever half old and half new, and no lock is held while a model
-//! computes.
+//! The models in service sit in an [`ArcSwap`] of a table by name ([`ModelTable`]): a request
+//! takes an `Arc` to its model once, at its start, and keeps it to the end, so a swap in between
+//! changes nothing for it; the next request sees the new model. Activating one name stores a new
+//! table in which only that name's entry differs. Nothing is ever half old and half new, and no
+//! lock is held while a model computes.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -14,10 +15,13 @@ use serde::Serialize;
 use super::admission::{InFlight, WorkerPool};
 use super::auth::AdminToken;
 use super::config::{Limits, ServeConfig};
+use super::datasets::DatasetStore;
 use super::jobs::JobRunner;
 use super::metrics::{Gauges, Metrics};
-use super::registry::{ModelRegistry, RegistryError};
+use super::models::{ModelName, ModelStore, ModelTable};
+use super::registry::RegistryError;
 use super::simulate::StiffnessCache;
+use super::AppError;
 use crate::learn::DiagnosisModel;
 
 /// Where the active model came from.
@@ -28,6 +32,8 @@ pub enum ModelSource {
     Registry,
     /// The default model compiled into the binary.
     Embedded,
+    /// A bundled model file at the top of the model directory (`<name>.model`).
+    Bundled,
 }
 
 impl ModelSource {
@@ -36,6 +42,7 @@ impl ModelSource {
         match self {
             ModelSource::Registry => "registry",
             ModelSource::Embedded => "embedded",
+            ModelSource::Bundled => "bundled",
         }
     }
 }
@@ -45,7 +52,7 @@ impl ModelSource {
 pub struct ActiveModel {
     /// The model.
     pub model: DiagnosisModel,
-    /// Registry or embedded.
+    /// Registry, embedded or bundled.
     pub source: ModelSource,
 }
 
@@ -54,10 +61,12 @@ pub struct ActiveModel {
 pub struct AppState {
     /// Checked limits.
     pub limits: Limits,
-    /// The model answering /diagnose now.
-    pub active: ArcSwap<ActiveModel>,
-    /// Versions on disk and the `active` pointer.
-    pub registry: ModelRegistry,
+    /// The models answering /diagnose now, by name (`default` is always there).
+    pub models: ArcSwap<ModelTable>,
+    /// The registries by name in the model directory.
+    pub store: ModelStore,
+    /// Uploaded labelled recordings.
+    pub datasets: DatasetStore,
     /// Retrain jobs.
     pub jobs: JobRunner,
     /// Counters for /metrics.
@@ -74,7 +83,7 @@ pub struct AppState {
     pub admin_token: Option<AdminToken>,
     draining: AtomicBool,
     /// Serialises pointer writes and swaps, so the pointer on disk and the model in memory
-    /// always name the same version.
+    /// always name the same version (and two activations cannot lose each other's table).
     activation: Mutex<()>,
 }
 
@@ -99,32 +108,19 @@ impl AppState {
     /// or none at all) the embedded default serves, with a warning.
     pub fn new(config: &ServeConfig) -> Result<Arc<Self>, StartupError> {
         let limits = config.check().map_err(StartupError::Config)?;
-        let registry = ModelRegistry::new(&config.model_dir);
-        let (model, source) = match registry.load_active()? {
-            Some(model) => (model, ModelSource::Registry),
-            None => (crate::learn::default_model(), ModelSource::Embedded),
-        };
-        let (name, version, dir) = (model.name(), model.version(), config.model_dir.display());
-        match source {
-            ModelSource::Registry => {
-                tracing::info!(name, version, %dir, "loaded the active model")
-            }
-            ModelSource::Embedded => tracing::warn!(
-                name,
-                version,
-                %dir,
-                "no active model in the model directory; serving the embedded default model"
-            ),
-        }
-        let active = ActiveModel { model, source };
+        let store = ModelStore::new(&config.model_dir);
+        let models = store.load_all()?;
+        let datasets = DatasetStore::new(&config.model_dir);
+        datasets.remove_stale_uploads();
         Ok(Arc::new(Self {
             compute: WorkerPool::new("diagnose", limits.workers, limits.queue),
             simulation: WorkerPool::new("simulate", (limits.workers / 2).max(1), 16),
             in_flight: InFlight::new(limits.max_in_flight),
             jobs: JobRunner::new(limits.train_threads, limits.quality_gate),
             limits,
-            active: ArcSwap::from_pointee(active),
-            registry,
+            models: ArcSwap::from_pointee(models),
+            store,
+            datasets,
             metrics: Metrics::default(),
             stiffness: StiffnessCache::default(),
             admin_token: config.admin_token().map(AdminToken::new),
@@ -133,43 +129,93 @@ impl AppState {
         }))
     }
 
-    /// Puts `model` in service; requests already running finish on the model they started with.
-    pub fn activate(&self, model: DiagnosisModel, source: ModelSource) {
+    /// The model serving `name`; 404 naming the served models if there is none.
+    pub fn model(&self, name: &ModelName) -> Result<Arc<ActiveModel>, AppError> {
+        let table = self.models.load();
+        table.get(name).cloned().ok_or_else(|| {
+            let served: Vec<&str> = table.keys().map(ModelName::as_str).collect();
+            AppError::UnknownModel(format!(
+                "no model named `{name}` is served; served: {}",
+                served.join(", ")
+            ))
+        })
+    }
+
+    /// The model a request asks for by its optional `model` parameter (`default` without one).
+    pub fn requested_model(&self, name: Option<&str>) -> Result<Arc<ActiveModel>, AppError> {
+        match name {
+            None => Ok(self.default_model()),
+            Some(text) => {
+                let name = ModelName::parse(text)
+                    .map_err(|e| AppError::InvalidParameter(e.to_string()))?;
+                self.model(&name)
+            }
+        }
+    }
+
+    /// The `default` model (always served: the embedded model stands in without a pointer).
+    pub fn default_model(&self) -> Arc<ActiveModel> {
+        self.models
+            .load()
+            .get(&ModelName::default_name())
+            .cloned()
+            .expect("the model table always holds `default`")
+    }
+
+    /// Puts `model` in service as `name`; requests already running finish on the model they
+    /// started with. The caller holds the activation lock.
+    fn swap_in(&self, name: &ModelName, model: DiagnosisModel, source: ModelSource) {
         tracing::info!(
+            model = %name,
             name = model.name(),
             version = model.version(),
             "activated model"
         );
-        self.active.store(Arc::new(ActiveModel { model, source }));
+        let mut table = ModelTable::clone(&self.models.load());
+        table.insert(name.clone(), Arc::new(ActiveModel { model, source }));
+        self.models.store(Arc::new(table));
     }
 
-    /// Activates a model a job has just saved: pointer first, then the swap.
-    pub fn activate_trained(&self, model: DiagnosisModel) -> Result<(), RegistryError> {
-        let _one_at_a_time = self.activation.lock().unwrap_or_else(|p| p.into_inner());
-        self.registry.set_active(model.version())?;
-        self.activate(model, ModelSource::Registry);
+    fn lock_activation(&self) -> std::sync::MutexGuard<'_, ()> {
+        self.activation.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Activates a model a job has just saved in `name`'s registry: pointer first, then the swap.
+    pub fn activate_trained(
+        &self,
+        name: &ModelName,
+        model: DiagnosisModel,
+    ) -> Result<(), RegistryError> {
+        let _one_at_a_time = self.lock_activation();
+        self.store.registry(name).set_active(model.version())?;
+        self.swap_in(name, model, ModelSource::Registry);
         Ok(())
     }
 
-    /// Activates a saved version (rollback or roll forward). The embedded default's version is
-    /// accepted too: it is written to the registry first, so the pointer survives a restart.
-    pub fn activate_version(&self, version: &str) -> Result<(), RegistryError> {
-        let _one_at_a_time = self.activation.lock().unwrap_or_else(|p| p.into_inner());
-        let model = if self.registry.contains(version) {
-            self.registry.load(version)?
+    /// Activates a saved version of `name` (rollback or roll forward). The version of the name's
+    /// fallback (the embedded default, a bundled model) is accepted too: it is written to the
+    /// registry first, so the pointer survives a restart.
+    pub fn activate_version(&self, name: &ModelName, version: &str) -> Result<(), RegistryError> {
+        let _one_at_a_time = self.lock_activation();
+        let registry = self.store.registry(name);
+        let model = if registry.contains(version) {
+            registry.load(version)?
         } else {
-            let embedded = crate::learn::default_model();
-            if embedded.version() != version {
-                return Err(RegistryError::UnknownVersion {
-                    version: version.to_string(),
-                    dir: self.registry.dir().display().to_string(),
-                });
+            match self.store.fallback(name) {
+                Some((fallback, _)) if fallback.version() == version => {
+                    registry.save(&fallback)?;
+                    fallback
+                }
+                _ => {
+                    return Err(RegistryError::UnknownVersion {
+                        version: version.to_string(),
+                        dir: registry.dir().display().to_string(),
+                    })
+                }
             }
-            self.registry.save(&embedded)?;
-            embedded
         };
-        self.registry.set_active(version)?;
-        self.activate(model, ModelSource::Registry);
+        registry.set_active(version)?;
+        self.swap_in(name, model, ModelSource::Registry);
         Ok(())
     }
 
@@ -187,7 +233,7 @@ impl AppState {
 
     /// Scrape-time values for /metrics.
     pub fn gauges(&self) -> Gauges {
-        let active = self.active.load();
+        let active = self.default_model();
         Gauges {
             model: (
                 active.model.name().to_string(),

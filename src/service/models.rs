@@ -1,0 +1,280 @@
+//! Named models: the service keeps several models side by side (the synthetic `default`, one per
+//! plant, the bundled `spectraquest`), each with its own registry of versions and its own active
+//! pointer.
+//!
+//! ```text
+//! <model dir>/
+//!   active, versions/            the registry of `default` (the layout of the first version)
+//!   named/<name>/active          the registry of every other name
+//!   named/<name>/versions/
+//!   spectraquest.model           a bundled model: serves its name until that name has a pointer
+//! ```
+//! `default` keeps the top-level layout so a model directory written before names existed keeps
+//! working. A name is letters, digits, `_` and `-` (at most 64), so it is always a safe single
+//! path component.
+//!
+//! What serves a name when its registry has no `active` pointer: for `default` the model compiled
+//! into the binary; for a bundled name its file at the top of the model directory, read at
+//! startup (a missing or corrupt bundled file is a warning and the name is simply not served).
+//! The repository's `models/` is the default model directory, so `cargo run --release -- serve`
+//! on a fresh clone serves the bundled models committed there.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use serde::Serialize;
+
+use super::registry::{ModelRegistry, RegistryError, MODEL_EXTENSION};
+use super::state::{ActiveModel, ModelSource};
+use crate::learn::DiagnosisModel;
+
+/// The name used when a request names no model.
+pub const DEFAULT_MODEL: &str = "default";
+
+/// Models shipped beside the binary as `<model dir>/<name>.model`, served without a pointer.
+pub const BUNDLED_MODELS: &[&str] = &["spectraquest"];
+
+/// Folder of the registries of names other than `default`.
+const NAMED_DIR: &str = "named";
+
+/// Longest model name.
+pub const MAX_NAME_LEN: usize = 64;
+
+/// A checked model name: 1 to 64 letters, digits, `_` or `-`.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(transparent)]
+pub struct ModelName(String);
+
+/// A string that cannot be a model name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{0}` is not a model name (letters, digits, `_` and `-`, 1 to {MAX_NAME_LEN} characters)")]
+pub struct BadModelName(pub String);
+
+impl ModelName {
+    /// Checks `text`.
+    pub fn parse(text: &str) -> Result<Self, BadModelName> {
+        let ok = !text.is_empty()
+            && text.len() <= MAX_NAME_LEN
+            && text
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-'));
+        if ok {
+            Ok(Self(text.to_string()))
+        } else {
+            Err(BadModelName(text.chars().take(100).collect()))
+        }
+    }
+
+    /// `default`.
+    pub fn default_name() -> Self {
+        Self(DEFAULT_MODEL.to_string())
+    }
+
+    /// The name.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+
+    /// True for `default`.
+    pub fn is_default(&self) -> bool {
+        self.0 == DEFAULT_MODEL
+    }
+}
+
+impl std::fmt::Display for ModelName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// The `?model=NAME` query parameter of the routes that take a model name (`default` without).
+#[derive(Debug, Clone, Default, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelQuery {
+    /// The model name.
+    pub model: Option<String>,
+}
+
+/// The models in service, by name. Swapped as a whole (see `AppState::activate`).
+pub type ModelTable = BTreeMap<ModelName, Arc<ActiveModel>>;
+
+/// Name and version of a model, and where it comes from.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelSummary {
+    /// The model's own name (from its file).
+    pub name: String,
+    /// Its version.
+    pub version: String,
+    /// Registry, embedded or bundled.
+    pub source: ModelSource,
+}
+
+impl ModelSummary {
+    /// Summary of a model from `source`.
+    pub fn of(model: &DiagnosisModel, source: ModelSource) -> Self {
+        Self {
+            name: model.name().to_string(),
+            version: model.version().to_string(),
+            source,
+        }
+    }
+}
+
+/// The model directory, seen as registries by name.
+#[derive(Debug, Clone)]
+pub struct ModelStore {
+    dir: PathBuf,
+}
+
+impl ModelStore {
+    /// The store in `dir` (created on the first write).
+    pub fn new(dir: &Path) -> Self {
+        Self {
+            dir: dir.to_path_buf(),
+        }
+    }
+
+    /// The model directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The registry of `name`.
+    pub fn registry(&self, name: &ModelName) -> ModelRegistry {
+        if name.is_default() {
+            ModelRegistry::new(&self.dir)
+        } else {
+            ModelRegistry::new(&self.dir.join(NAMED_DIR).join(name.as_str()))
+        }
+    }
+
+    /// Where a bundled model's file would be; `None` for a name that is not bundled.
+    fn bundled_path(&self, name: &ModelName) -> Option<PathBuf> {
+        BUNDLED_MODELS
+            .contains(&name.as_str())
+            .then(|| self.dir.join(format!("{name}.{MODEL_EXTENSION}")))
+    }
+
+    /// What serves `name` without a pointer: the embedded default for `default`, the bundled
+    /// file for a bundled name (a warning, and `None`, if it is missing or corrupt).
+    pub fn fallback(&self, name: &ModelName) -> Option<(DiagnosisModel, ModelSource)> {
+        self.load_fallback(name, true)
+    }
+
+    /// [`Self::fallback`] without the warnings (for listings).
+    pub fn fallback_quiet(&self, name: &ModelName) -> Option<(DiagnosisModel, ModelSource)> {
+        self.load_fallback(name, false)
+    }
+
+    fn load_fallback(&self, name: &ModelName, warn: bool) -> Option<(DiagnosisModel, ModelSource)> {
+        if name.is_default() {
+            return Some((crate::learn::default_model(), ModelSource::Embedded));
+        }
+        let path = self.bundled_path(name)?;
+        if !path.exists() {
+            if warn {
+                tracing::warn!(model = %name, path = %path.display(), "bundled model not found; not served");
+            }
+            return None;
+        }
+        match DiagnosisModel::load(&path) {
+            Ok(model) => Some((model, ModelSource::Bundled)),
+            Err(e) => {
+                if warn {
+                    tracing::warn!(
+                        model = %name,
+                        path = %path.display(),
+                        error = %e,
+                        "bundled model cannot be loaded; not served"
+                    );
+                }
+                None
+            }
+        }
+    }
+
+    /// Every name with a registry or a bundled model: `default` first, then the others sorted.
+    pub fn names(&self) -> Vec<ModelName> {
+        let mut names = vec![ModelName::default_name()];
+        names.extend(
+            BUNDLED_MODELS
+                .iter()
+                .filter_map(|n| ModelName::parse(n).ok()),
+        );
+        if let Ok(entries) = std::fs::read_dir(self.dir.join(NAMED_DIR)) {
+            names.extend(
+                entries
+                    .flatten()
+                    .filter(|e| e.path().is_dir())
+                    .filter_map(|e| {
+                        e.file_name()
+                            .to_str()
+                            .and_then(|n| ModelName::parse(n).ok())
+                    }),
+            );
+        }
+        names.sort_by(|a, b| (!a.is_default(), a).cmp(&(!b.is_default(), b)));
+        names.dedup();
+        names
+    }
+
+    /// The models to serve at startup: each name's active version, or its fallback.
+    ///
+    /// A pointer that names a missing or corrupt file is an error for every name (see
+    /// `AppState::new`); a name with neither pointer nor fallback is not served.
+    pub fn load_all(&self) -> Result<ModelTable, RegistryError> {
+        let mut table = ModelTable::new();
+        for name in self.names() {
+            let served = match self.registry(&name).load_active()? {
+                Some(model) => Some((model, ModelSource::Registry)),
+                None => self.fallback(&name),
+            };
+            if let Some((model, source)) = served {
+                let (file_name, version) = (model.name(), model.version());
+                match source {
+                    ModelSource::Embedded => tracing::warn!(
+                        model = %name,
+                        name = file_name,
+                        version,
+                        dir = %self.dir.display(),
+                        "no active model in the model directory; serving the embedded default model"
+                    ),
+                    _ => tracing::info!(
+                        model = %name,
+                        name = file_name,
+                        version,
+                        source = source.name(),
+                        "loaded model"
+                    ),
+                }
+                table.insert(name, Arc::new(ActiveModel { model, source }));
+            }
+        }
+        Ok(table)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_are_single_safe_path_components() {
+        for good in ["default", "plant-7", "line_2", "A", &"x".repeat(64)] {
+            assert!(ModelName::parse(good).is_ok(), "{good}");
+        }
+        for bad in ["", "..", "a/b", "a.b", "a b", "ü", &"x".repeat(65)] {
+            assert!(ModelName::parse(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn default_keeps_the_top_level_layout_and_others_live_under_named() {
+        let store = ModelStore::new(Path::new("/m"));
+        let default = store.registry(&ModelName::default_name());
+        assert_eq!(default.dir(), Path::new("/m"));
+        let plant = store.registry(&ModelName::parse("plant-7").unwrap());
+        assert_eq!(plant.dir(), Path::new("/m/named/plant-7"));
+    }
+}
