@@ -13,6 +13,11 @@ info:
 
     The admin routes need `Authorization: Bearer <token>` with the token the server was started
     with (`GEARBOX_ADMIN_TOKEN`); without a configured token they answer 404.
+
+    The service keeps several named models: `default` (the synthetic model) and others, one per
+    plant, say, or the bundled `spectraquest`. `GET /model` and `POST /diagnose` take the name in
+    `?model=NAME` and use `default` without it; a name no model is served under is a 404
+    (`unknown-model`), a malformed one (not 1 to 64 letters, digits, `_` or `-`) a 400.
   license:
     name: MIT
 servers:
@@ -32,6 +37,8 @@ paths:
         model's input contract (`GET /model`): the channels it names, their quantity and unit, the
         sample rate (or an integer multiple of it, which is decimated). Records longer than one
         window are split into windows, each diagnosed, and the windows combined.
+      parameters:
+        - $ref: '#/components/parameters/ModelName'
       requestBody:
         required: true
         content:
@@ -56,6 +63,7 @@ paths:
                   - $ref: '#/components/schemas/DiagnoseResponse'
                   - $ref: '#/components/schemas/DiagnoseBatchResponse'
         '400': {$ref: '#/components/responses/BadRequest'}
+        '404': {$ref: '#/components/responses/UnknownModel'}
         '413': {$ref: '#/components/responses/TooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
         '422': {$ref: '#/components/responses/Unprocessable'}
@@ -143,13 +151,17 @@ paths:
     get:
       tags: [operations]
       operationId: model
-      summary: The active model's metadata, input contract and training metrics
+      summary: A served model's metadata, input contract and training metrics
+      parameters:
+        - $ref: '#/components/parameters/ModelName'
       responses:
         '200':
-          description: The active model.
+          description: The model served under the name (`default` without one).
           content:
             application/json:
               schema: {$ref: '#/components/schemas/ModelInfo'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '404': {$ref: '#/components/responses/UnknownModel'}
         '503': {$ref: '#/components/responses/Unavailable'}
   /metrics:
     get:
@@ -170,16 +182,20 @@ paths:
       summary: Start a retrain job (one at a time)
       description: |
         The body is a training configuration (every field optional; an empty body trains the
-        default recipe of `models/default.toml`). The job trains on its own thread; when it
-        finishes it saves the model as a new version and activates it only if its held-out
-        accuracy reaches the quality gate. A failed or cancelled job never touches the active
-        model.
+        default recipe of `models/default.toml`) with two more optional fields: `model`, the
+        name the new version is for (`default` if absent; a new name is created), and `dataset`,
+        the id of an uploaded dataset (`POST /admin/datasets`) to train on instead of simulated
+        runs. `recordings` (a server path) cannot be set by a client (422). The job trains on its
+        own thread; when it finishes it saves the model as a new version of its name and
+        activates it only if its held-out accuracy reaches the quality gate. A failed or
+        cancelled job never touches any served model, and other names are never touched.
       security: [{bearerAuth: []}]
       requestBody:
         required: false
         content:
           application/json:
-            schema: {$ref: '#/components/schemas/TrainingConfig'}
+            schema: {$ref: '#/components/schemas/RetrainRequest'}
+            example: {model: plant-7, dataset: 3f0c2a4e-8d7b-4c1e-9a51-2b6f0d9e7c13, seed: 7}
       responses:
         '202':
           description: The job started.
@@ -255,7 +271,12 @@ paths:
     get:
       tags: [admin]
       operationId: listModels
-      summary: Model versions in the registry, the embedded default and the active model
+      summary: Every model name with its versions and the one it serves
+      description: |
+        `models` lists every name (`default` first): the model it serves (`active`, absent if
+        none), what serves it without an `active` pointer (`fallback`: the embedded default, or a
+        bundled file), and its versions on disk. The top-level `active`, `embedded` and
+        `versions` are those of `default`, as in the first version of this API.
       security: [{bearerAuth: []}]
       responses:
         '200':
@@ -272,26 +293,152 @@ paths:
     post:
       tags: [admin]
       operationId: activateModel
-      summary: Make a saved version (or the embedded default's version) the active model
+      summary: Make a saved version (or the name's fallback version) the one a name serves
       description: |
-        Rollback or roll forward, without the quality gate. The `active` pointer file is written
-        atomically before the in-memory swap; requests already running finish on the old model.
+        Rollback or roll forward of the name in `?model=` (`default` without), without the
+        quality gate. The version of the name's fallback (the embedded default for `default`,
+        the bundled file for a bundled name) is accepted too. The name's `active` pointer file is
+        written atomically before the in-memory swap; requests already running finish on the old
+        model.
       security: [{bearerAuth: []}]
+      parameters:
+        - $ref: '#/components/parameters/ModelName'
       responses:
         '200':
-          description: The model now active.
+          description: The model the name now serves.
           content:
             application/json:
               schema:
                 type: object
-                required: [active]
+                required: [model, active]
                 properties:
+                  model: {type: string}
                   active: {$ref: '#/components/schemas/ActiveModelRef'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '409': {$ref: '#/components/responses/Conflict'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+  /admin/datasets:
+    get:
+      tags: [admin]
+      operationId: listDatasets
+      summary: Uploaded datasets of labelled recordings, newest first
+      security: [{bearerAuth: []}]
+      responses:
+        '200':
+          description: The datasets.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [datasets]
+                properties:
+                  datasets:
+                    type: array
+                    items: {$ref: '#/components/schemas/DatasetSummary'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+    post:
+      tags: [admin]
+      operationId: uploadDataset
+      summary: Upload labelled recordings (a manifest and CSV files) for retraining
+      description: |
+        Two shapes. `multipart/form-data`: a part named `manifest` (TOML or JSON, the manifest
+        shape below) and one part per CSV file, each with a file name; the parts are streamed to
+        disk, up to `--upload-limit-bytes` (256 MiB by default). `application/json`: the manifest
+        (object or TOML text) and the CSV texts by file name, up to `--upload-json-limit-bytes`
+        (32 MiB). A manifest entry's `file` names the uploaded file whose name is its last path
+        component. Every CSV is parsed (a header row of channel names, then rows of finite
+        numbers) and checked against its entry's channel mapping; any failure is a 422 naming
+        the file and line, and leaves nothing stored.
+      security: [{bearerAuth: []}]
+      requestBody:
+        required: true
+        content:
+          multipart/form-data:
+            schema:
+              type: object
+              required: [manifest]
+              properties:
+                manifest:
+                  type: string
+                  description: The manifest, TOML or JSON text.
+                files:
+                  type: array
+                  description: The CSV files (any part name; the file name matters).
+                  items: {type: string, format: binary}
+            encoding:
+              manifest: {contentType: 'text/plain, application/toml, application/json'}
+              files: {contentType: 'text/csv'}
+          application/json:
+            schema: {$ref: '#/components/schemas/DatasetUpload'}
+            example:
+              manifest:
+                recordings:
+                  - {file: h.csv, label: healthy, group: load_0}
+                  - {file: b.csv, label: broken_tooth, group: load_0}
+              files:
+                h.csv: "a1,a2\n0.12,-0.4\n0.08,0.1\n"
+                b.csv: "a1,a2\n0.31,-0.2\n-0.5,0.7\n"
+      responses:
+        '201':
+          description: Stored.
+          headers:
+            Location:
+              description: The dataset's URL.
+              schema: {type: string}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/DatasetSummary'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '413': {$ref: '#/components/responses/TooLarge'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '422': {$ref: '#/components/responses/Unprocessable'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+  /admin/datasets/{id}:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    get:
+      tags: [admin]
+      operationId: getDataset
+      summary: One dataset's summary
+      security: [{bearerAuth: []}]
+      responses:
+        '200':
+          description: The dataset.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/DatasetSummary'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+    delete:
+      tags: [admin]
+      operationId: deleteDataset
+      summary: Remove a dataset (409 while a job trains on it)
+      security: [{bearerAuth: []}]
+      responses:
+        '200':
+          description: Removed; the summary of what was removed.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/DatasetSummary'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '404': {$ref: '#/components/responses/NotFound'}
         '409': {$ref: '#/components/responses/Conflict'}
         '503': {$ref: '#/components/responses/Unavailable'}
 components:
+  parameters:
+    ModelName:
+      name: model
+      in: query
+      required: false
+      description: 'A model name (`default` when absent): 1 to 64 letters, digits, `_` or `-`.'
+      schema: {type: string, example: default}
   securitySchemes:
     bearerAuth:
       type: http
@@ -311,12 +458,17 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     NotFound:
-      description: Unknown job or version, or the admin API is off (no token configured).
+      description: Unknown job, version or dataset, or the admin API is off (no token configured).
+      content:
+        application/problem+json:
+          schema: {$ref: '#/components/schemas/Problem'}
+    UnknownModel:
+      description: No model is served under this name (`unknown-model`); the detail lists the names that are.
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     Conflict:
-      description: A job is running already, the job has finished, or the version file is corrupt.
+      description: A job is running already, the job has finished, the version file is corrupt, or a job trains on the dataset.
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
@@ -326,7 +478,7 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     UnsupportedMediaType:
-      description: The body is not application/json.
+      description: The body is not application/json (or, for uploads, multipart/form-data).
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
@@ -424,7 +576,7 @@ components:
       properties:
         name: {type: string}
         version: {type: string}
-        source: {type: string, enum: [registry, embedded]}
+        source: {type: string, enum: [registry, embedded, bundled]}
     Timing:
       type: object
       required: [windows, feature_us, predict_us]
@@ -511,11 +663,12 @@ components:
           items: {type: number}
     ModelInfo:
       type: object
-      required: [name, version, source, held_out_accuracy, input_contract, metadata]
+      required: [model, name, version, source, held_out_accuracy, input_contract, metadata]
       properties:
-        name: {type: string}
+        model: {type: string, description: 'The name it is served under (`?model=`).'}
+        name: {type: string, description: 'The model''s own name (from its training configuration).'}
         version: {type: string}
-        source: {type: string, enum: [registry, embedded]}
+        source: {type: string, enum: [registry, embedded, bundled]}
         held_out_accuracy: {type: number}
         input_contract: {$ref: '#/components/schemas/InputContract'}
         metadata:
@@ -543,9 +696,11 @@ components:
             metrics: {type: object}
     JobStatus:
       type: object
-      required: [id, state, stage_progress, cancel_requested, submitted_at, elapsed_s, quality_gate, activated]
+      required: [id, model, state, stage_progress, cancel_requested, submitted_at, elapsed_s, quality_gate, activated]
       properties:
         id: {type: string, format: uuid}
+        model: {type: string, description: The model name the job trains for.}
+        dataset: {type: string, description: The dataset it trains on (absent for simulated runs).}
         state: {type: string, enum: [running, succeeded, rejected, failed, cancelled]}
         stage: {type: string, enum: [simulating, features, grid_search, selection, evaluating, done]}
         stage_progress: {type: number, minimum: 0, maximum: 1}
@@ -572,18 +727,100 @@ components:
         error: {type: string, description: Why the file does not load.}
     ModelList:
       type: object
-      required: [active, embedded, versions]
+      required: [active, embedded, versions, models]
       properties:
         active: {$ref: '#/components/schemas/ActiveModelRef'}
         embedded: {$ref: '#/components/schemas/ModelRef'}
         versions:
           type: array
+          description: The versions of `default`.
           items: {$ref: '#/components/schemas/VersionEntry'}
-    TrainingConfig:
+        models:
+          type: array
+          items: {$ref: '#/components/schemas/NamedModel'}
+    NamedModel:
+      type: object
+      required: [model, versions]
+      properties:
+        model: {type: string}
+        active: {$ref: '#/components/schemas/ActiveModelRef'}
+        fallback: {$ref: '#/components/schemas/ActiveModelRef'}
+        versions:
+          type: array
+          items: {$ref: '#/components/schemas/VersionEntry'}
+    ManifestEntry:
       type: object
       additionalProperties: false
-      description: Every field is optional; see models/default.toml and docs/model.md for the meaning and defaults.
+      required: [file, label]
       properties:
+        file: {type: string, description: 'The CSV file; matched to an uploaded file by its last path component.'}
+        label: {type: string, example: healthy}
+        sample_rate_hz: {type: number, description: Absent means unknown (per-sample units).}
+        shaft_speed_hz: {type: number}
+        group: {type: string, description: 'Operating-condition group (e.g. the load), for leave-one-group-out evaluation.'}
+        channels:
+          type: object
+          description: CSV column -> channel name of the model's input contract (default every column as is).
+          additionalProperties: {type: string}
+    Manifest:
+      type: object
+      additionalProperties: false
+      required: [recordings]
+      properties:
+        quantity: {type: string, default: acceleration}
+        unit: {type: string, default: raw}
+        recordings:
+          type: array
+          minItems: 1
+          items: {$ref: '#/components/schemas/ManifestEntry'}
+    DatasetUpload:
+      type: object
+      additionalProperties: false
+      required: [manifest, files]
+      properties:
+        manifest:
+          oneOf:
+            - $ref: '#/components/schemas/Manifest'
+            - {type: string, description: The manifest as TOML (or JSON) text.}
+        files:
+          type: object
+          description: CSV text by file name.
+          additionalProperties: {type: string}
+    RecordingSummary:
+      type: object
+      required: [file, label, rows, channels]
+      properties:
+        file: {type: string}
+        label: {type: string}
+        group: {type: string}
+        sample_rate_hz: {type: number}
+        rows: {type: integer, minimum: 1}
+        channels:
+          type: array
+          items: {type: string}
+    DatasetSummary:
+      type: object
+      required: [id, created, files, rows, bytes, labels, recordings]
+      properties:
+        id: {type: string, format: uuid}
+        created: {type: string}
+        files: {type: integer, minimum: 1}
+        rows: {type: integer, minimum: 1}
+        bytes: {type: integer, minimum: 0}
+        labels:
+          type: object
+          description: Recordings per label.
+          additionalProperties: {type: integer, minimum: 1}
+        recordings:
+          type: array
+          items: {$ref: '#/components/schemas/RecordingSummary'}
+    RetrainRequest:
+      type: object
+      additionalProperties: false
+      description: A training configuration plus the target model name and an optional dataset. Every field is optional; see models/default.toml and docs/model.md for the meaning and defaults of the training fields.
+      properties:
+        model: {type: string, description: 'The model name the new version is for (`default` if absent; the training `name` defaults to it).', example: plant-7}
+        dataset: {type: string, description: 'An uploaded dataset id to train on (else simulated runs).'}
         name: {type: string}
         seed: {type: integer, minimum: 0}
         classes:

@@ -1358,3 +1358,397 @@ fn a_corrupt_or_truncated_active_model_stops_startup_with_the_reason() {
         .to_string();
     assert!(error.contains("v9"), "{error}");
 }
+
+// ---------------------------------------------------------------------------------------------
+// Named models, uploads of labelled recordings, retraining by name.
+// ---------------------------------------------------------------------------------------------
+
+/// A multipart/form-data body: (part name, file name, content) each. Returns the content type.
+fn multipart(parts: &[(&str, Option<&str>, &str)]) -> (String, Vec<u8>) {
+    let boundary = "gearbox-test-boundary-7d1f";
+    let mut body = Vec::new();
+    for (name, file_name, content) in parts {
+        body.extend_from_slice(format!("--{boundary}\r\n").as_bytes());
+        let disposition = match file_name {
+            Some(f) => format!("form-data; name=\"{name}\"; filename=\"{f}\""),
+            None => format!("form-data; name=\"{name}\""),
+        };
+        body.extend_from_slice(format!("Content-Disposition: {disposition}\r\n\r\n").as_bytes());
+        body.extend_from_slice(content.as_bytes());
+        body.extend_from_slice(b"\r\n");
+    }
+    body.extend_from_slice(format!("--{boundary}--\r\n").as_bytes());
+    (format!("multipart/form-data; boundary={boundary}"), body)
+}
+
+const MANIFEST: &str = "[[recordings]]\nfile = \"h.csv\"\nlabel = \"healthy\"\ngroup = \"load_0\"\n\n\
+                        [[recordings]]\nfile = \"recordings/b.csv\"\nlabel = \"broken_tooth\"\ngroup = \"load_0\"\n";
+const HEALTHY_CSV: &str = "a1,a2\n0.1,0.2\n0.3,-0.1\n-0.2,0.05\n";
+const BROKEN_CSV: &str = "a1,a2\n0.5,-0.4\n-0.6,0.3\n";
+
+impl Server {
+    async fn upload(&self, parts: &[(&str, Option<&str>, &str)]) -> Reply {
+        let (content_type, body) = multipart(parts);
+        self.send(Method::POST, "/admin/datasets", "/admin/datasets", |r| {
+            r.bearer_auth(TOKEN)
+                .header(CONTENT_TYPE, content_type)
+                .body(body)
+        })
+        .await
+    }
+
+    async fn activate(&self, path: &str) -> Reply {
+        self.admin(Method::POST, "/admin/models/{version}/activate", path, None)
+            .await
+    }
+
+    fn datasets_on_disk(&self) -> Vec<String> {
+        std::fs::read_dir(self.state.datasets.dir())
+            .map(|entries| {
+                entries
+                    .flatten()
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn named_models_are_served_by_name_and_listed() {
+    let config = config("named");
+    let bytes = gearbox_diag::learn::model_file::DEFAULT_MODEL_BYTES;
+    // A plant's registry in the named layout, and a bundled model file.
+    let plant = config.model_dir.join("named").join("plant-7");
+    std::fs::create_dir_all(plant.join("versions")).unwrap();
+    std::fs::write(plant.join("versions").join("p1.model"), bytes).unwrap();
+    std::fs::write(plant.join("active"), "p1\n").unwrap();
+    std::fs::write(config.model_dir.join("spectraquest.model"), bytes).unwrap();
+    let server = Server::start(config).await;
+    let embedded = server.active_version().await;
+
+    let default = server.get("/model").await;
+    assert_eq!(
+        (
+            default.body["model"].as_str(),
+            default.body["source"].as_str()
+        ),
+        (Some("default"), Some("embedded"))
+    );
+    let named = server.get("/model?model=plant-7").await;
+    assert_eq!(named.status, 200, "{}", named.body);
+    assert_eq!(
+        (named.body["model"].as_str(), named.body["source"].as_str()),
+        (Some("plant-7"), Some("registry"))
+    );
+    let bundled = server.get("/model?model=spectraquest").await;
+    assert_eq!(bundled.body["source"], "bundled", "{}", bundled.body);
+
+    let window = server.window(3.1, 4).await;
+    for path in [
+        "/diagnose",
+        "/diagnose?model=default",
+        "/diagnose?model=plant-7",
+    ] {
+        let r = server.post_json("/diagnose", path, &window).await;
+        assert_eq!(r.status, 200, "{path}: {}", r.body);
+    }
+    let unknown = server
+        .post_json("/diagnose", "/diagnose?model=plant-9", &window)
+        .await;
+    assert_eq!(unknown.status, 404, "{}", unknown.body);
+    assert_eq!(
+        unknown.problem_type(),
+        "urn:gearbox-diag:problem:unknown-model"
+    );
+    let detail = unknown.body["detail"].as_str().unwrap();
+    assert!(
+        detail.contains("plant-9") && detail.contains("plant-7"),
+        "{detail}"
+    );
+    let unknown = server.get("/model?model=plant-9").await;
+    assert_eq!(unknown.status, 404);
+    let malformed = server.get("/model?model=..%2Fetc").await;
+    assert_eq!(malformed.status, 400, "{}", malformed.body);
+    assert_eq!(
+        malformed.problem_type(),
+        "urn:gearbox-diag:problem:invalid-parameter"
+    );
+    let typo = server.get("/model?modle=plant-7").await;
+    assert_eq!(typo.status, 400, "{}", typo.body);
+
+    let list = server
+        .admin(Method::GET, "/admin/models", "/admin/models", None)
+        .await;
+    assert_eq!(list.status, 200, "{}", list.body);
+    let names: Vec<&str> = list.body["models"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["model"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["default", "plant-7", "spectraquest"]);
+    let plant_entry = &list.body["models"][1];
+    assert_eq!(plant_entry["active"]["version"], embedded);
+    assert_eq!(plant_entry["versions"][0]["version"], "p1");
+    assert_eq!(plant_entry["versions"][0]["active"], true);
+    assert_eq!(list.body["models"][2]["fallback"]["source"], "bundled");
+
+    // Activation takes the name: the bundled version is written into its registry.
+    let r = server
+        .activate(&format!(
+            "/admin/models/{embedded}/activate?model=spectraquest"
+        ))
+        .await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    assert_eq!(r.body["model"], "spectraquest");
+    let spectraquest_dir = server.state.store.dir().join("named").join("spectraquest");
+    assert_eq!(
+        std::fs::read_to_string(spectraquest_dir.join("active"))
+            .unwrap()
+            .trim(),
+        embedded
+    );
+    assert_eq!(
+        server.get("/model?model=spectraquest").await.body["source"],
+        "registry"
+    );
+    let r = server
+        .activate("/admin/models/p1/activate?model=plant-9")
+        .await;
+    assert_eq!(r.status, 404, "{}", r.body);
+    let r = server
+        .activate("/admin/models/p1/activate?model=a%20b")
+        .await;
+    assert_eq!(r.status, 400, "{}", r.body);
+    server.shutdown().await;
+
+    // A corrupt bundled model is a warning: the server starts without that name.
+    let config = self::config("named-corrupt");
+    std::fs::write(config.model_dir.join("spectraquest.model"), b"garbage").unwrap();
+    let server = Server::start(config).await;
+    assert_eq!(server.get("/model?model=spectraquest").await.status, 404);
+    assert_eq!(server.get("/model").await.status, 200);
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn uploads_round_trip_and_bad_or_large_ones_leave_nothing() {
+    let server = Server::start(ServeConfig {
+        upload_limit_bytes: 4096,
+        upload_json_limit_bytes: 1024,
+        ..config("uploads")
+    })
+    .await;
+
+    // Multipart: upload, list, show, delete.
+    let created = server
+        .upload(&[
+            ("manifest", None, MANIFEST),
+            ("file", Some("h.csv"), HEALTHY_CSV),
+            ("file", Some("b.csv"), BROKEN_CSV),
+        ])
+        .await;
+    assert_eq!(created.status, 201, "{}", created.body);
+    let id = created.body["id"].as_str().unwrap().to_string();
+    assert_eq!(created.headers["location"], format!("/admin/datasets/{id}"));
+    assert_eq!(
+        (
+            created.body["files"].as_u64(),
+            created.body["rows"].as_u64()
+        ),
+        (Some(2), Some(5))
+    );
+    assert_eq!(
+        created.body["labels"],
+        json!({"broken_tooth": 1, "healthy": 1})
+    );
+    let list = server
+        .admin(Method::GET, "/admin/datasets", "/admin/datasets", None)
+        .await;
+    assert_eq!(list.body["datasets"][0]["id"], id.as_str());
+    let path = format!("/admin/datasets/{id}");
+    let shown = server
+        .admin(Method::GET, "/admin/datasets/{id}", &path, None)
+        .await;
+    assert_eq!(shown.body, created.body);
+    let stored =
+        std::fs::read_to_string(server.state.datasets.dir().join(&id).join("manifest.toml"))
+            .unwrap();
+    assert!(stored.contains("file = \"b.csv\""), "{stored}");
+    let deleted = server
+        .admin(Method::DELETE, "/admin/datasets/{id}", &path, None)
+        .await;
+    assert_eq!(deleted.status, 200, "{}", deleted.body);
+    let gone = server
+        .admin(Method::GET, "/admin/datasets/{id}", &path, None)
+        .await;
+    assert_eq!(gone.status, 404);
+    let again = server
+        .admin(Method::DELETE, "/admin/datasets/{id}", &path, None)
+        .await;
+    assert_eq!(again.status, 404);
+    assert!(
+        server.datasets_on_disk().is_empty(),
+        "{:?}",
+        server.datasets_on_disk()
+    );
+
+    // A malformed CSV: 422 naming the file and line; nothing stored.
+    let bad = server
+        .upload(&[
+            ("manifest", None, MANIFEST),
+            ("file", Some("h.csv"), HEALTHY_CSV),
+            ("file", Some("b.csv"), "a1,a2\n0.5,-0.4\n-0.6,oops\n"),
+        ])
+        .await;
+    assert_eq!(bad.status, 422, "{}", bad.body);
+    assert_eq!(
+        bad.problem_type(),
+        "urn:gearbox-diag:problem:invalid-recording"
+    );
+    assert!(
+        bad.body["detail"]
+            .as_str()
+            .unwrap()
+            .starts_with("b.csv:3: column \"a2\" holds \"oops\""),
+        "{}",
+        bad.body
+    );
+    for (parts, word) in [
+        (
+            vec![
+                ("manifest", None, MANIFEST),
+                ("file", Some("h.csv"), HEALTHY_CSV),
+            ],
+            "recordings/b.csv",
+        ),
+        (
+            vec![
+                ("manifest", None, "[[recordings]]\nfile = \"h.csv\"\n"),
+                ("file", Some("h.csv"), HEALTHY_CSV),
+            ],
+            "has no label",
+        ),
+        (vec![("file", Some("h.csv"), HEALTHY_CSV)], "no manifest"),
+        (
+            vec![
+                ("manifest", None, MANIFEST),
+                ("file", Some("../h.csv"), HEALTHY_CSV),
+            ],
+            "not accepted",
+        ),
+        (
+            vec![
+                (
+                    "manifest",
+                    None,
+                    "[[recordings]]\nfile = \"h.csv\"\nlabel = \"healthy\"\n",
+                ),
+                ("file", Some("h.csv"), ""),
+            ],
+            "h.csv: empty file",
+        ),
+    ] {
+        let r = server.upload(&parts).await;
+        assert_eq!(r.status, 422, "{word}: {}", r.body);
+        let detail = r.body["detail"].as_str().unwrap();
+        assert!(detail.contains(word), "{word}: {detail}");
+    }
+    assert!(
+        server.datasets_on_disk().is_empty(),
+        "{:?}",
+        server.datasets_on_disk()
+    );
+
+    // Over the limit: 413, at once from the Content-Length.
+    let big = "a1,a2\n".to_string() + &"0.123456,0.654321\n".repeat(400);
+    let r = server
+        .upload(&[("manifest", None, MANIFEST), ("file", Some("h.csv"), &big)])
+        .await;
+    assert_eq!(r.status, 413, "{}", r.body);
+    assert!(
+        r.body["detail"].as_str().unwrap().contains("4096"),
+        "{}",
+        r.body
+    );
+    // ... and when the limit is crossed while streaming (no Content-Length).
+    let (content_type, body) =
+        multipart(&[("manifest", None, MANIFEST), ("file", Some("h.csv"), &big)]);
+    // A body of unknown length: a stream of the body's data.
+    let streamed = Body::from_stream(Body::from(body).into_data_stream());
+    let response = service::app(server.state.clone())
+        .oneshot(
+            Request::builder()
+                .method(Method::POST)
+                .uri("/admin/datasets")
+                .header("authorization", format!("Bearer {TOKEN}"))
+                .header("content-type", content_type)
+                .body(streamed)
+                .unwrap(),
+        )
+        .await
+        .unwrap();
+    assert_eq!(response.status(), StatusCode::PAYLOAD_TOO_LARGE);
+    assert!(
+        server.datasets_on_disk().is_empty(),
+        "{:?}",
+        server.datasets_on_disk()
+    );
+
+    // JSON: a small upload round trip, the smaller limit, the content type.
+    let upload = json!({
+        "manifest": {"recordings": [{"file": "h.csv", "label": "healthy"}]},
+        "files": {"h.csv": HEALTHY_CSV},
+    });
+    let r = server
+        .admin(
+            Method::POST,
+            "/admin/datasets",
+            "/admin/datasets",
+            Some(&upload),
+        )
+        .await;
+    assert_eq!(r.status, 201, "{}", r.body);
+    let toml_manifest = json!({
+        "manifest": "[[recordings]]\nfile = \"h.csv\"\nlabel = \"healthy\"\n",
+        "files": {"h.csv": "a1\nx\n"},
+    });
+    let r = server
+        .admin(
+            Method::POST,
+            "/admin/datasets",
+            "/admin/datasets",
+            Some(&toml_manifest),
+        )
+        .await;
+    assert_eq!(r.status, 422, "{}", r.body);
+    assert!(
+        r.body["detail"].as_str().unwrap().starts_with("h.csv:2:"),
+        "{}",
+        r.body
+    );
+    let large = json!({"manifest": "x", "files": {"h.csv": big}});
+    let r = server
+        .admin(
+            Method::POST,
+            "/admin/datasets",
+            "/admin/datasets",
+            Some(&large),
+        )
+        .await;
+    assert_eq!(r.status, 413, "{}", r.body);
+    let r = server
+        .send(Method::POST, "/admin/datasets", "/admin/datasets", |r| {
+            r.bearer_auth(TOKEN)
+                .header(CONTENT_TYPE, "text/csv")
+                .body(HEALTHY_CSV)
+        })
+        .await;
+    assert_eq!(r.status, 415, "{}", r.body);
+    assert!(r.body["detail"]
+        .as_str()
+        .unwrap()
+        .contains("multipart/form-data"));
+    server.shutdown().await;
+}
