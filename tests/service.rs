@@ -1752,3 +1752,108 @@ async fn uploads_round_trip_and_bad_or_large_ones_leave_nothing() {
         .contains("multipart/form-data"));
     server.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn retrain_by_name_and_from_a_dataset_touches_only_its_name() {
+    let server = Server::start(config("retrain-named")).await;
+    let embedded = server.active_version().await;
+
+    // A new name: trained, gated and activated in its own registry; `default` stays as it was.
+    let mut request = tiny_training(31);
+    request["model"] = json!("plant-7");
+    let submitted = server
+        .admin(
+            Method::POST,
+            "/admin/retrain",
+            "/admin/retrain",
+            Some(&request),
+        )
+        .await;
+    assert_eq!(submitted.status, 202, "{}", submitted.body);
+    assert_eq!(submitted.body["model"], "plant-7");
+    let id = submitted.body["id"].as_str().unwrap().to_string();
+    let done = server.wait_for_job(&id, Duration::from_secs(120)).await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    let trained = done["model_version"].as_str().unwrap();
+    let plant = server.get("/model?model=plant-7").await;
+    assert_eq!(plant.body["version"], trained);
+    assert_eq!(server.active_version().await, embedded);
+    let registry = server.state.store.dir().join("named").join("plant-7");
+    assert_eq!(
+        std::fs::read_to_string(registry.join("active"))
+            .unwrap()
+            .trim(),
+        trained
+    );
+    assert!(!server.state.store.dir().join("active").exists());
+
+    // Bad requests: a server path, an unknown dataset, a malformed name.
+    for (body, word) in [
+        (
+            json!({"recordings": {"manifest": "/etc/passwd"}}),
+            "`recordings`",
+        ),
+        (json!({"dataset": "no-such-dataset"}), "no-such-dataset"),
+        (json!({"model": "../default"}), "not a model name"),
+        (json!({"model": 7}), "`model` must be a string"),
+    ] {
+        let r = server
+            .admin(
+                Method::POST,
+                "/admin/retrain",
+                "/admin/retrain",
+                Some(&body),
+            )
+            .await;
+        assert_eq!(r.status, 422, "{body}: {}", r.body);
+        assert!(
+            r.body["detail"].as_str().unwrap().contains(word),
+            "{body}: {}",
+            r.body
+        );
+    }
+
+    // From a dataset: accepted as a job for its name; the dataset cannot be deleted under it;
+    // cancelled, it leaves no model behind.
+    let uploaded = server
+        .upload(&[
+            ("manifest", None, MANIFEST),
+            ("file", Some("h.csv"), HEALTHY_CSV),
+            ("file", Some("b.csv"), BROKEN_CSV),
+        ])
+        .await;
+    assert_eq!(uploaded.status, 201, "{}", uploaded.body);
+    let dataset = uploaded.body["id"].as_str().unwrap().to_string();
+    let mut request = tiny_training(32);
+    request["model"] = json!("plant-8");
+    request["dataset"] = json!(dataset);
+    let submitted = server
+        .admin(
+            Method::POST,
+            "/admin/retrain",
+            "/admin/retrain",
+            Some(&request),
+        )
+        .await;
+    assert_eq!(submitted.status, 202, "{}", submitted.body);
+    assert_eq!(submitted.body["dataset"], dataset.as_str());
+    let id = submitted.body["id"].as_str().unwrap().to_string();
+    let path = format!("/admin/datasets/{dataset}");
+    let busy = server
+        .admin(Method::DELETE, "/admin/datasets/{id}", &path, None)
+        .await;
+    assert_eq!(busy.status, 409, "{}", busy.body);
+    let job_path = format!("/admin/jobs/{id}");
+    let cancel = server
+        .admin(Method::DELETE, "/admin/jobs/{id}", &job_path, None)
+        .await;
+    assert_eq!(cancel.status, 202);
+    let done = server.wait_for_job(&id, Duration::from_secs(60)).await;
+    assert_eq!(done["state"], "cancelled", "{done}");
+    assert_eq!(server.get("/model?model=plant-8").await.status, 404);
+    let deleted = server
+        .admin(Method::DELETE, "/admin/datasets/{id}", &path, None)
+        .await;
+    assert_eq!(deleted.status, 200, "{}", deleted.body);
+    server.shutdown().await;
+}
