@@ -215,6 +215,13 @@ impl Reply {
     fn problem_type(&self) -> &str {
         self.body["type"].as_str().unwrap_or("")
     }
+
+    /// Panics unless this is a `status` problem whose detail mentions `word`.
+    fn assert_problem(&self, status: u16, word: &str) {
+        assert_eq!(self.status, status, "{word}: {}", self.body);
+        let detail = self.body["detail"].as_str().unwrap_or("");
+        assert!(detail.contains(word), "{word}: {}", self.body);
+    }
 }
 
 fn model_dir(name: &str) -> std::path::PathBuf {
@@ -314,6 +321,11 @@ impl Server {
 
     async fn post_json(&self, template: &str, path: &str, body: &Value) -> Reply {
         self.send(Method::POST, template, path, |r| r.json(body))
+            .await
+    }
+
+    async fn retrain(&self, body: &Value) -> Reply {
+        self.admin(Method::POST, "/admin/retrain", "/admin/retrain", Some(body))
             .await
     }
 
@@ -942,20 +954,7 @@ async fn bad_input_gets_a_precise_4xx_and_the_server_stays_healthy() {
         (json!({"runs_per_class": -3}), "invalid"),
         (json!({"runs_per_clas": 8}), "unknown field"),
     ] {
-        let r = server
-            .admin(
-                Method::POST,
-                "/admin/retrain",
-                "/admin/retrain",
-                Some(&config),
-            )
-            .await;
-        assert_eq!(r.status, 422, "{config}: {}", r.body);
-        assert!(
-            r.body["detail"].as_str().unwrap().contains(word),
-            "{config}: {}",
-            r.body
-        );
+        server.retrain(&config).await.assert_problem(422, word);
     }
     // Where serde buffers (an internally tagged enum), serde_json's depth limit of 128 holds.
     let nested = format!(
@@ -1066,26 +1065,12 @@ async fn retrain_activates_rolls_back_and_a_failing_job_leaves_the_model_alone()
     let server = Server::start(config("retrain")).await;
     let embedded = server.active_version().await;
 
-    let submitted = server
-        .admin(
-            Method::POST,
-            "/admin/retrain",
-            "/admin/retrain",
-            Some(&tiny_training(11)),
-        )
-        .await;
+    let submitted = server.retrain(&tiny_training(11)).await;
     assert_eq!(submitted.status, 202, "{}", submitted.body);
     let id = submitted.body["id"].as_str().unwrap().to_string();
     assert_eq!(submitted.headers["location"], format!("/admin/jobs/{id}"));
     // One job at a time.
-    let second = server
-        .admin(
-            Method::POST,
-            "/admin/retrain",
-            "/admin/retrain",
-            Some(&tiny_training(12)),
-        )
-        .await;
+    let second = server.retrain(&tiny_training(12)).await;
     assert_eq!(second.status, 409, "{}", second.body);
     assert!(second.body["detail"].as_str().unwrap().contains(&id));
 
@@ -1152,14 +1137,7 @@ async fn retrain_activates_rolls_back_and_a_failing_job_leaves_the_model_alone()
     assert_eq!(server.active_version().await, trained);
 
     // A cancelled job never touches the active model.
-    let submitted = server
-        .admin(
-            Method::POST,
-            "/admin/retrain",
-            "/admin/retrain",
-            Some(&tiny_training(13)),
-        )
-        .await;
+    let submitted = server.retrain(&tiny_training(13)).await;
     let id = submitted.body["id"].as_str().unwrap().to_string();
     let cancel = server
         .admin(
@@ -1188,14 +1166,7 @@ async fn retrain_activates_rolls_back_and_a_failing_job_leaves_the_model_alone()
     hard["classes"][1] = json!({"name": "crack_0.2mm", "crack_depth_mm": 0.2});
     hard["variation"]["snr_db"] = json!([-10.0]);
     hard["variation"]["clean_fraction"] = json!(0.0);
-    let submitted = strict
-        .admin(
-            Method::POST,
-            "/admin/retrain",
-            "/admin/retrain",
-            Some(&hard),
-        )
-        .await;
+    let submitted = strict.retrain(&hard).await;
     assert_eq!(submitted.status, 202, "{}", submitted.body);
     let id = submitted.body["id"].as_str().unwrap().to_string();
     let done = strict.wait_for_job(&id, Duration::from_secs(120)).await;
@@ -1219,14 +1190,7 @@ async fn diagnoses_running_through_model_swaps_all_succeed() {
     let embedded = server.active_version().await;
     // A second version: the embedded model saved under another name is enough for a swap.
     let other = {
-        let submitted = server
-            .admin(
-                Method::POST,
-                "/admin/retrain",
-                "/admin/retrain",
-                Some(&tiny_training(21)),
-            )
-            .await;
+        let submitted = server.retrain(&tiny_training(21)).await;
         let id = submitted.body["id"].as_str().unwrap().to_string();
         let done = server.wait_for_job(&id, Duration::from_secs(120)).await;
         assert_eq!(done["state"], "succeeded", "{done}");
@@ -1650,10 +1614,7 @@ async fn uploads_round_trip_and_bad_or_large_ones_leave_nothing() {
             "h.csv: empty file",
         ),
     ] {
-        let r = server.upload(&parts).await;
-        assert_eq!(r.status, 422, "{word}: {}", r.body);
-        let detail = r.body["detail"].as_str().unwrap();
-        assert!(detail.contains(word), "{word}: {detail}");
+        server.upload(&parts).await.assert_problem(422, word);
     }
     assert!(
         server.datasets_on_disk().is_empty(),
@@ -1761,14 +1722,7 @@ async fn retrain_by_name_and_from_a_dataset_touches_only_its_name() {
     // A new name: trained, gated and activated in its own registry; `default` stays as it was.
     let mut request = tiny_training(31);
     request["model"] = json!("plant-7");
-    let submitted = server
-        .admin(
-            Method::POST,
-            "/admin/retrain",
-            "/admin/retrain",
-            Some(&request),
-        )
-        .await;
+    let submitted = server.retrain(&request).await;
     assert_eq!(submitted.status, 202, "{}", submitted.body);
     assert_eq!(submitted.body["model"], "plant-7");
     let id = submitted.body["id"].as_str().unwrap().to_string();
@@ -1797,20 +1751,7 @@ async fn retrain_by_name_and_from_a_dataset_touches_only_its_name() {
         (json!({"model": "../default"}), "not a model name"),
         (json!({"model": 7}), "`model` must be a string"),
     ] {
-        let r = server
-            .admin(
-                Method::POST,
-                "/admin/retrain",
-                "/admin/retrain",
-                Some(&body),
-            )
-            .await;
-        assert_eq!(r.status, 422, "{body}: {}", r.body);
-        assert!(
-            r.body["detail"].as_str().unwrap().contains(word),
-            "{body}: {}",
-            r.body
-        );
+        server.retrain(&body).await.assert_problem(422, word);
     }
 
     // From a dataset: accepted as a job for its name; the dataset cannot be deleted under it;
@@ -1827,14 +1768,7 @@ async fn retrain_by_name_and_from_a_dataset_touches_only_its_name() {
     let mut request = tiny_training(32);
     request["model"] = json!("plant-8");
     request["dataset"] = json!(dataset);
-    let submitted = server
-        .admin(
-            Method::POST,
-            "/admin/retrain",
-            "/admin/retrain",
-            Some(&request),
-        )
-        .await;
+    let submitted = server.retrain(&request).await;
     assert_eq!(submitted.status, 202, "{}", submitted.body);
     assert_eq!(submitted.body["dataset"], dataset.as_str());
     let id = submitted.body["id"].as_str().unwrap().to_string();

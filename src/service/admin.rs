@@ -149,12 +149,13 @@ fn registry_error(e: RegistryError) -> AppError {
     }
 }
 
-async fn blocking<T: Send + 'static>(
+/// Runs file-system work (registry, datasets) on tokio's blocking pool.
+pub(super) async fn blocking<T: Send + 'static>(
     work: impl FnOnce() -> Result<T, AppError> + Send + 'static,
 ) -> Result<T, AppError> {
     tokio::task::spawn_blocking(work)
         .await
-        .map_err(|e| AppError::Internal(format!("registry task failed: {e}")))?
+        .map_err(|e| AppError::Internal(format!("file task failed: {e}")))?
 }
 
 async fn list_models(State(state): State<Arc<AppState>>) -> Result<Json<Value>, AppError> {

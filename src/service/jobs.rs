@@ -447,3 +447,17 @@ fn finish_trained(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_dataset_becomes_the_recordings_of_the_training_config() {
+        let manifest = PathBuf::from("/models/datasets/x/manifest.toml");
+        let config = training_config(TrainingConfig::default(), Some(manifest.clone()));
+        assert_eq!(config.recordings.map(|r| r.manifest), Some(manifest));
+        let synthetic = training_config(TrainingConfig::default(), None);
+        assert_eq!(synthetic, TrainingConfig::default());
+    }
+}

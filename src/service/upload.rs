@@ -26,6 +26,7 @@ use serde::Deserialize;
 use serde_json::{json, Value};
 use tokio::io::AsyncWriteExt;
 
+use super::admin::blocking;
 use super::datasets::{DatasetError, DatasetSummary, Staging};
 use super::{body, AppError, AppState};
 
@@ -60,15 +61,6 @@ pub fn dataset_error(e: DatasetError) -> AppError {
         DatasetError::Unknown(_) => AppError::NotFound(e.to_string()),
         DatasetError::Io { .. } => AppError::Internal(e.to_string()),
     }
-}
-
-async fn blocking<T: Send + 'static>(
-    work: impl FnOnce() -> Result<T, DatasetError> + Send + 'static,
-) -> Result<T, AppError> {
-    tokio::task::spawn_blocking(work)
-        .await
-        .map_err(|e| AppError::Internal(format!("dataset task failed: {e}")))?
-        .map_err(dataset_error)
 }
 
 fn media_type(headers: &HeaderMap) -> String {
@@ -144,7 +136,7 @@ async fn upload_multipart(
         .await
         .map_err(|e| AppError::InvalidMultipart(e.body_text()))?;
     let store = state.datasets.clone();
-    let mut staging: Staging = blocking(move || store.stage()).await?;
+    let mut staging: Staging = blocking(move || store.stage().map_err(dataset_error)).await?;
     let mut manifest: Option<String> = None;
     while let Some(mut field) = multipart.next_field().await.map_err(&too_large)? {
         let part = field.name().unwrap_or("").to_string();
@@ -187,7 +179,7 @@ async fn upload_multipart(
     }
     let manifest = manifest.ok_or_else(|| dataset_error(DatasetError::NoManifest))?;
     let store = state.datasets.clone();
-    blocking(move || store.commit(staging, &manifest)).await
+    blocking(move || store.commit(staging, &manifest).map_err(dataset_error)).await
 }
 
 /// The JSON upload body.
@@ -203,7 +195,7 @@ struct JsonUpload {
 async fn upload_json(state: &Arc<AppState>, request: Request) -> Result<DatasetSummary, AppError> {
     let bytes = body::read(request.into_body(), state.limits.upload_json_limit_bytes).await?;
     let store = state.datasets.clone();
-    tokio::task::spawn_blocking(move || {
+    blocking(move || {
         let upload: JsonUpload = body::from_slice(&bytes)?;
         drop(bytes);
         let manifest = match upload.manifest {
@@ -225,12 +217,11 @@ async fn upload_json(state: &Arc<AppState>, request: Request) -> Result<DatasetS
         store.commit(staging, &manifest).map_err(dataset_error)
     })
     .await
-    .map_err(|e| AppError::Internal(format!("dataset task failed: {e}")))?
 }
 
 async fn list_datasets(State(state): State<Arc<AppState>>) -> Result<Json<Value>, AppError> {
     let store = state.datasets.clone();
-    let datasets = blocking(move || store.list()).await?;
+    let datasets = blocking(move || store.list().map_err(dataset_error)).await?;
     Ok(Json(json!({ "datasets": datasets })))
 }
 
@@ -239,7 +230,9 @@ async fn get_dataset(
     Path(id): Path<String>,
 ) -> Result<Json<DatasetSummary>, AppError> {
     let store = state.datasets.clone();
-    blocking(move || store.get(&id)).await.map(Json)
+    blocking(move || store.get(&id).map_err(dataset_error))
+        .await
+        .map(Json)
 }
 
 async fn delete_dataset(
@@ -253,5 +246,7 @@ async fn delete_dataset(
         )));
     }
     let store = state.datasets.clone();
-    blocking(move || store.delete(&id)).await.map(Json)
+    blocking(move || store.delete(&id).map_err(dataset_error))
+        .await
+        .map(Json)
 }
