@@ -83,7 +83,7 @@ paths:
         - {name: speed_hz, in: query, schema: {type: number, default: 30}, description: 'Input shaft speed, Hz (1 to 200).'}
         - {name: load_nm, in: query, schema: {type: number, default: 48.8}, description: 'Load torque, N m (0 to 2000).'}
         - {name: crack_depth_mm, in: query, schema: {type: number, default: 0}, description: 'Root crack depth on one pinion tooth, mm (0 healthy).'}
-        - {name: crack_phase_rad, in: query, schema: {type: number, default: 0}, description: 'Pinion angle of the cracked tooth at t = 0.'}
+        - {name: crack_phase_rad, in: query, schema: {type: number, default: 0, minimum: -1000, maximum: 1000}, description: 'Pinion angle of the cracked tooth at t = 0, rad (-1000 to 1000).'}
         - {name: snr_db, in: query, schema: {type: number}, description: 'White noise at this SNR, dB (-40 to 200); none if absent.'}
         - {name: seed, in: query, schema: {type: integer, minimum: 0, default: 0}}
         - {name: duration_s, in: query, schema: {type: number}, description: 'Record length, s (default one model window; at most the server limit, 10 s by default).'}
@@ -438,7 +438,7 @@ components:
       in: query
       required: false
       description: 'A model name (`default` when absent): 1 to 64 letters, digits, `_` or `-`.'
-      schema: {type: string, example: default}
+      schema: {type: string, pattern: '^[A-Za-z0-9_-]{1,64}$', example: default}
   securitySchemes:
     bearerAuth:
       type: http
@@ -614,7 +614,7 @@ components:
         speed_hz: {type: number, default: 30, description: 'Input shaft speed, Hz (1 to 200).'}
         load_nm: {type: number, default: 48.8, description: 'Load torque, N m (0 to 2000).'}
         crack_depth_mm: {type: number, default: 0}
-        crack_phase_rad: {type: number, default: 0}
+        crack_phase_rad: {type: number, default: 0, minimum: -1000, maximum: 1000}
         snr_db: {type: number, nullable: true}
         seed: {type: integer, minimum: 0, default: 0}
         duration_s: {type: number, nullable: true}

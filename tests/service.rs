@@ -887,6 +887,8 @@ async fn bad_input_gets_a_precise_4xx_and_the_server_stays_healthy() {
         (json!({"sample_rate_hz": 1e12}), "sample rate"),
         (json!({"sample_rate_hz": 500000, "duration_s": 10}), "steps"),
         (json!({"snr_db": 1e9}), "snr"),
+        // Found by schemathesis: a huge phase used to hang the integrator past the timeout.
+        (json!({"crack_phase_rad": -5.7e16}), "crack_phase_rad"),
     ] {
         let r = server.post_json("/simulate", "/simulate", &body).await;
         assert_eq!(r.status, 422, "{body}: {}", r.body);

@@ -32,6 +32,9 @@ const MAX_INTERNAL_STEPS: f64 = 3.0e6;
 /// Longest start-up transient, s.
 const MAX_TRANSIENT_S: f64 = 2.0;
 
+/// Largest accepted |crack_phase_rad| (see `simulate`).
+const MAX_PHASE_RAD: f64 = 1000.0;
+
 /// Sensor locations the simulator can play.
 const LOCATIONS: [&str; 2] = ["pinion_y", "gear_y"];
 
@@ -196,6 +199,15 @@ fn simulate(
         return bad(format!(
             "transient_s {}: expected 0 to {MAX_TRANSIENT_S} s",
             request.transient_s
+        ));
+    }
+    // A finite but huge angle leaves no precision for the steps of the mesh angle (at 5.7e16
+    // rad one ulp is 8 rad), and the integrator's search for the next stiffness jump then never
+    // advances; a thousand radians is 160 revolutions, more than any phase needs.
+    if !(request.crack_phase_rad.is_finite() && request.crack_phase_rad.abs() <= MAX_PHASE_RAD) {
+        return bad(format!(
+            "crack_phase_rad {}: expected -{MAX_PHASE_RAD} to {MAX_PHASE_RAD} rad",
+            request.crack_phase_rad
         ));
     }
     let spec = GearboxSpec::with_crack_mm(request.crack_depth_mm);
