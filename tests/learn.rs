@@ -152,6 +152,7 @@ fn synthetic(runs: usize, windows: usize) -> Dataset {
         run,
         window,
         runs: specs,
+        recorded: None,
     }
 }
 

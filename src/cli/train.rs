@@ -13,6 +13,7 @@ use crate::learn::{train, Progress, Stage, TrainingConfig};
 #[derive(Debug, Args)]
 pub struct TrainArgs {
     /// Training configuration (TOML; every field optional). Without it the defaults are used.
+    /// A `[recordings]` manifest path is relative to this file's folder.
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Where to write the model (atomically).
@@ -32,7 +33,13 @@ pub(crate) fn read_config(path: Option<&PathBuf>) -> Result<TrainingConfig, Stri
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .map_err(|e| format!("cannot read {}: {e}", p.display()))?;
-            TrainingConfig::from_toml(&text).map_err(|e| format!("{}: {e}", p.display()))?
+            let mut config =
+                TrainingConfig::from_toml(&text).map_err(|e| format!("{}: {e}", p.display()))?;
+            // A recordings manifest is named relative to the configuration file.
+            if let Some(source) = config.recordings.as_mut() {
+                source.resolve_against(p.parent().unwrap_or(std::path::Path::new("")));
+            }
+            config
         }
         None => TrainingConfig::default(),
     };
@@ -121,7 +128,7 @@ pub fn run(args: &TrainArgs) -> Result<(), String> {
     );
     let t = &r.timings;
     eprintln!(
-        "time: simulating {:.1} s, features {:.1} s, grid search {:.1} s, selection {:.1} s, \
+        "time: simulating/reading {:.1} s, features {:.1} s, grid search {:.1} s, selection {:.1} s, \
          evaluating {:.1} s, total {:.1} s on {} threads",
         t.simulating_s,
         t.features_s,

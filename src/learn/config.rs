@@ -8,6 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use super::recorded::RecordingsSource;
 use super::LearnError;
 use crate::dynamics::{Channel, ParamPreset};
 use crate::features::phase_space::{PhaseSpaceMethod, Quantity};
@@ -20,8 +21,12 @@ use crate::gear::{Crack, GearPair};
 pub struct ClassSpec {
     /// Stable class name, e.g. `healthy` or `crack_1.3mm`.
     pub name: String,
-    /// Root crack depth on one pinion tooth, mm (0: healthy).
-    pub crack_depth_mm: f64,
+    /// Root crack depth on one pinion tooth, mm (0: healthy). `None` (absent in TOML, `null` in
+    /// JSON): a fault of unknown extent, e.g. a measured broken tooth; only recordings can
+    /// have one, and a model with such a class answers depth 0 for it (the class name says
+    /// what it is). Files written before this was optional always hold a number.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crack_depth_mm: Option<f64>,
 }
 
 impl ClassSpec {
@@ -34,8 +39,13 @@ impl ClassSpec {
         };
         Self {
             name,
-            crack_depth_mm,
+            crack_depth_mm: Some(crack_depth_mm),
         }
+    }
+
+    /// Whether this is the healthy class (depth exactly 0).
+    pub fn is_healthy(&self) -> bool {
+        self.crack_depth_mm == Some(0.0)
     }
 }
 
@@ -246,6 +256,13 @@ pub struct TrainingConfig {
     pub depth: DepthConfig,
     /// Class pairs whose binary confusion matrices the reports show.
     pub report_pairs: Vec<[String; 2]>,
+    /// Learn from labelled recordings instead of simulating (`None`, the default: simulate).
+    /// With a source, the classes come from the manifest's labels and the simulation fields
+    /// (`classes`, `runs_per_class`, `operating`, `variation`, `record_s`, `transient_s`,
+    /// `window_s`, `sample_rate_hz`, `min_internal_rate_hz`, `params`, `sensors`,
+    /// `report_pairs`) are ignored; see [`RecordingsSource`] and `docs/learning.md`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recordings: Option<RecordingsSource>,
 }
 
 impl Default for TrainingConfig {
@@ -286,6 +303,7 @@ impl Default for TrainingConfig {
                 ["healthy".to_owned(), "crack_1.3mm".to_owned()],
                 ["healthy".to_owned(), "crack_3.1mm".to_owned()],
             ],
+            recordings: None,
         }
     }
 }
@@ -306,7 +324,7 @@ impl TrainingConfig {
     pub fn healthy_class(&self) -> usize {
         self.classes
             .iter()
-            .position(|c| c.crack_depth_mm == 0.0)
+            .position(ClassSpec::is_healthy)
             .unwrap_or(0)
     }
 
@@ -332,6 +350,9 @@ impl TrainingConfig {
         if self.name.trim().is_empty() || self.name.len() > 100 {
             return bad("name", "must be 1 to 100 characters".into());
         }
+        if let Some(source) = &self.recordings {
+            return self.validate_recorded(source);
+        }
         if self.classes.len() < 2 {
             return bad("classes", "at least two classes are needed".into());
         }
@@ -346,15 +367,18 @@ impl TrainingConfig {
             if self.classes[..i].iter().any(|o| o.name == c.name) {
                 return bad("classes", format!("class name `{}` is used twice", c.name));
             }
-            if !(c.crack_depth_mm.is_finite()
-                && c.crack_depth_mm >= 0.0
-                && c.crack_depth_mm < max_depth_mm)
-            {
+            let Some(depth_mm) = c.crack_depth_mm else {
+                return bad(
+                    "classes",
+                    format!("class `{}`: a simulated class needs crack_depth_mm", c.name),
+                );
+            };
+            if !(depth_mm.is_finite() && depth_mm >= 0.0 && depth_mm < max_depth_mm) {
                 return bad(
                     "classes",
                     format!(
-                        "class `{}`: crack depth {} mm is outside [0, {max_depth_mm:.3}) mm",
-                        c.name, c.crack_depth_mm
+                        "class `{}`: crack depth {depth_mm} mm is outside [0, {max_depth_mm:.3}) mm",
+                        c.name
                     ),
                 );
             }
@@ -364,15 +388,11 @@ impl TrainingConfig {
             {
                 return bad(
                     "classes",
-                    format!("two classes share the depth {} mm", c.crack_depth_mm),
+                    format!("two classes share the depth {depth_mm} mm"),
                 );
             }
         }
-        let healthy = self
-            .classes
-            .iter()
-            .filter(|c| c.crack_depth_mm == 0.0)
-            .count();
+        let healthy = self.classes.iter().filter(|c| c.is_healthy()).count();
         if healthy != 1 {
             return bad(
                 "classes",
@@ -542,6 +562,59 @@ impl TrainingConfig {
                 Some(_) => {}
             }
         }
+        let train_runs = self.runs_per_class - self.held_out_runs_per_class();
+        self.check_fitting(train_runs)?;
+        let svm = &self.svm;
+        let fit_windows = svm.windows_per_run.min(self.windows_per_record())
+            * (train_runs * self.classes.len() + self.depth.extra_runs);
+        if fit_windows > MAX_SVM_WINDOWS {
+            return bad(
+                "svm.windows_per_run",
+                format!(
+                    "{fit_windows} windows per SVM problem, at most {MAX_SVM_WINDOWS} \
+                     (the kernel matrix grows with n squared)"
+                ),
+            );
+        }
+        let d = &self.depth;
+        if d.enabled {
+            check_range(
+                "depth.depth_range_mm",
+                d.depth_range_mm,
+                1e-3,
+                max_depth_mm - 1e-3,
+                "mm",
+            )?;
+            let cracked = self
+                .classes
+                .iter()
+                .filter(|c| c.crack_depth_mm > Some(0.0))
+                .count();
+            if cracked + usize::from(d.extra_runs > 0) < 2 {
+                return bad(
+                    "depth",
+                    "the depth regressor needs two cracked classes or extra runs".into(),
+                );
+            }
+        }
+        for pair in &self.report_pairs {
+            for name in pair {
+                if !self.classes.iter().any(|c| &c.name == name) {
+                    return Err(LearnError::UnknownClass(name.clone()));
+                }
+            }
+            if pair[0] == pair[1] {
+                return bad("report_pairs", format!("pair of `{}` with itself", pair[0]));
+            }
+        }
+        Ok(())
+    }
+
+    /// The checks of the learning settings (features, SVM grid, selection, depth grid) that do
+    /// not depend on where the data comes from; `train_runs` is the number of training runs
+    /// (or recording groups) per class that the folds are dealt from.
+    pub(crate) fn check_fitting(&self, train_runs: usize) -> Result<(), LearnError> {
+        let bad = |field: &str, why: String| Err(LearnError::Config(format!("`{field}`: {why}")));
         self.features
             .build()
             .map_err(|e| LearnError::Config(format!("`features`: {e}")))?;
@@ -549,12 +622,12 @@ impl TrainingConfig {
         if !(2..=50).contains(&svm.folds) {
             return bad("svm.folds", format!("{} is outside 2..=50", svm.folds));
         }
-        let train_runs = self.runs_per_class - self.held_out_runs_per_class();
         if svm.folds > train_runs {
             return bad(
                 "svm.folds",
                 format!(
-                    "{} folds need at least as many training runs per class ({train_runs})",
+                    "{} folds need at least as many training runs (or recording groups) per \
+                     class ({train_runs})",
                     svm.folds
                 ),
             );
@@ -575,17 +648,6 @@ impl TrainingConfig {
         }
         if svm.windows_per_run == 0 {
             return bad("svm.windows_per_run", "must be at least 1".into());
-        }
-        let fit_windows = svm.windows_per_run.min(self.windows_per_record())
-            * (train_runs * self.classes.len() + self.depth.extra_runs);
-        if fit_windows > MAX_SVM_WINDOWS {
-            return bad(
-                "svm.windows_per_run",
-                format!(
-                    "{fit_windows} windows per SVM problem, at most {MAX_SVM_WINDOWS} \
-                     (the kernel matrix grows with n squared)"
-                ),
-            );
         }
         if !(svm.tolerance.is_finite() && svm.tolerance > 0.0 && svm.tolerance <= 0.1) {
             return bad(
@@ -616,13 +678,6 @@ impl TrainingConfig {
         }
         let d = &self.depth;
         if d.enabled {
-            check_range(
-                "depth.depth_range_mm",
-                d.depth_range_mm,
-                1e-3,
-                max_depth_mm - 1e-3,
-                "mm",
-            )?;
             if d.c_grid.is_empty() || d.c_grid.len() > 20 {
                 return bad("depth.c_grid", "1 to 20 values are needed".into());
             }
@@ -638,27 +693,6 @@ impl TrainingConfig {
                     "depth.epsilon_mm",
                     format!("{} is outside [0, 1] mm", d.epsilon_mm),
                 );
-            }
-            let cracked = self
-                .classes
-                .iter()
-                .filter(|c| c.crack_depth_mm > 0.0)
-                .count();
-            if cracked + usize::from(d.extra_runs > 0) < 2 {
-                return bad(
-                    "depth",
-                    "the depth regressor needs two cracked classes or extra runs".into(),
-                );
-            }
-        }
-        for pair in &self.report_pairs {
-            for name in pair {
-                if !self.classes.iter().any(|c| &c.name == name) {
-                    return Err(LearnError::UnknownClass(name.clone()));
-                }
-            }
-            if pair[0] == pair[1] {
-                return bad("report_pairs", format!("pair of `{}` with itself", pair[0]));
             }
         }
         Ok(())
@@ -715,7 +749,7 @@ mod tests {
         };
         assert!(matches!(c.validate(), Err(LearnError::UnknownClass(_))));
         let mut c = TrainingConfig::default();
-        c.classes[1].crack_depth_mm = -1.0;
+        c.classes[1].crack_depth_mm = Some(-1.0);
         assert!(c.validate().is_err());
         assert!(serde_json::from_str::<TrainingConfig>(r#"{"runs_per_class": -3}"#).is_err());
     }

@@ -15,6 +15,11 @@
 //!   80 dB, the same edges as the simulator's DAQ chain) and decimated. Non-integer ratios and
 //!   lower rates are refused: the former would need interpolation whose error the model never
 //!   saw, the latter lacks the band the features were made from.
+//! - a model trained in a non-SI unit (e.g. `raw`, an uncalibrated sensor) accepts exactly that
+//!   unit and no other: no factor between them is known.
+//! - a model trained without a sample rate (per-sample units, `sample_rate_hz: None`) accepts
+//!   records with or without one; a given rate is ignored (named in the warnings), since the
+//!   model has no rate to resample to.
 //! - extra channels are ignored (and named in the response's warnings); the record's tail that
 //!   does not fill a window is ignored too.
 
@@ -56,7 +61,8 @@ pub struct InputContract {
     pub window_s: Option<f64>,
     /// Whether `shaft_speed_hz` is required (the model uses gear indicators).
     pub requires_shaft_speed: bool,
-    /// Input speeds the model was trained on, Hz (outside them a warning is returned).
+    /// Input speeds the model was trained on, Hz (outside them a warning is returned; [0, 0]:
+    /// not known, no warning).
     pub trained_speed_hz: [f64; 2],
 }
 
@@ -197,9 +203,15 @@ impl InputContract {
             }
             None => None,
         };
+        if let (None, Some(rate)) = (self.sample_rate_hz, request.sample_rate_hz) {
+            warnings.push(format!(
+                "sample rate {rate} Hz ignored: the model works in per-sample units"
+            ));
+        }
         if let Some(f) = shaft_speed_hz {
             let [lo, hi] = self.trained_speed_hz;
-            if f < lo || f > hi {
+            // [0, 0]: trained without known shaft speeds, nothing to compare with.
+            if hi > 0.0 && (f < lo || f > hi) {
                 warnings.push(format!(
                     "shaft speed {f} Hz is outside the training range [{lo}, {hi}] Hz"
                 ));
@@ -231,7 +243,13 @@ impl InputContract {
                     expected: quantity_name(want.quantity).to_owned(),
                 });
             }
-            let units = accepted_units(want.quantity);
+            // A model trained in a non-SI unit (an uncalibrated sensor's `raw`, say) takes
+            // exactly that unit: no factor to SI is known.
+            let units: &[(&str, f64)] = if want.unit == si_unit(want.quantity) {
+                accepted_units(want.quantity)
+            } else {
+                &[(want.unit.as_str(), 1.0)]
+            };
             let factor = units
                 .iter()
                 .find(|(u, _)| *u == got.unit.trim())

@@ -4,6 +4,9 @@
 //! Data flow, in module order:
 //!
 //! - [`config`]: [`TrainingConfig`], the serialisable recipe of one training (TOML or JSON).
+//! - [`recorded`]: the other source of a [`Dataset`]: labelled recordings from a manifest, cut
+//!   into windows by the same extractor, with recordings (or their manifest groups) as the
+//!   groups, so the stages after the dataset are the same functions.
 //! - [`scenario`]: the runs a configuration asks for (operating point, crack phase, initial
 //!   state, noise, each drawn from a seeded stream per run), simulated in parallel and cut into
 //!   feature windows: a [`Dataset`] whose groups are runs.
@@ -31,6 +34,7 @@ pub mod folds;
 pub mod grid;
 pub mod model_file;
 pub mod ranking;
+pub mod recorded;
 pub mod scaler;
 pub mod scenario;
 pub mod selection;
@@ -48,6 +52,7 @@ pub use diagnose::{
 };
 pub use folds::{group_k_fold, random_window_folds, Split};
 pub use model_file::{default_model, DiagnosisModel, ModelFileError, ModelMetadata};
+pub use recorded::{train_on_manifest, RecordingsSource};
 pub use scaler::Standardiser;
 pub use scenario::{Dataset, RunSpec};
 pub use train::{train, TrainOutcome, TrainingReport};
@@ -83,12 +88,17 @@ pub enum LearnError {
     /// The data cannot support the requested model (e.g. a class without windows).
     #[error("not enough data: {0}")]
     Data(String),
+    /// A recording or its manifest was rejected (the message names file and line).
+    #[error("{0}")]
+    Recording(#[from] crate::recordings::RecordingError),
 }
 
 /// The stage a training run is in, for progress reports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Stage {
+    /// Reading labelled recordings (instead of simulating).
+    Reading,
     /// Simulating the runs.
     Simulating,
     /// Extracting window features.
@@ -107,6 +117,7 @@ impl Stage {
     /// Stable snake_case name, as serialised.
     pub fn name(self) -> &'static str {
         match self {
+            Stage::Reading => "reading",
             Stage::Simulating => "simulating",
             Stage::Features => "features",
             Stage::GridSearch => "grid_search",

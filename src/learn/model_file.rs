@@ -344,7 +344,7 @@ impl DiagnosisModel {
                 payload.classifier.pairs.len()
             ));
         }
-        let healthy = match payload.classes.iter().position(|c| c.crack_depth_mm == 0.0) {
+        let healthy = match payload.classes.iter().position(ClassSpec::is_healthy) {
             Some(h) => h,
             None => return bad("no class has crack depth 0 (healthy)".into()),
         };
@@ -704,8 +704,8 @@ impl DiagnosisModel {
             DepthModel::ClassWeighted => {
                 let (mut num, mut den) = (0.0, 0.0);
                 for (c, p) in self.payload.classes.iter().zip(probabilities) {
-                    if c.crack_depth_mm > 0.0 {
-                        num += p * c.crack_depth_mm;
+                    if let Some(depth_mm) = c.crack_depth_mm.filter(|&d| d > 0.0) {
+                        num += p * depth_mm;
                         den += p;
                     }
                 }

@@ -96,7 +96,7 @@ pub fn plan_runs(config: &TrainingConfig) -> Vec<RunSpec> {
     };
     for (c, spec) in config.classes.iter().enumerate() {
         for _ in 0..config.runs_per_class {
-            push(Some(c), Some(spec.crack_depth_mm));
+            push(Some(c), Some(spec.crack_depth_mm.unwrap_or(0.0)));
         }
     }
     if config.depth.enabled {
@@ -255,6 +255,9 @@ pub struct Dataset {
     pub window: Vec<usize>,
     /// The runs.
     pub runs: Vec<RunSpec>,
+    /// For a dataset made from recordings: their channels, rate and groups (`None`: simulated
+    /// with the configuration's sensors, every run its own group).
+    pub recorded: Option<super::recorded::RecordedInput>,
 }
 
 impl Dataset {
@@ -266,6 +269,12 @@ impl Dataset {
     /// Crack depth of a row's run, mm.
     pub fn depth_mm(&self, row: usize) -> f64 {
         self.runs[self.run[row]].crack_depth_mm
+    }
+
+    /// Cross-validation group of a row: its run, or its recording's manifest group.
+    pub fn group(&self, row: usize) -> usize {
+        let run = self.run[row];
+        self.recorded.as_ref().map_or(run, |r| r.group_of_run[run])
     }
 
     /// Number of rows.
@@ -388,5 +397,6 @@ pub fn assemble(
         run: run_of,
         window: window_of,
         runs: runs.to_vec(),
+        recorded: None,
     })
 }

@@ -124,7 +124,7 @@ impl ClassifierProblem {
             .iter()
             .map(|&r| dataset.class(r).unwrap_or(0))
             .collect();
-        let groups = rows.iter().map(|&r| dataset.run[r]).collect();
+        let groups = rows.iter().map(|&r| dataset.group(r)).collect();
         Self {
             rows,
             labels,
@@ -148,6 +148,9 @@ pub fn train(
     cancel: &AtomicBool,
 ) -> Result<TrainOutcome, LearnError> {
     config.validate()?;
+    if let Some(source) = &config.recordings {
+        return super::recorded::train_from_source(config, source, progress, cancel);
+    }
     let t_start = Instant::now();
     let mut timings = StageTimings::default();
     let report = |stage: Stage| move |fraction: f64| progress(Progress { stage, fraction });
@@ -322,30 +325,9 @@ pub fn fit_model(
     let uses_indicators = selected
         .iter()
         .any(|&c| dataset.feature_sets[c] == FeatureSet::Indicator);
-    let used_channels: Vec<ContractChannel> = config
-        .sensors
-        .iter()
-        .filter(|s| {
-            selected_names
-                .iter()
-                .any(|n| n.starts_with(&format!("{}.", s.name)))
-        })
-        .map(|s| {
-            let quantity = s.quantity().expect("validate() checked the sensors");
-            ContractChannel {
-                name: s.name.clone(),
-                quantity,
-                unit: si_unit(quantity).to_owned(),
-            }
-        })
-        .collect();
-    let input_contract = InputContract {
-        channels: used_channels,
-        sample_rate_hz: Some(config.sample_rate_hz),
-        window_samples: config.window_samples(),
-        window_s: Some(config.window_s),
-        requires_shaft_speed: uses_indicators,
-        trained_speed_hz: config.operating.speed_hz,
+    let input_contract = match &dataset.recorded {
+        Some(recorded) => recorded.contract(&selected_names, uses_indicators),
+        None => simulated_contract(config, &selected_names, uses_indicators),
     };
     let placeholder_metrics = ModelMetrics {
         held_out: super::evaluate::SetMetrics::empty(&config.classes),
@@ -433,6 +415,40 @@ pub fn fit_model(
     Ok(TrainOutcome { model, report })
 }
 
+/// The input contract of a model trained on simulated runs: the sensors its selected features
+/// come from, in SI units at the configured rate.
+fn simulated_contract(
+    config: &TrainingConfig,
+    selected_names: &[String],
+    uses_indicators: bool,
+) -> InputContract {
+    let used_channels: Vec<ContractChannel> = config
+        .sensors
+        .iter()
+        .filter(|s| {
+            selected_names
+                .iter()
+                .any(|n| n.starts_with(&format!("{}.", s.name)))
+        })
+        .map(|s| {
+            let quantity = s.quantity().expect("validate() checked the sensors");
+            ContractChannel {
+                name: s.name.clone(),
+                quantity,
+                unit: si_unit(quantity).to_owned(),
+            }
+        })
+        .collect();
+    InputContract {
+        channels: used_channels,
+        sample_rate_hz: Some(config.sample_rate_hz),
+        window_samples: config.window_samples(),
+        window_s: Some(config.window_s),
+        requires_shaft_speed: uses_indicators,
+        trained_speed_hz: config.operating.speed_hz,
+    }
+}
+
 /// Platt sigmoids per pair from out-of-fold decision values, and the folds' vote accuracy.
 fn calibrate(
     cv: &StandardisedFolds,
@@ -486,7 +502,7 @@ fn fit_depth(
         .rows_where(|r, w| r.crack_depth_mm > 0.0 && !r.held_out && w < config.svm.windows_per_run);
     let x = pick(dataset.x.view(), &rows, selected);
     let y: Vec<f64> = rows.iter().map(|&r| dataset.depth_mm(r)).collect();
-    let groups: Vec<usize> = rows.iter().map(|&r| dataset.run[r]).collect();
+    let groups: Vec<usize> = rows.iter().map(|&r| dataset.group(r)).collect();
     // Stratify the folds by depth band so every fold spans the depth range.
     let bands: Vec<usize> = y.iter().map(|d| (d * 2.0) as usize).collect();
     let splits = group_k_fold(&groups, &bands, config.svm.folds, config.seed ^ 0xde97);

@@ -655,7 +655,7 @@ pub fn evaluate_model(
 }
 
 /// The dataset with only the given columns.
-fn restrict(dataset: &Dataset, columns: &[usize]) -> Dataset {
+pub(crate) fn restrict(dataset: &Dataset, columns: &[usize]) -> Dataset {
     let rows: Vec<usize> = (0..dataset.len()).collect();
     Dataset {
         feature_names: columns
@@ -667,6 +667,7 @@ fn restrict(dataset: &Dataset, columns: &[usize]) -> Dataset {
         run: dataset.run.clone(),
         window: dataset.window.clone(),
         runs: dataset.runs.clone(),
+        recorded: dataset.recorded.clone(),
     }
 }
 

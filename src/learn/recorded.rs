@@ -1,0 +1,537 @@
+//! Training from labelled recordings: a manifest of measured CSV files in, a [`Dataset`] out.
+//!
+//! The other source of a dataset beside the simulator ([`super::scenario`]); everything after
+//! the dataset is the same code ([`fit_model`]: Fisher candidates, the C x gamma grid by group
+//! k-fold, forward selection, Platt scaling, the held-out quality gate). Here:
+//!
+//! 1. `reading`: every manifest entry is parsed ([`crate::recordings`], errors name file and
+//!    line) and its columns mapped;
+//! 2. `features`: each recording is cut into non-overlapping windows of
+//!    [`RecordingsSource::window_samples`] samples (the tail is dropped) and every window goes
+//!    through the same [`FeatureExtractor`](crate::features::FeatureExtractor) as simulated data;
+//! 3. the runs of the dataset are the recordings and its cross-validation groups are the
+//!    manifest `group`s (a recording without one is its own group), so one load never sits in
+//!    both the training and the test side of a fold; the held-out groups
+//!    ([`RecordingsSource::held_out_groups`]) are scored only at the end, for the quality gate.
+//!
+//! Classes are the labels, the healthy label first, then the others in manifest order. A
+//! measured fault usually has no crack depth (a broken tooth): such a class has
+//! `crack_depth_mm: None`, the depth regressor is off unless every faulty label has a depth in
+//! [`RecordingsSource::crack_depth_mm`], and the model answers depth 0 for it.
+//!
+//! Sample rate: when the manifest gives none, the model works in per-sample units (dt = 1 in
+//! the phase-space integration; statistics are rate-free) and its input contract says so
+//! (`sample_rate_hz: None`). Gear indicators need a rate in Hz, a shaft speed in Hz and the
+//! pinion's tooth count; they are used only when every recording has a rate and a shaft speed,
+//! and are left out otherwise. Per-sample indicators (a shaft frequency in cycles per sample)
+//! were not built: the tooth count of a measured gearbox is rarely known (the SpectraQuest
+//! README can only infer 32/80 teeth), and a wrong count puts the mesh "harmonics" on the wrong
+//! bins, which would make the indicators measure noise while looking plausible.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::Instant;
+
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::config::{ClassSpec, TrainingConfig};
+use super::contract::{ContractChannel, InputContract, MAX_SAMPLES_PER_CHANNEL};
+use super::scenario::{assemble, Dataset, RunSpec};
+use super::train::{fit_model, StageTimings, TrainOutcome};
+use super::{LearnError, Progress, Stage};
+use crate::dynamics::OperatingPoint;
+use crate::features::phase_space::{PhaseSpaceMethod, Quantity};
+use crate::features::{ExtractScratch, SampleRate, Window};
+use crate::recordings::{map_channels, LabelledRecording, Manifest, Recording};
+
+/// Stream of the seeded draw of held-out groups.
+const HOLD_OUT_STREAM: u64 = 0x4845_4c44;
+
+/// Where a recordings-trained model's data comes from: a manifest and how to cut it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecordingsSource {
+    /// The manifest (TOML, or JSON) listing the CSV files, labels, groups and rates. A relative
+    /// path is resolved against the folder of the training configuration file when the CLI
+    /// loads it ([`RecordingsSource::resolve_against`]); the library takes it as given.
+    pub manifest: PathBuf,
+    /// Samples per window (default 2048). With an unknown rate this is the only window length;
+    /// with a known one the window is `window_samples / rate` seconds.
+    pub window_samples: usize,
+    /// Channels to use, by their name after the manifest's mapping (empty, the default: every
+    /// channel of the first recording, which every other recording must also have).
+    pub channels: Vec<String>,
+    /// Label of the healthy class (default `healthy`); every other label is a fault.
+    pub healthy_label: String,
+    /// Crack depth of a faulty label, mm, where known. Labels not listed have an unknown depth;
+    /// the depth regressor is fitted only when every faulty label has one.
+    pub crack_depth_mm: BTreeMap<String, f64>,
+    /// Manifest groups held out of training and scored for the quality gate. Empty (the
+    /// default): a seeded `held_out_fraction` of the groups, at least one when it is above 0.
+    pub held_out_groups: Vec<String>,
+}
+
+impl Default for RecordingsSource {
+    fn default() -> Self {
+        Self {
+            manifest: PathBuf::new(),
+            window_samples: 2048,
+            channels: Vec::new(),
+            healthy_label: "healthy".to_owned(),
+            crack_depth_mm: BTreeMap::new(),
+            held_out_groups: Vec::new(),
+        }
+    }
+}
+
+impl RecordingsSource {
+    /// Makes a relative manifest path relative to `dir` (the training configuration's folder).
+    pub fn resolve_against(&mut self, dir: &Path) {
+        if self.manifest.is_relative() {
+            self.manifest = dir.join(&self.manifest);
+        }
+    }
+}
+
+/// What a dataset made from recordings knows about its channels, stored with it so that
+/// [`fit_model`] can write the model's input contract.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordedInput {
+    /// Every channel the windows were cut from (name, quantity, manifest unit), in order.
+    pub channels: Vec<ContractChannel>,
+    /// The recordings' common sample rate (`None`: unknown, per-sample units).
+    pub sample_rate_hz: Option<f64>,
+    /// Samples per window.
+    pub window_samples: usize,
+    /// [min, max] of the recordings' shaft speeds, Hz ([0, 0] when not known).
+    pub trained_speed_hz: [f64; 2],
+    /// Cross-validation group of each run (recording).
+    pub group_of_run: Vec<usize>,
+    /// Name of each group (the manifest `group`, or the file of a recording without one).
+    pub group_names: Vec<String>,
+    /// File of each run (recording), for reports.
+    pub files: Vec<String>,
+}
+
+impl RecordedInput {
+    /// The input contract of a model whose selected features are `selected_names`: the
+    /// channels they come from, in the manifest's unit, at the recordings' rate (or none).
+    pub fn contract(&self, selected_names: &[String], uses_indicators: bool) -> InputContract {
+        let channels = self
+            .channels
+            .iter()
+            .filter(|c| {
+                let prefix = format!("{}.", c.name);
+                selected_names.iter().any(|n| n.starts_with(&prefix))
+            })
+            .cloned()
+            .collect();
+        InputContract {
+            channels,
+            sample_rate_hz: self.sample_rate_hz,
+            window_samples: self.window_samples,
+            window_s: self.sample_rate_hz.map(|r| self.window_samples as f64 / r),
+            requires_shaft_speed: uses_indicators,
+            trained_speed_hz: self.trained_speed_hz,
+        }
+    }
+}
+
+impl TrainingConfig {
+    /// [`TrainingConfig::validate`] for a configuration with a recordings source: the source
+    /// and the learning settings (the simulation fields are not used). What depends on the
+    /// recordings themselves (labels, channels, groups) is checked when they are read.
+    pub(crate) fn validate_recorded(&self, source: &RecordingsSource) -> Result<(), LearnError> {
+        let bad = |field: &str, why: String| {
+            Err(LearnError::Config(format!("`recordings.{field}`: {why}")))
+        };
+        if source.manifest.as_os_str().is_empty() {
+            return bad("manifest", "is required".into());
+        }
+        if source.window_samples < self.features.min_samples
+            || source.window_samples > MAX_SAMPLES_PER_CHANNEL
+        {
+            return bad(
+                "window_samples",
+                format!(
+                    "{} is outside [{}, {MAX_SAMPLES_PER_CHANNEL}] (features.min_samples)",
+                    source.window_samples, self.features.min_samples
+                ),
+            );
+        }
+        if source.healthy_label.trim().is_empty() {
+            return bad("healthy_label", "must not be empty".into());
+        }
+        for (i, c) in source.channels.iter().enumerate() {
+            if c.trim().is_empty() || source.channels[..i].contains(c) {
+                return bad("channels", format!("`{c}` is empty or repeated"));
+            }
+        }
+        if let Some((label, d)) = source
+            .crack_depth_mm
+            .iter()
+            .find(|(_, d)| !(d.is_finite() && **d > 0.0 && **d < 100.0))
+        {
+            return bad(
+                "crack_depth_mm",
+                format!("`{label}`: {d} mm is not in (0, 100) mm"),
+            );
+        }
+        if !(0.0..0.9).contains(&self.held_out_fraction) {
+            return Err(LearnError::Config(format!(
+                "`held_out_fraction`: {} is outside [0, 0.9)",
+                self.held_out_fraction
+            )));
+        }
+        // Folds beyond the training groups are dropped by `group_k_fold`, so any count works.
+        self.check_fitting(usize::MAX)
+    }
+}
+
+/// Loads the source's manifest and trains on it (what [`super::train()`] does with a source).
+pub(crate) fn train_from_source(
+    config: &TrainingConfig,
+    source: &RecordingsSource,
+    progress: &(dyn Fn(Progress) + Sync),
+    cancel: &AtomicBool,
+) -> Result<TrainOutcome, LearnError> {
+    progress(Progress {
+        stage: Stage::Reading,
+        fraction: 0.0,
+    });
+    let manifest = Manifest::load(&source.manifest)?;
+    train_on_manifest(config, &manifest, progress, cancel)
+}
+
+/// Trains on an already parsed manifest (its `base_dir` locates the CSV files), with the
+/// settings of `config.recordings` (the defaults if it has none; its `manifest` path is then
+/// not used). This is [`super::train()`] for a manifest that is not a file, e.g. an upload.
+pub fn train_on_manifest(
+    config: &TrainingConfig,
+    manifest: &Manifest,
+    progress: &(dyn Fn(Progress) + Sync),
+    cancel: &AtomicBool,
+) -> Result<TrainOutcome, LearnError> {
+    let t_start = Instant::now();
+    let mut config = config.clone();
+    let mut source = config.recordings.clone().unwrap_or_default();
+    if source.manifest.as_os_str().is_empty() {
+        source.manifest = manifest.base_dir.join("manifest");
+    }
+    config.recordings = Some(source.clone());
+    config.validate()?;
+    let recordings = read_recordings(manifest, progress, cancel)?;
+    let mut timings = StageTimings {
+        simulating_s: t_start.elapsed().as_secs_f64(),
+        ..StageTimings::default()
+    };
+    let t = Instant::now();
+    let (effective, dataset) = recorded_dataset(
+        &config,
+        &source,
+        manifest,
+        &recordings,
+        &|f| {
+            progress(Progress {
+                stage: Stage::Features,
+                fraction: f,
+            })
+        },
+        cancel,
+    )?;
+    drop(recordings);
+    timings.features_s = t.elapsed().as_secs_f64();
+    fit_model(&effective, &dataset, progress, cancel, t_start, timings)
+}
+
+/// Reads and maps every recording of a manifest in parallel, in manifest order.
+pub fn read_recordings(
+    manifest: &Manifest,
+    progress: &(dyn Fn(Progress) + Sync),
+    cancel: &AtomicBool,
+) -> Result<Vec<LabelledRecording>, LearnError> {
+    let done = AtomicUsize::new(0);
+    let n = manifest.recordings.len();
+    manifest
+        .recordings
+        .par_iter()
+        .map(|entry| {
+            if cancel.load(Ordering::Relaxed) {
+                return Err(LearnError::Cancelled);
+            }
+            let rec = Recording::from_file(&manifest.base_dir.join(&entry.file))?;
+            let mapped = map_channels(entry, rec)?;
+            let k = done.fetch_add(1, Ordering::Relaxed) + 1;
+            progress(Progress {
+                stage: Stage::Reading,
+                fraction: k as f64 / n as f64,
+            });
+            Ok(mapped)
+        })
+        .collect()
+}
+
+/// The dataset of a set of recordings, and the configuration [`fit_model`] is to use with it
+/// (classes from the labels, the depth regressor off unless every fault has a depth).
+pub fn recorded_dataset(
+    config: &TrainingConfig,
+    source: &RecordingsSource,
+    manifest: &Manifest,
+    recordings: &[LabelledRecording],
+    progress: &(dyn Fn(f64) + Sync),
+    cancel: &AtomicBool,
+) -> Result<(TrainingConfig, Dataset), LearnError> {
+    let file = |r: &LabelledRecording| manifest.base_dir.join(&r.entry.file).display().to_string();
+    let first = recordings
+        .first()
+        .ok_or_else(|| LearnError::Data("the manifest lists no recording".into()))?;
+
+    // Classes: the healthy label first, then the faults in manifest order.
+    let mut labels: Vec<&str> = vec![source.healthy_label.as_str()];
+    for r in recordings {
+        if !labels.contains(&r.label.as_str()) {
+            labels.push(&r.label);
+        }
+    }
+    if !recordings.iter().any(|r| r.label == source.healthy_label) {
+        return Err(LearnError::Data(format!(
+            "no recording is labelled `{}` (recordings.healthy_label)",
+            source.healthy_label
+        )));
+    }
+    if labels.len() < 2 {
+        return Err(LearnError::Data(
+            "every recording has the healthy label; at least one fault label is needed".into(),
+        ));
+    }
+    let classes: Vec<ClassSpec> = labels
+        .iter()
+        .enumerate()
+        .map(|(i, &name)| ClassSpec {
+            name: name.to_owned(),
+            crack_depth_mm: if i == 0 {
+                Some(0.0)
+            } else {
+                source.crack_depth_mm.get(name).copied()
+            },
+        })
+        .collect();
+
+    // Channels, quantity, rate and shaft speed: one for all recordings.
+    let names: Vec<String> = if source.channels.is_empty() {
+        first.channel_names.clone()
+    } else {
+        source.channels.clone()
+    };
+    let columns: Vec<Vec<usize>> = recordings
+        .iter()
+        .map(|r| {
+            names
+                .iter()
+                .map(|n| {
+                    r.channel_names.iter().position(|c| c == n).ok_or_else(|| {
+                        LearnError::Data(format!(
+                            "{}: no channel `{n}` (channels: {})",
+                            file(r),
+                            r.channel_names.join(", ")
+                        ))
+                    })
+                })
+                .collect()
+        })
+        .collect::<Result<_, _>>()?;
+    let quantity = match manifest.quantity.trim().to_ascii_lowercase().as_str() {
+        "acceleration" => Quantity::Acceleration,
+        "velocity" => Quantity::Velocity,
+        "displacement" => Quantity::Displacement,
+        other => {
+            return Err(LearnError::Config(format!(
+                "manifest quantity `{other}` is not acceleration, velocity or displacement"
+            )))
+        }
+    };
+    let measured = match config.features.phase_space {
+        PhaseSpaceMethod::Kinematic { measured, .. } | PhaseSpaceMethod::Delay { measured, .. } => {
+            measured
+        }
+    };
+    if measured != quantity {
+        return Err(LearnError::Config(format!(
+            "the recordings measure {quantity:?} but features.phase_space expects {measured:?}"
+        )));
+    }
+    let rate_hz = first.entry.sample_rate_hz;
+    if let Some(r) = recordings
+        .iter()
+        .find(|r| r.entry.sample_rate_hz != rate_hz)
+    {
+        return Err(LearnError::Data(format!(
+            "{}: sample rate {:?} Hz differs from {:?} Hz of {}; give every recording the same \
+             rate, or none (per-sample units)",
+            file(r),
+            r.entry.sample_rate_hz,
+            rate_hz,
+            file(first)
+        )));
+    }
+    let rate = SampleRate::from_option(rate_hz)?;
+    let extractor = config.features.build()?;
+    let with_indicators = recordings
+        .iter()
+        .all(|r| extractor.indicators_applicable(r.entry.sample_rate_hz, r.entry.shaft_speed_hz));
+    let speeds: Vec<f64> = recordings
+        .iter()
+        .filter_map(|r| r.entry.shaft_speed_hz)
+        .collect();
+    let trained_speed_hz = if speeds.len() == recordings.len() {
+        [
+            speeds.iter().copied().fold(f64::INFINITY, f64::min),
+            speeds.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        ]
+    } else {
+        [0.0, 0.0]
+    };
+
+    // Groups and the held-out ones.
+    let mut group_names: Vec<String> = Vec::new();
+    let group_of_run: Vec<usize> = recordings
+        .iter()
+        .map(|r| {
+            let name = r.entry.group.clone().unwrap_or_else(|| file(r));
+            match group_names.iter().position(|g| *g == name) {
+                Some(g) => g,
+                None => {
+                    group_names.push(name);
+                    group_names.len() - 1
+                }
+            }
+        })
+        .collect();
+    let held_out = held_out_groups(config, source, &group_names)?;
+
+    let runs: Vec<RunSpec> = recordings
+        .iter()
+        .enumerate()
+        .map(|(id, r)| {
+            let class = labels.iter().position(|&l| l == r.label);
+            let depth = class.and_then(|c| classes[c].crack_depth_mm);
+            RunSpec {
+                id,
+                class,
+                crack_depth_mm: depth.unwrap_or(0.0),
+                operating_point: OperatingPoint {
+                    input_speed_hz: r.entry.shaft_speed_hz.unwrap_or(0.0),
+                    load_torque_nm: 0.0,
+                },
+                crack_phase_rad: 0.0,
+                snr_db: None,
+                seed: 0,
+                held_out: held_out.contains(&group_of_run[id]),
+            }
+        })
+        .collect();
+
+    // Windows and features.
+    let n = source.window_samples;
+    let min_samples = config.features.min_samples;
+    let done = AtomicUsize::new(0);
+    let per_run: Vec<Vec<Vec<f64>>> = recordings
+        .par_iter()
+        .zip(columns.par_iter())
+        .map_init(ExtractScratch::default, |scratch, (r, cols)| {
+            if cancel.load(Ordering::Relaxed) {
+                return Err(LearnError::Cancelled);
+            }
+            let len = r.channels.first().map_or(0, Vec::len);
+            if len < n {
+                return Err(LearnError::Data(format!(
+                    "{}: {len} samples, shorter than one window of {n}",
+                    file(r)
+                )));
+            }
+            let shaft = with_indicators.then_some(r.entry.shaft_speed_hz).flatten();
+            let windows = (0..len / n)
+                .map(|w| {
+                    let slices: Vec<(&str, &[f64])> = names
+                        .iter()
+                        .zip(cols)
+                        .map(|(name, &c)| (name.as_str(), &r.channels[c][w * n..(w + 1) * n]))
+                        .collect();
+                    let window = Window::new(&slices, rate, min_samples)?;
+                    let mut out = Vec::new();
+                    extractor.extract_window(&window, shaft, scratch, &mut out)?;
+                    Ok(out)
+                })
+                .collect::<Result<Vec<_>, LearnError>>()?;
+            let k = done.fetch_add(1, Ordering::Relaxed) + 1;
+            progress(k as f64 / recordings.len() as f64);
+            Ok(windows)
+        })
+        .collect::<Result<_, _>>()?;
+    let name_refs: Vec<&str> = names.iter().map(String::as_str).collect();
+    let descriptors = extractor.descriptors(&name_refs, with_indicators);
+    let mut dataset = assemble(descriptors, &runs, per_run)?;
+    dataset.recorded = Some(RecordedInput {
+        channels: names
+            .iter()
+            .map(|name| ContractChannel {
+                name: name.clone(),
+                quantity,
+                unit: manifest.unit.clone(),
+            })
+            .collect(),
+        sample_rate_hz: rate_hz,
+        window_samples: n,
+        trained_speed_hz,
+        group_of_run,
+        group_names,
+        files: recordings.iter().map(file).collect(),
+    });
+
+    let mut effective = config.clone();
+    let all_depths = classes[1..].iter().all(|c| c.crack_depth_mm.is_some());
+    effective.depth.enabled = config.depth.enabled && all_depths;
+    effective.classes = classes;
+    effective.report_pairs = Vec::new();
+    Ok((effective, dataset))
+}
+
+/// Indices of the held-out groups: the named ones, or a seeded `held_out_fraction` of all.
+fn held_out_groups(
+    config: &TrainingConfig,
+    source: &RecordingsSource,
+    group_names: &[String],
+) -> Result<Vec<usize>, LearnError> {
+    if !source.held_out_groups.is_empty() {
+        return source
+            .held_out_groups
+            .iter()
+            .map(|g| {
+                group_names.iter().position(|n| n == g).ok_or_else(|| {
+                    LearnError::Config(format!(
+                        "`recordings.held_out_groups`: no recording has group `{g}` (groups: {})",
+                        group_names.join(", ")
+                    ))
+                })
+            })
+            .collect();
+    }
+    if config.held_out_fraction <= 0.0 {
+        return Ok(Vec::new());
+    }
+    let n = ((group_names.len() as f64 * config.held_out_fraction).round() as usize)
+        .max(1)
+        .min(group_names.len().saturating_sub(2));
+    let mut ids: Vec<usize> = (0..group_names.len()).collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+    rng.set_stream(HOLD_OUT_STREAM);
+    ids.shuffle(&mut rng);
+    ids.truncate(n);
+    ids.sort_unstable();
+    Ok(ids)
+}
