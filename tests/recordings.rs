@@ -1,8 +1,14 @@
-//! Measured recordings: the shipped SpectraQuest manifest reads completely, and malformed files
-//! are refused with errors naming file and line.
+//! Measured recordings: the shipped SpectraQuest manifest reads completely, malformed files are
+//! refused with errors naming file and line (also through training), and a small model trained on
+//! two loads classifies a third, with no sample rate.
 
 use std::path::Path;
+use std::sync::atomic::AtomicBool;
 
+use gearbox_diag::learn::{
+    train, train_on_manifest, ChannelRecord, DiagnoseError, DiagnoseRequest, DiagnosisModel,
+    LearnError, RecordingsSource, TrainingConfig,
+};
 use gearbox_diag::recordings::{Manifest, Recording, RecordingError};
 
 #[test]
@@ -56,4 +62,210 @@ fn malformed_files_name_file_and_line() {
     let missing = Recording::from_file(&dir.join("nope.csv")).unwrap_err();
     assert!(matches!(missing, RecordingError::Io { .. }));
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A small configuration for training on a few recordings: short grids, few windows per fit.
+fn small_config() -> TrainingConfig {
+    let toml = r#"
+        name = "spectraquest-test"
+        [recordings]
+        manifest = "data/spectraquest.toml"
+        window_samples = 2048
+        channels = ["a1", "a2", "a3", "a4"]
+        [svm]
+        folds = 2
+        c_grid = [1.0, 10.0]
+        gamma_scale_grid = [1.0]
+        windows_per_run = 8
+        [selection]
+        folds = 2
+        max_features = 3
+        candidates = 8
+        patience = 1
+    "#;
+    TrainingConfig::from_toml(toml).unwrap()
+}
+
+/// The SpectraQuest manifest restricted to the given load groups.
+fn manifest_of(groups: &[&str]) -> Manifest {
+    let mut m = Manifest::load(Path::new("data/spectraquest.toml")).unwrap();
+    m.recordings
+        .retain(|e| groups.contains(&e.group.as_deref().unwrap_or("")));
+    m
+}
+
+/// A diagnose request holding one whole recording, without a sample rate.
+fn request_of(file: &str) -> DiagnoseRequest {
+    let manifest = Manifest::load(Path::new("data/spectraquest.toml")).unwrap();
+    let rec = Recording::from_file(&manifest.base_dir.join(file)).unwrap();
+    DiagnoseRequest {
+        sample_rate_hz: None,
+        shaft_speed_hz: None,
+        channels: rec
+            .channel_names
+            .iter()
+            .zip(&rec.channels)
+            .map(|(name, samples)| ChannelRecord {
+                name: name.clone(),
+                quantity: "acceleration".into(),
+                unit: "raw".into(),
+                samples: samples.clone(),
+            })
+            .collect(),
+    }
+}
+
+#[test]
+fn a_model_trained_on_two_loads_classifies_an_unseen_load_without_a_sample_rate() {
+    let cancel = AtomicBool::new(false);
+    let manifest = manifest_of(&["load_0", "load_90"]);
+    let outcome = train_on_manifest(&small_config(), &manifest, &|_| {}, &cancel).unwrap();
+    let model = outcome.model;
+    assert_eq!(model.class_names(), ["healthy", "broken_tooth"]);
+    assert_eq!(model.payload().classes[1].crack_depth_mm, None);
+    let contract = model.input_contract();
+    assert_eq!(contract.sample_rate_hz, None);
+    assert_eq!(contract.window_samples, 2048);
+    assert!(!contract.requires_shaft_speed);
+    assert!(contract.channels.iter().all(|c| c.unit == "raw"));
+    // The model file round-trips (fingerprint with an unknown rate included).
+    let reloaded = DiagnosisModel::from_bytes(&model.to_bytes()).unwrap();
+    for (file, verdict, class) in [
+        ("h30hz50.csv", "healthy", "healthy"),
+        ("b30hz50.csv", "cracked", "broken_tooth"),
+    ] {
+        let path = format!("../../shared/data/real/spectraquest_gearbox/{file}");
+        let mut request = request_of(&path);
+        request
+            .channels
+            .iter_mut()
+            .for_each(|c| c.samples.truncate(16 * 2048));
+        let r = reloaded.diagnose(&request).unwrap();
+        assert_eq!(
+            (r.verdict.as_str(), r.class.as_str()),
+            (verdict, class),
+            "{file}"
+        );
+        let right = r.windows.iter().filter(|w| w.class == class).count();
+        assert!(
+            right * 10 >= r.windows.len() * 9,
+            "{file}: {right} of {}",
+            r.windows.len()
+        );
+        assert_eq!(r.crack_depth_mm, 0.0);
+        // With a sample rate the model still answers, and says the rate was ignored.
+        request.sample_rate_hz = Some(12_800.0);
+        let with_rate = reloaded.diagnose(&request).unwrap();
+        assert_eq!(with_rate.probabilities, r.probabilities);
+        assert!(with_rate.warnings.iter().any(|w| w.contains("ignored")));
+    }
+    // Another unit than the one trained on is refused (no factor from `raw` is known).
+    let mut request = request_of("../../shared/data/real/spectraquest_gearbox/h30hz50.csv");
+    request.channels[0].unit = "m/s^2".into();
+    assert!(matches!(
+        reloaded.diagnose(&request),
+        Err(DiagnoseError::WrongUnit { .. })
+    ));
+}
+
+#[test]
+fn bad_recordings_fail_training_with_file_and_line() {
+    let dir = std::env::temp_dir().join(format!("gearbox-diag-rec-train-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let good: String = std::iter::once("a1,a2\n".to_owned())
+        .chain((0..300).map(|i| format!("{},{}\n", (i as f64 * 0.3).sin(), i % 7)))
+        .collect();
+    std::fs::write(dir.join("good.csv"), &good).unwrap();
+    std::fs::write(dir.join("ragged.csv"), "a1,a2\n1,2\n3,4,5\n").unwrap();
+    std::fs::write(dir.join("text.csv"), "a1,a2\n1,2\n3,four\n").unwrap();
+    std::fs::write(dir.join("empty.csv"), "").unwrap();
+    let cancel = AtomicBool::new(false);
+    let mut config = small_config();
+    let train_with = |config: &mut TrainingConfig, bad: &str| {
+        let manifest = dir.join("m.toml");
+        std::fs::write(
+            &manifest,
+            format!(
+                "[[recordings]]\nfile = \"good.csv\"\nlabel = \"healthy\"\n\n\
+                 [[recordings]]\nfile = \"{bad}\"\nlabel = \"broken_tooth\"\n"
+            ),
+        )
+        .unwrap();
+        config.recordings.as_mut().unwrap().manifest = manifest;
+        config.recordings.as_mut().unwrap().channels.clear();
+        config.recordings.as_mut().unwrap().window_samples = 64;
+        train(config, &|_| {}, &cancel).unwrap_err()
+    };
+    let err = train_with(&mut config, "ragged.csv");
+    assert!(matches!(
+        err,
+        LearnError::Recording(RecordingError::Ragged { line: 3, .. })
+    ));
+    assert!(
+        err.to_string()
+            .ends_with("ragged.csv:3: 3 fields, the header has 2"),
+        "{err}"
+    );
+    let err = train_with(&mut config, "text.csv");
+    assert!(
+        err.to_string()
+            .ends_with("text.csv:3: column \"a2\" holds \"four\", not a finite number"),
+        "{err}"
+    );
+    let err = train_with(&mut config, "empty.csv");
+    assert!(
+        matches!(err, LearnError::Recording(RecordingError::Empty { .. })),
+        "{err}"
+    );
+    // A manifest entry without a label: the manifest's file and the entry's line.
+    let manifest = dir.join("nolabel.toml");
+    std::fs::write(
+        &manifest,
+        "quantity = \"acceleration\"\n\n[[recordings]]\nfile = \"good.csv\"\nlabel = \"healthy\"\n\n\
+         [[recordings]]\nfile = \"good.csv\"\n",
+    )
+    .unwrap();
+    config.recordings.as_mut().unwrap().manifest = manifest;
+    let err = train(&config, &|_| {}, &cancel).unwrap_err();
+    assert!(
+        err.to_string()
+            .ends_with("nolabel.toml:7: recording 2 (good.csv) has no label"),
+        "{err}"
+    );
+    // A configuration that names a channel the recordings lack.
+    let manifest = dir.join("two.toml");
+    std::fs::write(
+        &manifest,
+        "[[recordings]]\nfile = \"good.csv\"\nlabel = \"healthy\"\n\n\
+         [[recordings]]\nfile = \"good.csv\"\nlabel = \"broken_tooth\"\n",
+    )
+    .unwrap();
+    config.recordings.as_mut().unwrap().manifest = manifest;
+    config.recordings.as_mut().unwrap().channels = vec!["a9".into()];
+    let err = train(&config, &|_| {}, &cancel).unwrap_err();
+    assert!(err.to_string().contains("no channel `a9`"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn recordings_source_parses_with_defaults_and_rejects_unknown_fields() {
+    let c = TrainingConfig::from_toml("[recordings]\nmanifest = \"m.toml\"\n").unwrap();
+    let s = c.recordings.as_ref().unwrap();
+    assert_eq!(s.window_samples, 2048);
+    assert_eq!(s.healthy_label, "healthy");
+    c.validate().unwrap();
+    assert!(TrainingConfig::from_toml("[recordings]\nmanifest = \"m\"\nwindow = 3\n").is_err());
+    let c = TrainingConfig::from_toml("[recordings]\nwindow_samples = 8\n").unwrap();
+    assert!(c.validate().is_err());
+    let mut s = RecordingsSource {
+        manifest: "m.toml".into(),
+        ..RecordingsSource::default()
+    };
+    s.resolve_against(Path::new("models"));
+    assert_eq!(s.manifest, Path::new("models/m.toml"));
+    let json = serde_json::to_string(&TrainingConfig::default()).unwrap();
+    assert!(
+        !json.contains("recordings"),
+        "no source: the field is left out"
+    );
 }

@@ -36,6 +36,15 @@ pub struct EvaluateArgs {
     /// Skip the per-feature-set models (the slowest part).
     #[arg(long)]
     pub no_set_models: bool,
+    /// Leave one load out on labelled recordings instead: a training configuration with a
+    /// `[recordings]` section (its settings are used) or a manifest (default settings). Writes
+    /// report.md and report.json to `--out`; `--model` and the other options are not used.
+    #[arg(long)]
+    pub recordings: Option<PathBuf>,
+    /// Window lengths to compare with `--recordings`, comma separated (default: the
+    /// configuration's `recordings.window_samples`).
+    #[arg(long, value_delimiter = ',')]
+    pub window_samples: Vec<usize>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -43,6 +52,32 @@ pub struct EvaluateArgs {
 
 /// Runs `evaluate`.
 pub fn run(args: &EvaluateArgs) -> Result<(), String> {
+    if let Some(path) = &args.recordings {
+        let lengths = if args.window_samples.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " --window-samples {}",
+                args.window_samples
+                    .iter()
+                    .map(usize::to_string)
+                    .collect::<Vec<_>>()
+                    .join(",")
+            )
+        };
+        let command = format!(
+            "gearbox-diag evaluate --recordings {}{lengths} --out {}",
+            path.display(),
+            args.out.display()
+        );
+        return super::evaluate_groups::run(
+            path,
+            &args.window_samples,
+            &args.out,
+            args.quiet,
+            &command,
+        );
+    }
     let model = match &args.model {
         Some(p) => DiagnosisModel::load(p).map_err(|e| e.to_string())?,
         None => default_model(),

@@ -5,6 +5,7 @@
 
 mod diagnose;
 mod evaluate;
+mod evaluate_groups;
 mod plot;
 mod serve;
 mod simulate;
@@ -66,7 +67,8 @@ pub enum Command {
     Train(train::TrainArgs),
     /// Diagnose a request JSON (the body of POST /diagnose) and print the response JSON.
     Diagnose(diagnose::DiagnoseArgs),
-    /// Evaluate a model on fresh runs (fair vs paper split, noise, operating points, depth, feature sets).
+    /// Evaluate a model on fresh runs (fair vs paper split, noise, operating points, depth, feature sets),
+    /// or leave one load out on labelled recordings (`--recordings`).
     Evaluate(evaluate::EvaluateArgs),
     /// Serve the HTTP API (diagnosis, simulation, model registry, retraining).
     Serve(crate::service::ServeConfig),

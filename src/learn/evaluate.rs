@@ -4,6 +4,7 @@
 //! holds what every consumer of predictions needs: [`decide_class`] (the verdict rule), the
 //! [`ConfusionMatrix`], and the metric records a model file stores ([`ModelMetrics`]).
 
+pub mod groups;
 pub mod protocol;
 
 use serde::{Deserialize, Serialize};

@@ -77,10 +77,13 @@ pub enum RecordingError {
         reason: String,
     },
     /// A manifest entry has no label.
-    #[error("{file}: recording {entry} ({recording}) has no label")]
+    #[error("{file}:{}recording {entry} ({recording}) has no label", line.map(|l| format!("{l}: ")).unwrap_or_else(|| " ".into()))]
     MissingLabel {
         /// Manifest file.
         file: String,
+        /// 1-based line where the entry starts (its `[[recordings]]` header in TOML, its
+        /// `"file"` key in JSON), when it can be found.
+        line: Option<usize>,
         /// 1-based entry number.
         entry: usize,
         /// The recording's file.
@@ -318,6 +321,7 @@ impl Manifest {
             if entry.label.as_deref().is_none_or(|l| l.trim().is_empty()) {
                 return Err(RecordingError::MissingLabel {
                     file: source.into(),
+                    line: entry_line(text, i),
                     entry: i + 1,
                     recording: entry.file.display().to_string(),
                 });
@@ -366,6 +370,23 @@ impl Manifest {
             })
             .collect()
     }
+}
+
+/// 1-based line of the `index`-th (0-based) recording entry of a manifest's text: the line of
+/// its `[[recordings]]` header (TOML) or of its `"file"` key (JSON).
+fn entry_line(text: &str, index: usize) -> Option<usize> {
+    let json = text.trim_start().starts_with('{');
+    text.lines()
+        .enumerate()
+        .flat_map(|(i, l)| {
+            let hits = if json {
+                l.matches("\"file\"").count()
+            } else {
+                usize::from(l.trim_start().starts_with("[[recordings]]"))
+            };
+            std::iter::repeat(i + 1).take(hits)
+        })
+        .nth(index)
 }
 
 /// Applies an entry's column mapping to a parsed recording.
@@ -463,7 +484,7 @@ mod tests {
         let missing = Manifest::parse("[[recordings]]\nfile = \"h.csv\"\n", "m.toml").unwrap_err();
         assert_eq!(
             missing.to_string(),
-            "m.toml: recording 1 (h.csv) has no label"
+            "m.toml:1: recording 1 (h.csv) has no label"
         );
         let rate = Manifest::parse(
             "[[recordings]]\nfile = \"h.csv\"\nlabel = \"x\"\nsample_rate_hz = -5\n",
@@ -475,6 +496,14 @@ mod tests {
             "m.json",
         );
         assert!(json.is_ok());
+        let json = Manifest::parse(
+            "{\"recordings\": [\n {\"file\": \"a.csv\", \"label\": \"b\"},\n {\"file\": \"c.csv\"}]}",
+            "m.json",
+        );
+        assert_eq!(
+            json.unwrap_err().to_string(),
+            "m.json:3: recording 2 (c.csv) has no label"
+        );
         assert!(Manifest::parse("recordings = 3", "m.toml").is_err());
     }
 

@@ -1,0 +1,254 @@
+//! Leave one group out on recordings: for each manifest group (e.g. a load), train on the others
+//! and test on it, per feature set.
+//!
+//! This is how a model trained on measured data is judged on operating conditions it has not
+//! seen. The recordings are read and their features extracted once (every set the configuration
+//! enables); each feature set is then a column subset of that dataset, and each fold marks one
+//! group as held out and calls the same [`fit_model`] as training, whose held-out scoring is the
+//! fold's test. Per recording two rules are reported: the majority of the window verdicts, and
+//! the service's rule (the normalised geometric mean of the window probabilities,
+//! [`combine_windows`]).
+
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use super::protocol::restrict;
+use super::{decide_class, predict_rows, ConfusionMatrix};
+use crate::features::FeatureSet;
+use crate::learn::diagnose::combine_windows;
+use crate::learn::recorded::{read_recordings, recorded_dataset};
+use crate::learn::train::{fit_model, StageTimings};
+use crate::learn::{LearnError, Progress, Stage, TrainingConfig};
+use crate::recordings::Manifest;
+
+/// One recording of a test group and what the fold's model said about it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordingVerdict {
+    /// The CSV file.
+    pub file: String,
+    /// Its label.
+    pub label: String,
+    /// Windows scored.
+    pub windows: usize,
+    /// Windows classified correctly.
+    pub windows_right: usize,
+    /// Class by majority of the window verdicts.
+    pub majority: String,
+    /// Class by the combined probabilities (the service's rule).
+    pub combined: String,
+}
+
+/// One fold: the group tested and the scores on it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GroupFold {
+    /// The held-out group.
+    pub group: String,
+    /// Windows scored.
+    pub windows: usize,
+    /// Window accuracy.
+    pub window_accuracy: f64,
+    /// Recording accuracy, majority of windows.
+    pub record_majority_accuracy: f64,
+    /// Recording accuracy, combined probabilities.
+    pub record_combined_accuracy: f64,
+    /// Group cross-validated accuracy on the training groups (as training reports it).
+    pub cv_accuracy: f64,
+    /// Features the fold's model selected.
+    pub selected: Vec<String>,
+    /// Per recording.
+    pub recordings: Vec<RecordingVerdict>,
+}
+
+/// All folds of one feature set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SetOutcome {
+    /// `pst`, `statistics`, `indicators` or `all` (every enabled set).
+    pub set: String,
+    /// Features of the set per window.
+    pub features: usize,
+    /// One per group.
+    pub folds: Vec<GroupFold>,
+    /// Window accuracy over every fold's test windows.
+    pub window_accuracy: f64,
+    /// Lowest window accuracy of a fold.
+    pub worst_window_accuracy: f64,
+    /// Recording accuracy over all folds, majority of windows.
+    pub record_majority_accuracy: f64,
+    /// Recording accuracy over all folds, combined probabilities.
+    pub record_combined_accuracy: f64,
+    /// Per-window confusion matrix over all folds.
+    pub window_confusion: ConfusionMatrix,
+    /// Per-recording confusion matrix (combined probabilities) over all folds.
+    pub record_confusion: ConfusionMatrix,
+}
+
+/// The whole leave-one-group-out evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GroupOutReport {
+    /// Samples per window.
+    pub window_samples: usize,
+    /// Sample rate of the recordings (None: unknown, per-sample units).
+    pub sample_rate_hz: Option<f64>,
+    /// Recordings and windows in the dataset.
+    pub recordings: usize,
+    /// Windows in the dataset.
+    pub windows: usize,
+    /// The groups, in manifest order.
+    pub groups: Vec<String>,
+    /// Class names.
+    pub classes: Vec<String>,
+    /// One per feature set.
+    pub sets: Vec<SetOutcome>,
+    /// Wall-clock seconds.
+    pub seconds: f64,
+}
+
+/// Leave one group out for every feature set the configuration enables (each alone, then all
+/// together), with `config.recordings`' settings on `manifest`.
+pub fn leave_one_group_out(
+    config: &TrainingConfig,
+    manifest: &Manifest,
+    progress: &(dyn Fn(Progress) + Sync),
+    cancel: &AtomicBool,
+) -> Result<GroupOutReport, LearnError> {
+    let t0 = Instant::now();
+    let mut config = config.clone();
+    let source = config.recordings.clone().unwrap_or_default();
+    config.recordings = Some(source.clone());
+    config.validate()?;
+    let quiet = |_: Progress| {};
+    let recordings = read_recordings(manifest, &quiet, cancel)?;
+    let (effective, dataset) =
+        recorded_dataset(&config, &source, manifest, &recordings, &|_| {}, cancel)?;
+    drop(recordings);
+    let recorded = dataset
+        .recorded
+        .clone()
+        .expect("recorded_dataset sets the recorded input");
+    let classes: Vec<String> = effective.classes.iter().map(|c| c.name.clone()).collect();
+    let mut sets: Vec<(String, Vec<usize>)> = Vec::new();
+    for (name, set) in [
+        ("pst", FeatureSet::Pst),
+        ("statistics", FeatureSet::Statistic),
+        ("indicators", FeatureSet::Indicator),
+    ] {
+        let columns: Vec<usize> = (0..dataset.feature_sets.len())
+            .filter(|&c| dataset.feature_sets[c] == set)
+            .collect();
+        if !columns.is_empty() {
+            sets.push((name.to_owned(), columns));
+        }
+    }
+    if sets.len() > 1 {
+        sets.push(("all".to_owned(), (0..dataset.feature_names.len()).collect()));
+    }
+    let groups = recorded.group_names.len();
+    let total = (sets.len() * groups) as f64;
+    let mut outcomes = Vec::new();
+    for (s, (set_name, columns)) in sets.iter().enumerate() {
+        let base = restrict(&dataset, columns);
+        let mut folds = Vec::new();
+        let mut window_confusion = ConfusionMatrix::new(classes.clone());
+        let mut record_confusion = ConfusionMatrix::new(classes.clone());
+        let mut majority_right = 0;
+        let mut records = 0;
+        for g in 0..groups {
+            progress(Progress {
+                stage: Stage::Evaluating,
+                fraction: (s * groups + g) as f64 / total,
+            });
+            let mut data = base.clone();
+            for (run, spec) in data.runs.iter_mut().enumerate() {
+                spec.held_out = recorded.group_of_run[run] == g;
+            }
+            let outcome = fit_model(
+                &effective,
+                &data,
+                &quiet,
+                cancel,
+                Instant::now(),
+                StageTimings::default(),
+            )?;
+            let model = &outcome.model;
+            let healthy = model.healthy_class();
+            let rows = data.rows_where(|r, _| r.held_out);
+            let predictions = predict_rows(model, &data, &rows);
+            let mut verdicts = Vec::new();
+            for run in (0..data.runs.len()).filter(|&r| data.runs[r].held_out) {
+                let Some(truth) = data.runs[run].class else {
+                    continue;
+                };
+                let mine: Vec<&[f64]> = predictions
+                    .iter()
+                    .filter(|p| p.run == run)
+                    .map(|p| p.probabilities.as_slice())
+                    .collect();
+                let mut votes = vec![0usize; classes.len()];
+                for p in &mine {
+                    let (c, _) = decide_class(p, healthy);
+                    votes[c] += 1;
+                    window_confusion.add(truth, c);
+                }
+                // Ties go to the lower class index (healthy first).
+                let majority = (0..classes.len())
+                    .max_by_key(|&c| (votes[c], std::cmp::Reverse(c)))
+                    .unwrap_or(healthy);
+                let (combined, _) = decide_class(&combine_windows(&mine, classes.len()), healthy);
+                record_confusion.add(truth, combined);
+                majority_right += usize::from(majority == truth);
+                records += 1;
+                verdicts.push(RecordingVerdict {
+                    file: recorded.files[run].clone(),
+                    label: classes[truth].clone(),
+                    windows: mine.len(),
+                    windows_right: votes[truth],
+                    majority: classes[majority].clone(),
+                    combined: classes[combined].clone(),
+                });
+            }
+            let held = &model.payload().metrics.held_out;
+            let fold_records = verdicts.len().max(1) as f64;
+            folds.push(GroupFold {
+                group: recorded.group_names[g].clone(),
+                windows: held.windows,
+                window_accuracy: held.window_accuracy,
+                record_majority_accuracy: verdicts.iter().filter(|v| v.majority == v.label).count()
+                    as f64
+                    / fold_records,
+                record_combined_accuracy: verdicts.iter().filter(|v| v.combined == v.label).count()
+                    as f64
+                    / fold_records,
+                cv_accuracy: model.payload().metrics.cv_accuracy,
+                selected: outcome.report.selected.clone(),
+                recordings: verdicts,
+            });
+        }
+        outcomes.push(SetOutcome {
+            set: set_name.clone(),
+            features: columns.len(),
+            window_accuracy: window_confusion.accuracy(),
+            worst_window_accuracy: folds.iter().map(|f| f.window_accuracy).fold(1.0, f64::min),
+            record_majority_accuracy: majority_right as f64 / records.max(1) as f64,
+            record_combined_accuracy: record_confusion.accuracy(),
+            window_confusion,
+            record_confusion,
+            folds,
+        });
+    }
+    progress(Progress {
+        stage: Stage::Evaluating,
+        fraction: 1.0,
+    });
+    Ok(GroupOutReport {
+        window_samples: source.window_samples,
+        sample_rate_hz: recorded.sample_rate_hz,
+        recordings: dataset.runs.len(),
+        windows: dataset.len(),
+        groups: recorded.group_names.clone(),
+        classes,
+        sets: outcomes,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
