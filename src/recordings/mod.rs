@@ -384,7 +384,7 @@ fn entry_line(text: &str, index: usize) -> Option<usize> {
             } else {
                 usize::from(l.trim_start().starts_with("[[recordings]]"))
             };
-            std::iter::repeat(i + 1).take(hits)
+            std::iter::repeat_n(i + 1, hits)
         })
         .nth(index)
 }
