@@ -269,3 +269,19 @@ fn recordings_source_parses_with_defaults_and_rejects_unknown_fields() {
         "no source: the field is left out"
     );
 }
+
+#[test]
+fn the_shipped_spectraquest_model_loads_with_an_unknown_rate() {
+    let model = DiagnosisModel::load(Path::new("models/spectraquest.model")).unwrap();
+    assert_eq!(model.name(), "spectraquest");
+    let contract = model.input_contract();
+    assert_eq!(contract.sample_rate_hz, None);
+    assert_eq!(contract.channels.len(), 4);
+    assert!(model.held_out_accuracy() >= 0.99);
+    let mut request = request_of("../../shared/data/real/spectraquest_gearbox/b30hz40.csv");
+    request
+        .channels
+        .iter_mut()
+        .for_each(|c| c.samples.truncate(4 * 2048));
+    assert_eq!(model.diagnose(&request).unwrap().class, "broken_tooth");
+}

@@ -1,7 +1,8 @@
 //! The training pipeline: configuration in, a ready [`DiagnosisModel`] and a report out.
 //!
 //! Stages, in order (each reported through the progress callback, cancellable at every task):
-//! 1. `simulating`: plan the runs ([`plan_runs`]) and simulate them in parallel;
+//! 1. `simulating`: plan the runs ([`plan_runs`]) and simulate them in parallel (with
+//!    `config.recordings`, `reading` the manifest's recordings instead: [`super::recorded`]);
 //! 2. `features`: cut every record into windows and extract all features;
 //! 3. `grid_search`: rank features by Fisher score on the training runs, keep the best
 //!    `selection.candidates`, and search C x gamma by `svm.folds`-fold group cross-validation;
