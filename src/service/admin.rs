@@ -51,18 +51,35 @@ pub fn routes(state: &Arc<AppState>) -> Vec<(&'static str, MethodRouter<Arc<AppS
 /// Parses a retrain body: a training configuration (every field optional) plus `model` (the
 /// target name, `default` if absent) and `dataset` (an uploaded dataset id to train on).
 ///
-/// `recordings` is refused: a client must never name a server path; only a dataset id, which
-/// the store resolves, leads to files.
+/// `recordings.manifest` is refused: a client must never name a server path; only a dataset
+/// id, which the store resolves, leads to files. The other `recordings` settings (window
+/// length, channels, healthy label, depths, held-out groups) may come with a `dataset`.
 fn retrain_request(
     state: &AppState,
     mut object: Map<String, Value>,
 ) -> Result<RetrainRequest, AppError> {
-    if object.contains_key("recordings") {
-        return Err(AppError::Unprocessable(
-            "`recordings` cannot be set in a request: upload the recordings with POST \
-             /admin/datasets and name the dataset with `dataset`"
-                .into(),
-        ));
+    if let Some(recordings) = object.get_mut("recordings") {
+        let Value::Object(settings) = recordings else {
+            return Err(AppError::InvalidShape(
+                "`recordings` must be an object of recording settings".into(),
+            ));
+        };
+        if settings.contains_key("manifest") {
+            return Err(AppError::Unprocessable(
+                "`recordings.manifest` cannot be set in a request: upload the recordings with \
+                 POST /admin/datasets and name the dataset with `dataset`"
+                    .into(),
+            ));
+        }
+        if !object.contains_key("dataset") {
+            return Err(AppError::Unprocessable(
+                "`recordings` settings need a `dataset` to apply to (POST /admin/datasets)".into(),
+            ));
+        }
+        // Filled in from the dataset below; the field is required by the configuration type.
+        if let Some(Value::Object(settings)) = object.get_mut("recordings") {
+            settings.insert("manifest".into(), Value::String(String::new()));
+        }
     }
     let string = |object: &mut Map<String, Value>, field: &str| match object.remove(field) {
         None | Some(Value::Null) => Ok(None),

@@ -37,19 +37,13 @@ pub struct RetrainRequest {
     pub config: TrainingConfig,
 }
 
-/// The one place a dataset becomes training input: `recordings` points at the stored manifest.
-///
-/// MERGE(rec): `RecordingsSource` is a stub in `src/learn/config.rs` on the `svc` branch (only
-/// `manifest`, ignored by training); the `rec` branch defines the real one. If its other fields
-/// have no `Default`, set them here.
-// The stub has only `manifest`, so the struct update is needless until the merge.
-#[allow(clippy::needless_update)]
+/// The one place a dataset becomes training input: `recordings` points at the stored manifest
+/// (keeping any other recording settings the request gave).
 pub fn training_config(mut config: TrainingConfig, manifest: Option<PathBuf>) -> TrainingConfig {
     if let Some(manifest) = manifest {
-        config.recordings = Some(crate::learn::config::RecordingsSource {
-            manifest,
-            ..Default::default()
-        });
+        let mut source = config.recordings.take().unwrap_or_default();
+        source.manifest = manifest;
+        config.recordings = Some(source);
     }
     config
 }
