@@ -305,3 +305,23 @@ fn noise_has_the_requested_snr() {
     let snr = 10.0 * (var(c) / var(&noise)).log10();
     assert!((snr - 10.0).abs() < 0.2, "measured SNR {snr} dB");
 }
+
+#[test]
+fn a_huge_crack_phase_is_the_same_as_its_reduced_angle() {
+    use gearbox_diag::dynamics::GearboxSpec;
+    let spec = GearboxSpec::with_crack_mm(3.1);
+    let table = spec.stiffness_table(1 << 12).unwrap();
+    let run = |phase: f64| {
+        let config = SimulationConfig {
+            duration_s: 0.05,
+            transient_s: 0.02,
+            cracked_tooth_angle_rad: phase,
+            channels: vec![Channel::PinionYAcceleration],
+            ..SimulationConfig::default()
+        };
+        spec.simulate(&table, &config, &mut |_| {}).unwrap().samples
+    };
+    // Found by schemathesis: -5.7e16 rad left the mesh angle no precision and hung the run.
+    let huge = -5.7e16_f64;
+    assert_eq!(run(huge), run(huge.rem_euclid(std::f64::consts::TAU)));
+}

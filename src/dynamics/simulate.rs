@@ -477,7 +477,11 @@ pub fn simulate(
         )
     });
     let omega = 2.0 * std::f64::consts::PI * op.input_speed_hz;
-    let theta0 = config.cracked_tooth_angle_rad;
+    // The stiffness repeats every pinion revolution: reduce the phase so that a huge finite one
+    // (1e16 rad) keeps the angle's precision and the event search advances.
+    let theta0 = config
+        .cracked_tooth_angle_rad
+        .rem_euclid(std::f64::consts::TAU);
 
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let mut x = model.equilibrium(stiffness.stiffness_at(theta0))?;

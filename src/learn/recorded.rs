@@ -455,16 +455,30 @@ pub fn recorded_dataset(
                 )));
             }
             let shaft = with_indicators.then_some(r.entry.shaft_speed_hz).flatten();
+            // The record-level step, as `POST /diagnose` applies it to a request.
+            let mut samples: Vec<Vec<f64>> = Vec::new();
+            let mut noise = Vec::new();
+            if config.features.synchronous_average {
+                samples = cols.iter().map(|&c| r.channels[c].clone()).collect();
+                noise = extractor
+                    .prepare_record(&mut samples, rate, shaft)
+                    .unwrap_or_default();
+            }
+            let channel = |i: usize, c: usize| -> &[f64] {
+                samples.get(i).map_or(&r.channels[c], |s| s.as_slice())
+            };
             let windows = (0..len / n)
                 .map(|w| {
                     let slices: Vec<(&str, &[f64])> = names
                         .iter()
                         .zip(cols)
-                        .map(|(name, &c)| (name.as_str(), &r.channels[c][w * n..(w + 1) * n]))
+                        .enumerate()
+                        .map(|(i, (name, &c))| (name.as_str(), &channel(i, c)[w * n..(w + 1) * n]))
                         .collect();
                     let window = Window::new(&slices, rate, min_samples)?;
                     let mut out = Vec::new();
-                    extractor.extract_window(&window, shaft, scratch, &mut out)?;
+                    extractor
+                        .extract_window_in_record(&window, shaft, &noise, scratch, &mut out)?;
                     Ok(out)
                 })
                 .collect::<Result<Vec<_>, LearnError>>()?;
