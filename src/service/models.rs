@@ -15,7 +15,8 @@
 //!
 //! What serves a name when its registry has no `active` pointer: for `default` the model compiled
 //! into the binary; for a bundled name its file at the top of the model directory, read at
-//! startup (a missing or corrupt bundled file is a warning and the name is simply not served).
+//! startup, or without one the copy compiled into the binary (a corrupt bundled file is a
+//! warning and the name is simply not served).
 //! The repository's `models/` is the default model directory, so `cargo run --release -- serve`
 //! on a fresh clone serves the bundled models committed there.
 
@@ -34,6 +35,13 @@ pub const DEFAULT_MODEL: &str = "default";
 
 /// Models shipped beside the binary as `<model dir>/<name>.model`, served without a pointer.
 pub const BUNDLED_MODELS: &[&str] = &["spectraquest"];
+
+/// The bundled models compiled into the binary, served when the model directory has no file of
+/// that name, so a fresh model directory (a container volume) still serves them.
+const EMBEDDED_BUNDLED: &[(&str, &[u8])] = &[(
+    "spectraquest",
+    include_bytes!("../../models/spectraquest.model"),
+)];
 
 /// Folder of the registries of names other than `default`.
 const NAMED_DIR: &str = "named";
@@ -173,10 +181,20 @@ impl ModelStore {
         }
         let path = self.bundled_path(name)?;
         if !path.exists() {
-            if warn {
-                tracing::warn!(model = %name, path = %path.display(), "bundled model not found; not served");
-            }
-            return None;
+            // Not in this model directory (a container's volume, say): the copy compiled in.
+            let bytes = EMBEDDED_BUNDLED
+                .iter()
+                .find(|(n, _)| *n == name.as_str())
+                .map(|(_, b)| *b)?;
+            return match DiagnosisModel::from_bytes(bytes) {
+                Ok(model) => Some((model, ModelSource::Embedded)),
+                Err(e) => {
+                    if warn {
+                        tracing::warn!(model = %name, error = %e, "embedded bundled model cannot be loaded; not served");
+                    }
+                    None
+                }
+            };
         }
         match DiagnosisModel::load(&path) {
             Ok(model) => Some((model, ModelSource::Bundled)),
