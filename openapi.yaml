@@ -684,10 +684,10 @@ components:
               type: array
               items:
                 type: object
-                required: [name, crack_depth_mm]
+                required: [name]
                 properties:
                   name: {type: string}
-                  crack_depth_mm: {type: number}
+                  crack_depth_mm: {type: [number, 'null'], description: 'Absent for a fault of unknown extent (a measured broken tooth).'}
             input_contract: {$ref: '#/components/schemas/InputContract'}
             selected_features:
               type: array
@@ -702,7 +702,7 @@ components:
         model: {type: string, description: The model name the job trains for.}
         dataset: {type: string, description: The dataset it trains on (absent for simulated runs).}
         state: {type: string, enum: [running, succeeded, rejected, failed, cancelled]}
-        stage: {type: string, enum: [simulating, features, grid_search, selection, evaluating, done]}
+        stage: {type: string, enum: [reading, simulating, features, grid_search, selection, evaluating, done]}
         stage_progress: {type: number, minimum: 0, maximum: 1}
         cancel_requested: {type: boolean}
         submitted_at: {type: string}
@@ -828,10 +828,10 @@ components:
           items:
             type: object
             additionalProperties: false
-            required: [name, crack_depth_mm]
+            required: [name]
             properties:
               name: {type: string}
-              crack_depth_mm: {type: number}
+              crack_depth_mm: {type: [number, 'null'], description: 'Absent or null: a fault of unknown extent (recordings only).'}
         runs_per_class: {type: integer, minimum: 0}
         held_out_fraction: {type: number}
         operating: {type: object}

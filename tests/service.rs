@@ -1746,8 +1746,12 @@ async fn retrain_by_name_and_from_a_dataset_touches_only_its_name() {
     // Bad requests: a server path, an unknown dataset, a malformed name.
     for (body, word) in [
         (
-            json!({"recordings": {"manifest": "/etc/passwd"}}),
-            "`recordings`",
+            json!({"recordings": {"manifest": "/etc/passwd"}, "dataset": "x"}),
+            "`recordings.manifest`",
+        ),
+        (
+            json!({"recordings": {"window_samples": 512}}),
+            "need a `dataset`",
         ),
         (json!({"dataset": "no-such-dataset"}), "no-such-dataset"),
         (json!({"model": "../default"}), "not a model name"),
@@ -1791,5 +1795,103 @@ async fn retrain_by_name_and_from_a_dataset_touches_only_its_name() {
         .admin(Method::DELETE, "/admin/datasets/{id}", &path, None)
         .await;
     assert_eq!(deleted.status, 200, "{}", deleted.body);
+    server.shutdown().await;
+}
+
+/// The first `rows` data rows of a SpectraQuest recording, as CSV text.
+fn spectraquest_csv(file: &str, rows: usize) -> String {
+    let path = format!("../shared/data/real/spectraquest_gearbox/{file}");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    text.lines()
+        .take(rows + 1)
+        .map(|l| format!("{l}\n"))
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_model_trained_on_uploaded_recordings_is_served_by_name() {
+    let server = Server::start(config("recordings-e2e")).await;
+    // Three loads of each condition (90 % held out for the quality gate), 16 windows of 1024
+    // samples per file; the unseen load 50 is the test.
+    let files = [
+        "h30hz0.csv",
+        "b30hz0.csv",
+        "h30hz40.csv",
+        "b30hz40.csv",
+        "h30hz90.csv",
+        "b30hz90.csv",
+    ];
+    let entries: Vec<Value> = files
+        .iter()
+        .map(|f| {
+            let label = if f.starts_with('h') {
+                "healthy"
+            } else {
+                "broken_tooth"
+            };
+            let group = format!("load_{}", &f[5..f.len() - 4]);
+            json!({"file": f, "label": label, "group": group})
+        })
+        .collect();
+    let texts: serde_json::Map<String, Value> = files
+        .iter()
+        .map(|f| (f.to_string(), json!(spectraquest_csv(f, 16 * 1024))))
+        .collect();
+    let uploaded = server
+        .admin(
+            Method::POST,
+            "/admin/datasets",
+            "/admin/datasets",
+            Some(&json!({"manifest": {"quantity": "acceleration", "unit": "raw", "recordings": entries},
+                         "files": texts})),
+        )
+        .await;
+    assert_eq!(uploaded.status, 201, "{}", uploaded.body);
+    let dataset = uploaded.body["id"].as_str().unwrap().to_string();
+    let submitted = server
+        .retrain(&json!({
+            "model": "plant-sq",
+            "dataset": dataset,
+            "recordings": {"window_samples": 1024, "held_out_groups": ["load_90"]},
+            "features": {"sets": {"pst": false, "statistics": true, "indicators": false}},
+            "svm": {"folds": 2, "c_grid": [10.0], "gamma_scale_grid": [1.0], "windows_per_run": 8},
+            "selection": {"enabled": false}
+        }))
+        .await;
+    assert_eq!(submitted.status, 202, "{}", submitted.body);
+    let id = submitted.body["id"].as_str().unwrap().to_string();
+    let done = server.wait_for_job(&id, Duration::from_secs(120)).await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    let model = server.get("/model?model=plant-sq").await;
+    assert_eq!(model.status, 200, "{}", model.body);
+    assert_eq!(model.body["input_contract"]["sample_rate_hz"], Value::Null);
+    for (file, class) in [("h30hz50.csv", "healthy"), ("b30hz50.csv", "broken_tooth")] {
+        let text = spectraquest_csv(file, 8 * 1024);
+        let mut lines = text.lines();
+        let names: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let mut columns = vec![Vec::new(); names.len()];
+        for line in lines {
+            for (c, v) in line.split(',').enumerate() {
+                columns[c].push(v.parse::<f64>().unwrap());
+            }
+        }
+        let channels: Vec<Value> = names
+            .iter()
+            .zip(columns)
+            .map(|(n, s)| json!({"name": n, "quantity": "acceleration", "unit": "raw", "samples": s}))
+            .collect();
+        let r = server
+            .post_json(
+                "/diagnose",
+                "/diagnose?model=plant-sq",
+                &json!({"channels": channels}),
+            )
+            .await;
+        assert_eq!(r.status, 200, "{}", r.body);
+        assert_eq!(r.body["class"], class, "{file}: {}", r.body);
+        assert_eq!(r.body["model"]["version"], done["model_version"]);
+    }
+    // The default model is untouched.
+    assert_eq!(server.get("/model").await.body["source"], "embedded");
     server.shutdown().await;
 }
