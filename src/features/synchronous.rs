@@ -88,15 +88,20 @@ pub fn synchronous_part_in_place(x: &mut [f64], period_samples: f64) -> Option<S
 /// reading is rarely further off; beyond it another spectral line could be taken for the mesh).
 pub const MAX_SPEED_CORRECTION: f64 = 0.005;
 
+/// Relative difference below which a given speed is taken to agree with the mesh lines.
+pub const SPEED_AGREEMENT: f64 = 2e-5;
+
 /// The pinion speed, refined from the record itself, near a given `shaft_speed_hz`.
 ///
 /// The average needs the speed to about 1e-5 (a 1 s record at 30 Hz averages harmonics up to
 /// the 300th over 30 revolutions), far finer than a tachometer reading or a nominal speed. The
-/// mesh lines give it: the strongest peak within [`MAX_SPEED_CORRECTION`] of the given mesh
-/// frequency in a Hann-windowed, 4x zero-padded spectrum (parabolic interpolation of the log
-/// magnitude), then the strongest of the first mesh harmonics below 0.45 fs located the same way
-/// near its predicted place, which divides the error by the harmonic number. Returns the given
-/// speed when no usable peak is found (record shorter than 64 samples, no rate, a flat spectrum).
+/// mesh lines give it. In a Hann-windowed, 4x zero-padded spectrum, each of the first ten mesh
+/// harmonics below 0.45 fs is searched for within twice [`MAX_SPEED_CORRECTION`] of its nominal
+/// place, and the one that stands highest above its band's median power (an accelerometer's
+/// strongest mesh line is rarely the fundamental, and noise can hide the fundamental) gives the
+/// speed, by parabolic interpolation of the log power, divided by its harmonic number. The given
+/// speed is kept when no line stands 20 times above its band, when the line found lies further
+/// than [`MAX_SPEED_CORRECTION`] from the given speed, or when the record is too short.
 pub fn refine_shaft_speed(x: &[f64], sample_rate_hz: f64, shaft_speed_hz: f64, teeth: u32) -> f64 {
     let n = x.len();
     let mesh = f64::from(teeth) * shaft_speed_hz;
@@ -118,46 +123,55 @@ pub fn refine_shaft_speed(x: &[f64], sample_rate_hz: f64, shaft_speed_hz: f64, t
         .plan_fft_forward(size)
         .process(&mut buf);
     let bin_hz = sample_rate_hz / size as f64;
-    let power = |k: usize| buf[k].norm_sqr();
-    // The strongest bin within `half_hz` of `f`, refined by a parabola through its log power.
-    let peak = |f: f64, half_hz: f64| -> Option<(f64, f64)> {
+    let power: Vec<f64> = buf[..size / 2].iter().map(|c| c.norm_sqr()).collect();
+    let mut band = Vec::new();
+    // The strongest bin within `half_hz` of `f`: (frequency by a parabola through the log
+    // power, its power over the band's median); None on the band's edge (a skirt, not a line).
+    let mut line = |f: f64, half_hz: f64| -> Option<(f64, f64)> {
         let lo = ((f - half_hz) / bin_hz).floor().max(1.0) as usize;
-        let hi = (((f + half_hz) / bin_hz).ceil() as usize).min(size / 2 - 1);
-        let k = (lo..=hi).max_by(|&a, &b| power(a).total_cmp(&power(b)))?;
-        // A maximum on the edge of the band is the skirt of a line outside it, not a line.
-        if k == lo || k == hi {
+        let hi = (((f + half_hz) / bin_hz).ceil() as usize).min(power.len() - 2);
+        if hi <= lo + 2 {
             return None;
         }
-        let (a, b, c) = (power(k - 1).ln(), power(k).ln(), power(k + 1).ln());
+        let k = (lo..=hi).max_by(|&a, &b| power[a].total_cmp(&power[b]))?;
+        if k == lo || k == hi || power[k] <= 0.0 {
+            return None;
+        }
+        band.clear();
+        band.extend_from_slice(&power[lo..=hi]);
+        let mid = band.len() / 2;
+        let median = *band.select_nth_unstable_by(mid, f64::total_cmp).1;
+        let (a, b, c) = (power[k - 1].ln(), power[k].ln(), power[k + 1].ln());
         let curvature = a - 2.0 * b + c;
         let offset = if curvature < 0.0 {
             (0.5 * (a - c) / curvature).clamp(-0.5, 0.5)
         } else {
             0.0
         };
-        (power(k) > 0.0).then_some(((k as f64 + offset) * bin_hz, power(k)))
+        Some((
+            (k as f64 + offset) * bin_hz,
+            power[k] / median.max(f64::MIN_POSITIVE),
+        ))
     };
-    // Searched over twice the allowed correction, accepted only within it: a stronger line
-    // just outside the allowed band wins the search and is then refused.
-    let Some((first, _)) = peak(mesh, 2.0 * MAX_SPEED_CORRECTION * mesh + bin_hz) else {
-        return shaft_speed_hz;
-    };
-    if (first / mesh - 1.0).abs() > MAX_SPEED_CORRECTION {
-        return shaft_speed_hz;
-    }
-    let harmonics = ((MAX_HARMONIC_FRACTION * sample_rate_hz / first).floor() as usize).clamp(1, 5);
+    let harmonics = ((MAX_HARMONIC_FRACTION * sample_rate_hz / mesh).floor() as usize).clamp(1, 10);
     let best = (1..=harmonics)
         .filter_map(|h| {
-            let (f, p) = peak(h as f64 * first, 2.0 * bin_hz * h as f64)?;
-            Some((f / h as f64, p))
+            let h = h as f64;
+            let (f, prominence) = line(h * mesh, 2.0 * MAX_SPEED_CORRECTION * h * mesh + bin_hz)?;
+            Some((f / h, prominence))
         })
-        .max_by(|a, b| a.1.total_cmp(&b.1))
-        .map_or(first, |(f, _)| f);
-    let refined = best / f64::from(teeth);
-    if (refined / shaft_speed_hz - 1.0).abs() <= MAX_SPEED_CORRECTION + bin_hz / mesh {
-        refined
-    } else {
-        shaft_speed_hz
+        .max_by(|a, b| a.1.total_cmp(&b.1));
+    match best {
+        // A given speed that agrees with the lines to within the line estimate's own scatter
+        // (a few 1e-6 at 5 dB SNR over 1 s) is kept: it is the better of the two.
+        Some((mesh_found, prominence))
+            if prominence >= 20.0
+                && (mesh_found / mesh - 1.0).abs() <= MAX_SPEED_CORRECTION
+                && (mesh_found / mesh - 1.0).abs() > SPEED_AGREEMENT =>
+        {
+            mesh_found / f64::from(teeth)
+        }
+        _ => shaft_speed_hz,
     }
 }
 
@@ -441,6 +455,19 @@ mod speed_tests {
                 "{nominal} -> {refined}"
             );
         }
+        // An accelerometer: weak fundamental, strong third harmonic, noise at about 5 dB.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let noisy: Vec<f64> = (0..20_000)
+            .map(|t| {
+                let w = TAU * 19.0 * true_hz * t as f64 / fs;
+                0.05 * w.sin()
+                    + (3.0 * w + 0.2).sin()
+                    + 0.6 * rng.sample::<f64, _>(rand_distr::StandardNormal)
+            })
+            .collect();
+        let refined = refine_shaft_speed(&noisy, fs, 30.0, 19);
+        assert!((refined / true_hz - 1.0).abs() < 5e-6, "{refined}");
         // Too far off: the given speed is kept rather than another line taken for the mesh.
         assert_eq!(refine_shaft_speed(&x, fs, 31.0, 19), 31.0);
         assert_eq!(refine_shaft_speed(&x[..10], fs, 30.0, 19), 30.0);
