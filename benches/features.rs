@@ -143,5 +143,41 @@ fn extraction(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, kde, legendre, phase_space, indicators, extraction);
+/// The record-level step of the default model: one channel of a 1 s record (20,000 samples at
+/// 30 Hz) refined in speed and averaged over its 30 revolutions (K = 300 shaft harmonics).
+fn synchronous_average(c: &mut Criterion) {
+    let shaft = 30.0;
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let record: Vec<f64> = (0..20_000)
+        .map(|i| {
+            let w = 2.0 * PI * 19.0 * shaft * i as f64 / FS;
+            let noise: f64 = StandardNormal.sample(&mut rng);
+            w.sin() + 0.4 * (3.0 * w).sin() + 0.3 * noise
+        })
+        .collect();
+    let ex = FeatureConfig {
+        synchronous_average: true,
+        ..FeatureConfig::default()
+    }
+    .build()
+    .unwrap();
+    let rate = SampleRate::from_hz(FS).unwrap();
+    c.bench_function("synchronous_average_1s_record_channel", |b| {
+        b.iter(|| {
+            let mut channels = vec![record.clone()];
+            ex.prepare_record(black_box(&mut channels), rate, Some(shaft))
+                .unwrap()
+        })
+    });
+}
+
+criterion_group!(
+    benches,
+    kde,
+    legendre,
+    phase_space,
+    indicators,
+    extraction,
+    synchronous_average
+);
 criterion_main!(benches);
