@@ -706,8 +706,8 @@ fn synchronous_averaging_keeps_the_defect_and_takes_the_noise_out_of_the_residua
         cracked_clean[excess]
     );
     assert!(cracked_noisy[excess] > 3.0 * noisy[excess].max(0.01));
-    // Too short to average: nothing is done and the record is left alone.
-    let mut short = vec![averaged_record(0.3, 0.24, 11)[..2000].to_vec()];
+    // Too short to average (750 samples, 1.1 revolutions): nothing is done, the record is left alone.
+    let mut short = vec![averaged_record(0.3, 0.24, 11)[..750].to_vec()];
     let before = short.clone();
     assert!(ex.prepare_record(&mut short, rate, Some(30.0)).is_none());
     assert_eq!(short, before);

@@ -1865,6 +1865,11 @@ async fn a_model_trained_on_uploaded_recordings_is_served_by_name() {
     let model = server.get("/model?model=plant-sq").await;
     assert_eq!(model.status, 200, "{}", model.body);
     assert_eq!(model.body["input_contract"]["sample_rate_hz"], Value::Null);
+    // Where the dataset lies on the server is not shown on the unauthenticated endpoint.
+    let manifest = model.body["metadata"]["training"]["config"]["recordings"]["manifest"]
+        .as_str()
+        .unwrap();
+    assert_eq!(manifest, format!("{dataset}/manifest.toml"));
     for (file, class) in [("h30hz50.csv", "healthy"), ("b30hz50.csv", "broken_tooth")] {
         let text = spectraquest_csv(file, 8 * 1024);
         let mut lines = text.lines();

@@ -21,8 +21,10 @@
 
 use std::f64::consts::{PI, TAU};
 
-/// Fewest revolutions a record must hold to be averaged: below it the harmonics are barely
-/// resolved, the fit is ill-conditioned and the averaging gains less than 6 dB.
+/// Fewest revolutions a record must hold to be averaged. Below about one revolution the fit has
+/// nearly as many unknowns as samples and nothing is left to estimate the noise from; from 1.2
+/// on, even a single 0.05 s window (1.25 revolutions at 25 Hz) gets a noise estimate, though the
+/// averaging itself then removes little noise (it removes 1 - (2 K + 1) / n of it).
 pub const MIN_REVOLUTIONS: f64 = 1.2;
 
 /// Highest harmonic frequency fitted, as a fraction of the sample rate.
@@ -423,7 +425,7 @@ mod tests {
 
     #[test]
     fn too_short_records_are_left_alone() {
-        let mut x = periodic(500, 157.3);
+        let mut x = periodic(180, 157.3);
         let before = x.clone();
         assert!(synchronous_part_in_place(&mut x, 157.3).is_none());
         assert_eq!(x, before);

@@ -51,6 +51,8 @@ async fn model(
         .model
         .unwrap_or_else(|| ModelName::default_name().to_string());
     let m = &active.model;
+    let mut metadata = serde_json::to_value(m.metadata()).unwrap_or(Value::Null);
+    hide_server_paths(&mut metadata);
     Ok(Json(json!({
         "model": model_name,
         "name": m.name(),
@@ -58,8 +60,24 @@ async fn model(
         "source": active.source,
         "held_out_accuracy": m.held_out_accuracy(),
         "input_contract": m.input_contract(),
-        "metadata": m.metadata(),
+        "metadata": metadata,
     })))
+}
+
+/// A model trained from an uploaded dataset records where its manifest lay on this server;
+/// `GET /model` is not behind the admin token, so only the dataset's folder name is shown.
+fn hide_server_paths(metadata: &mut Value) {
+    if let Some(Value::String(path)) = metadata.pointer_mut("/training/config/recordings/manifest")
+    {
+        let p = std::path::Path::new(path.as_str());
+        let shown = match (p.parent().and_then(|d| d.file_name()), p.file_name()) {
+            (Some(dir), Some(file)) => {
+                format!("{}/{}", dir.to_string_lossy(), file.to_string_lossy())
+            }
+            _ => path.clone(),
+        };
+        *path = shown;
+    }
 }
 
 /// Prometheus text exposition.
