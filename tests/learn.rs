@@ -126,6 +126,7 @@ fn synthetic(runs: usize, windows: usize) -> Dataset {
             snr_db: None,
             seed: r as u64,
             held_out: r % 5 == 4,
+            windows_alone: false,
         });
         for w in 0..windows {
             let i = r * windows + w;

@@ -21,6 +21,8 @@
 
 use std::f64::consts::{PI, TAU};
 
+use rustfft::num_complex::Complex;
+
 /// Fewest revolutions a record must hold to be averaged. Below about one revolution the fit has
 /// nearly as many unknowns as samples and nothing is left to estimate the noise from; from 1.2
 /// on, even a single 0.05 s window (1.25 revolutions at 25 Hz) gets a noise estimate, though the
@@ -112,15 +114,15 @@ pub fn refine_shaft_speed(x: &[f64], sample_rate_hz: f64, shaft_speed_hz: f64, t
     }
     let size = (4 * n).next_power_of_two();
     let mean = x.iter().sum::<f64>() / n as f64;
-    let mut buf: Vec<rustfft::num_complex::Complex<f64>> = x
+    let mut buf: Vec<Complex<f64>> = x
         .iter()
         .enumerate()
         .map(|(t, v)| {
             let hann = 0.5 - 0.5 * (TAU * t as f64 / (n - 1) as f64).cos();
-            rustfft::num_complex::Complex::new((v - mean) * hann, 0.0)
+            Complex::new((v - mean) * hann, 0.0)
         })
         .collect();
-    buf.resize(size, rustfft::num_complex::Complex::new(0.0, 0.0));
+    buf.resize(size, Complex::new(0.0, 0.0));
     rustfft::FftPlanner::new()
         .plan_fft_forward(size)
         .process(&mut buf);
@@ -267,6 +269,62 @@ fn dirichlet_sums(n: usize, w: f64, max_m: usize) -> Vec<Cx> {
         .collect()
 }
 
+/// Products with the Hermitian Toeplitz matrix `G[j][l] = t(l - j)` in O(m log m): `G` sits in
+/// a circulant of size L >= 2 m - 1, whose product is two FFTs of length L (m = 601 for a 30 Hz
+/// shaft at 20 kHz: 2 x 2048-point FFTs instead of 361,201 complex multiply-adds).
+struct ToeplitzProduct {
+    m: usize,
+    spectrum: Vec<Complex<f64>>,
+    forward: std::sync::Arc<dyn rustfft::Fft<f64>>,
+    inverse: std::sync::Arc<dyn rustfft::Fft<f64>>,
+    buf: Vec<Complex<f64>>,
+}
+
+impl ToeplitzProduct {
+    fn new(m: usize, t: impl Fn(isize) -> Cx) -> Self {
+        let l = (2 * m).next_power_of_two();
+        let mut planner = rustfft::FftPlanner::new();
+        let (forward, inverse) = (planner.plan_fft_forward(l), planner.plan_fft_inverse(l));
+        // y_j = sum_l t(l - j) x_l = sum_l u(j - l) x_l with u(k) = t(-k): a convolution.
+        let mut spectrum = vec![Complex::new(0.0, 0.0); l];
+        for k in 0..m {
+            let u = t(-(k as isize));
+            spectrum[k] = Complex::new(u.0, u.1);
+            if k > 0 {
+                let u = t(k as isize);
+                spectrum[l - k] = Complex::new(u.0, u.1);
+            }
+        }
+        forward.process(&mut spectrum);
+        let scale = 1.0 / l as f64;
+        spectrum.iter_mut().for_each(|c| *c *= scale);
+        Self {
+            m,
+            spectrum,
+            forward,
+            inverse,
+            buf: vec![Complex::new(0.0, 0.0); l],
+        }
+    }
+
+    fn apply(&mut self, v: &[Cx], out: &mut [Cx]) {
+        self.buf
+            .iter_mut()
+            .for_each(|c| *c = Complex::new(0.0, 0.0));
+        for (b, x) in self.buf.iter_mut().zip(v) {
+            *b = Complex::new(x.0, x.1);
+        }
+        self.forward.process(&mut self.buf);
+        for (b, s) in self.buf.iter_mut().zip(&self.spectrum) {
+            *b *= *s;
+        }
+        self.inverse.process(&mut self.buf);
+        for (o, b) in out.iter_mut().zip(&self.buf[..self.m]) {
+            *o = (b.re, b.im);
+        }
+    }
+}
+
 /// Solves `G c = b`, `G[j][l] = D(l - j)` (D(-m) = conj D(m)), by conjugate gradients.
 fn solve_toeplitz_cg(dirichlet: &[Cx], b: &[Cx], harmonics: usize) -> Vec<Cx> {
     let m = 2 * harmonics + 1;
@@ -277,19 +335,8 @@ fn solve_toeplitz_cg(dirichlet: &[Cx], b: &[Cx], harmonics: usize) -> Vec<Cx> {
             conj(dirichlet[(-k) as usize])
         }
     };
-    // The whole Toeplitz band as one vector: row j is band[m - 1 - j ..][..m].
-    let band: Vec<Cx> = (-(m as isize - 1)..=(m as isize - 1)).map(d).collect();
-    let matvec = |v: &[Cx], out: &mut [Cx]| {
-        for (j, o) in out.iter_mut().enumerate() {
-            let row = &band[m - 1 - j..][..m];
-            let (mut re, mut im) = (0.0, 0.0);
-            for (g, x) in row.iter().zip(v) {
-                re += g.0 * x.0 - g.1 * x.1;
-                im += g.0 * x.1 + g.1 * x.0;
-            }
-            *o = (re, im);
-        }
-    };
+    let mut toeplitz = ToeplitzProduct::new(m, d);
+    let mut matvec = |v: &[Cx], out: &mut [Cx]| toeplitz.apply(v, out);
     let dot =
         |a: &[Cx], b: &[Cx]| -> f64 { a.iter().zip(b).map(|(x, y)| x.0 * y.0 + x.1 * y.1).sum() };
     let diag = dirichlet[0].0;

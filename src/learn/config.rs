@@ -110,6 +110,9 @@ pub struct VariationConfig {
     pub snr_db: Vec<f64>,
     /// Fraction of runs kept clean when `snr_db` is not empty.
     pub clean_fraction: f64,
+    /// Fraction of runs whose windows go through the record-level step one by one, as requests
+    /// of a single window do (0: every run as one record).
+    pub windows_alone_fraction: f64,
 }
 
 impl Default for VariationConfig {
@@ -119,6 +122,7 @@ impl Default for VariationConfig {
             initial_perturbation: 0.05,
             snr_db: vec![30.0, 20.0, 15.0, 10.0, 5.0],
             clean_fraction: 0.3,
+            windows_alone_fraction: 0.0,
         }
     }
 }
@@ -452,6 +456,12 @@ impl TrainingConfig {
             return bad(
                 "variation.snr_db",
                 format!("{s} dB is outside [-20, 200] dB"),
+            );
+        }
+        if !(0.0..=1.0).contains(&v.windows_alone_fraction) {
+            return bad(
+                "variation.windows_alone_fraction",
+                format!("{} is outside [0, 1]", v.windows_alone_fraction),
             );
         }
         if !(0.0..=1.0).contains(&v.clean_fraction) {

@@ -432,6 +432,7 @@ pub fn recorded_dataset(
                 snr_db: None,
                 seed: 0,
                 held_out: held_out.contains(&group_of_run[id]),
+                windows_alone: false,
             }
         })
         .collect();

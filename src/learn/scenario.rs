@@ -53,6 +53,10 @@ pub struct RunSpec {
     pub seed: u64,
     /// Held out from training (used for the quality gate).
     pub held_out: bool,
+    /// Cut into windows first and each window diagnosed as a record of its own (a request of
+    /// one window: nothing to average over but the window itself).
+    #[serde(default)]
+    pub windows_alone: bool,
 }
 
 fn draw(rng: &mut ChaCha8Rng, range: [f64; 2]) -> f64 {
@@ -84,6 +88,10 @@ pub fn plan_runs(config: &TrainingConfig) -> Vec<RunSpec> {
         };
         let noisy = !v.snr_db.is_empty() && rng.gen::<f64>() >= v.clean_fraction;
         let snr_db = noisy.then(|| v.snr_db[rng.gen_range(0..v.snr_db.len())]);
+        let seed = rng.gen();
+        // Drawn last, so the draws above do not depend on it.
+        let windows_alone =
+            v.windows_alone_fraction > 0.0 && rng.gen::<f64>() < v.windows_alone_fraction;
         runs.push(RunSpec {
             id,
             class,
@@ -91,8 +99,9 @@ pub fn plan_runs(config: &TrainingConfig) -> Vec<RunSpec> {
             operating_point,
             crack_phase_rad,
             snr_db,
-            seed: rng.gen(),
+            seed,
             held_out: false,
+            windows_alone,
         });
     };
     for (c, spec) in config.classes.iter().enumerate() {
@@ -302,32 +311,53 @@ pub fn sensor_names(config: &TrainingConfig) -> Vec<&str> {
 }
 
 /// Feature vectors of every whole window of one record, with the run's shaft speed.
+///
+/// The record-level step (the synchronous average, when the recipe has it) sees the whole
+/// record, or each window alone when `windows_alone` (a request of one window).
 pub fn record_features(
     config: &TrainingConfig,
     extractor: &FeatureExtractor,
     record: &Record,
     shaft_speed_hz: f64,
+    windows_alone: bool,
     scratch: &mut ExtractScratch,
 ) -> Result<Vec<Vec<f64>>, LearnError> {
     let names = sensor_names(config);
     let n = config.window_samples();
     let windows = record.samples[0].len() / n;
     let rate = SampleRate::from_hz(config.sample_rate_hz)?;
+    let averaging = extractor.config().synchronous_average;
     let mut samples = Cow::Borrowed(&record.samples);
-    let noise = if extractor.config().synchronous_average {
+    let mut noise = if averaging && !windows_alone {
         extractor
             .prepare_record(samples.to_mut(), rate, Some(shaft_speed_hz))
             .unwrap_or_default()
     } else {
         Vec::new()
     };
+    let mut alone: Vec<Vec<f64>> = Vec::new();
     (0..windows)
         .map(|w| {
-            let slices: Vec<(&str, &[f64])> = names
-                .iter()
-                .zip(samples.iter())
-                .map(|(&name, s)| (name, &s[w * n..(w + 1) * n]))
-                .collect();
+            let cut = |s: &Vec<f64>| s[w * n..(w + 1) * n].to_vec();
+            if averaging && windows_alone {
+                alone = samples.iter().map(cut).collect();
+                noise = extractor
+                    .prepare_record(&mut alone, rate, Some(shaft_speed_hz))
+                    .unwrap_or_default();
+            }
+            let slices: Vec<(&str, &[f64])> = if averaging && windows_alone {
+                names
+                    .iter()
+                    .zip(&alone)
+                    .map(|(&name, s)| (name, s.as_slice()))
+                    .collect()
+            } else {
+                names
+                    .iter()
+                    .zip(samples.iter())
+                    .map(|(&name, s)| (name, &s[w * n..(w + 1) * n]))
+                    .collect()
+            };
             let window = Window::new(&slices, rate, config.features.min_samples)?;
             let mut out = Vec::new();
             extractor.extract_window_in_record(
@@ -366,6 +396,7 @@ pub fn extract_dataset(
                 &extractor,
                 record,
                 run.operating_point.input_speed_hz,
+                run.windows_alone,
                 scratch,
             )?;
             let n = done.fetch_add(1, Ordering::Relaxed) + 1;

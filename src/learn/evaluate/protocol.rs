@@ -427,6 +427,7 @@ fn test_config(trained: &TrainingConfig, eval: &EvaluationConfig) -> TrainingCon
     c.record_s = eval.record_s;
     c.held_out_fraction = 0.0;
     c.variation.snr_db = Vec::new();
+    c.variation.windows_alone_fraction = 0.0;
     c.depth.enabled = false;
     c
 }
@@ -457,6 +458,7 @@ fn windows_alone(
         for w in 0..windows {
             let mut r = run.clone();
             r.id = alone.0.len();
+            r.windows_alone = true;
             alone.0.push(r);
             alone.1.push(Record {
                 samples: record
