@@ -480,7 +480,10 @@ pub fn evaluate_model(
     cancel: &AtomicBool,
 ) -> Result<EvaluationReport, LearnError> {
     let t0 = Instant::now();
-    let trained = model.payload().training.config.clone();
+    // Every feature set is extracted, whatever the model uses, so that the ranking and the
+    // per-set models compare PST, statistics and indicators on the same runs.
+    let mut trained = model.payload().training.config.clone();
+    trained.features.sets = crate::features::FeatureSets::default();
     if eval.seed == trained.seed {
         return Err(LearnError::Config(
             "the evaluation seed must differ from the training seed".into(),
@@ -657,13 +660,14 @@ pub fn evaluate_model(
             }
         };
         let sets = [
-            FeatureSet::Pst,
-            FeatureSet::Statistic,
-            FeatureSet::Indicator,
+            Some(FeatureSet::Pst),
+            Some(FeatureSet::Statistic),
+            Some(FeatureSet::Indicator),
+            None,
         ];
         for (i, set) in sets.into_iter().enumerate() {
             let columns: Vec<usize> = (0..train_data.feature_names.len())
-                .filter(|&c| train_data.feature_sets[c] == set)
+                .filter(|&c| set.is_none_or(|s| train_data.feature_sets[c] == s))
                 .collect();
             if columns.is_empty() {
                 continue;
@@ -679,13 +683,13 @@ pub fn evaluate_model(
             )?;
             let m = &outcome.model;
             set_models.push(SetModelReport {
-                set: Some(set),
+                set,
                 selected: outcome.report.selected.clone(),
                 cv_accuracy: m.payload().metrics.cv_accuracy,
                 clean: test_set_report("clean", m, &trained, &clean_data),
                 snr_10db: test_set_report("10 dB", m, &trained, &ten_db),
             });
-            step(0.65 + 0.35 * (i + 1) as f64 / 3.0);
+            step(0.65 + 0.35 * (i + 1) as f64 / sets.len() as f64);
         }
     }
     step(1.0);
