@@ -148,7 +148,8 @@ fn pair_as_confusion(p: &PairMatrix) -> ConfusionMatrix {
     }
 }
 
-fn matrix_md(m: &ConfusionMatrix) -> String {
+/// A confusion matrix as a Markdown table (truth in rows).
+pub(super) fn matrix_md(m: &ConfusionMatrix) -> String {
     let mut s = String::from("| truth \\ predicted |");
     for l in &m.labels {
         let _ = write!(s, " {l} |");

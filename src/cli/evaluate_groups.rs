@@ -5,9 +5,9 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
+use super::evaluate::matrix_md;
 use super::train::{progress_bar, read_config};
 use crate::learn::evaluate::groups::{leave_one_group_out, GroupOutReport};
-use crate::learn::evaluate::ConfusionMatrix;
 use crate::learn::{RecordingsSource, TrainingConfig};
 use crate::recordings::Manifest;
 
@@ -99,24 +99,6 @@ fn write(path: &PathBuf, text: &str) -> Result<(), String> {
 
 fn pct(x: f64) -> String {
     format!("{:.2} %", 100.0 * x)
-}
-
-fn matrix_md(m: &ConfusionMatrix) -> String {
-    let mut s = String::from("| truth \\ predicted |");
-    for l in &m.labels {
-        let _ = write!(s, " {l} |");
-    }
-    s.push_str("\n|---|");
-    s.push_str(&"---:|".repeat(m.labels.len()));
-    s.push('\n');
-    for (l, row) in m.labels.iter().zip(&m.counts) {
-        let _ = write!(s, "| {l} |");
-        for c in row {
-            let _ = write!(s, " {c} |");
-        }
-        s.push('\n');
-    }
-    s
 }
 
 /// The Markdown report: a summary table, then per window length and set the folds and matrices.

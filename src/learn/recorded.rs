@@ -41,12 +41,12 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{ClassSpec, TrainingConfig};
 use super::contract::{ContractChannel, InputContract, MAX_SAMPLES_PER_CHANNEL};
-use super::scenario::{assemble, Dataset, RunSpec};
+use super::scenario::{assemble, window_features, Dataset, RunSpec};
 use super::train::{fit_model, StageTimings, TrainOutcome};
 use super::{LearnError, Progress, Stage};
 use crate::dynamics::OperatingPoint;
 use crate::features::phase_space::{PhaseSpaceMethod, Quantity};
-use crate::features::{ExtractScratch, SampleRate, Window};
+use crate::features::{ExtractScratch, SampleRate};
 use crate::recordings::{map_channels, LabelledRecording, Manifest, Recording};
 
 /// Stream of the seeded draw of held-out groups.
@@ -438,6 +438,7 @@ pub fn recorded_dataset(
         .collect();
 
     // Windows and features.
+    let name_refs: Vec<&str> = names.iter().map(String::as_str).collect();
     let n = source.window_samples;
     let min_samples = config.features.min_samples;
     let done = AtomicUsize::new(0);
@@ -456,39 +457,23 @@ pub fn recorded_dataset(
                 )));
             }
             let shaft = with_indicators.then_some(r.entry.shaft_speed_hz).flatten();
-            // The record-level step, as `POST /diagnose` applies it to a request.
-            let mut samples: Vec<Vec<f64>> = Vec::new();
-            let mut noise = Vec::new();
-            if config.features.synchronous_average {
-                samples = cols.iter().map(|&c| r.channels[c].clone()).collect();
-                noise = extractor
-                    .prepare_record(&mut samples, rate, shaft)
-                    .unwrap_or_default();
-            }
-            let channel = |i: usize, c: usize| -> &[f64] {
-                samples.get(i).map_or(&r.channels[c], |s| s.as_slice())
-            };
-            let windows = (0..len / n)
-                .map(|w| {
-                    let slices: Vec<(&str, &[f64])> = names
-                        .iter()
-                        .zip(cols)
-                        .enumerate()
-                        .map(|(i, (name, &c))| (name.as_str(), &channel(i, c)[w * n..(w + 1) * n]))
-                        .collect();
-                    let window = Window::new(&slices, rate, min_samples)?;
-                    let mut out = Vec::new();
-                    extractor
-                        .extract_window_in_record(&window, shaft, &noise, scratch, &mut out)?;
-                    Ok(out)
-                })
-                .collect::<Result<Vec<_>, LearnError>>()?;
+            let channels: Vec<&[f64]> = cols.iter().map(|&c| r.channels[c].as_slice()).collect();
+            let windows = window_features(
+                &extractor,
+                &name_refs,
+                &channels,
+                n,
+                rate,
+                shaft,
+                min_samples,
+                false,
+                scratch,
+            )?;
             let k = done.fetch_add(1, Ordering::Relaxed) + 1;
             progress(k as f64 / recordings.len() as f64);
             Ok(windows)
         })
         .collect::<Result<_, _>>()?;
-    let name_refs: Vec<&str> = names.iter().map(String::as_str).collect();
     let descriptors = extractor.descriptors(&name_refs, with_indicators);
     let mut dataset = assemble(descriptors, &runs, per_run)?;
     dataset.recorded = Some(RecordedInput {

@@ -13,7 +13,6 @@
 //! added per channel and per record (SNR = signal variance over noise variance), after the
 //! clean simulation, so evaluation can add several noise levels to one simulated run.
 
-use std::borrow::Cow;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
@@ -311,9 +310,6 @@ pub fn sensor_names(config: &TrainingConfig) -> Vec<&str> {
 }
 
 /// Feature vectors of every whole window of one record, with the run's shaft speed.
-///
-/// The record-level step (the synchronous average, when the recipe has it) sees the whole
-/// record, or each window alone when `windows_alone` (a request of one window).
 pub fn record_features(
     config: &TrainingConfig,
     extractor: &FeatureExtractor,
@@ -322,47 +318,73 @@ pub fn record_features(
     windows_alone: bool,
     scratch: &mut ExtractScratch,
 ) -> Result<Vec<Vec<f64>>, LearnError> {
-    let names = sensor_names(config);
-    let n = config.window_samples();
-    let windows = record.samples[0].len() / n;
-    let rate = SampleRate::from_hz(config.sample_rate_hz)?;
+    let channels: Vec<&[f64]> = record.samples.iter().map(Vec::as_slice).collect();
+    window_features(
+        extractor,
+        &sensor_names(config),
+        &channels,
+        config.window_samples(),
+        SampleRate::from_hz(config.sample_rate_hz)?,
+        Some(shaft_speed_hz),
+        config.features.min_samples,
+        windows_alone,
+        scratch,
+    )
+}
+
+/// Feature vectors of every whole window of `window_samples` of named channels: simulated runs
+/// and measured recordings alike.
+///
+/// The record-level step (the synchronous average, when the recipe has it) sees the whole
+/// record, or each window alone when `windows_alone` (a request of one window), as
+/// `POST /diagnose` applies it to a request.
+#[allow(clippy::too_many_arguments)]
+pub fn window_features(
+    extractor: &FeatureExtractor,
+    names: &[&str],
+    channels: &[&[f64]],
+    window_samples: usize,
+    rate: SampleRate,
+    shaft_speed_hz: Option<f64>,
+    min_samples: usize,
+    windows_alone: bool,
+    scratch: &mut ExtractScratch,
+) -> Result<Vec<Vec<f64>>, LearnError> {
+    let n = window_samples;
+    let windows = channels.first().map_or(0, |c| c.len() / n.max(1));
     let averaging = extractor.config().synchronous_average;
-    let mut samples = Cow::Borrowed(&record.samples);
-    let mut noise = if averaging && !windows_alone {
-        extractor
-            .prepare_record(samples.to_mut(), rate, Some(shaft_speed_hz))
-            .unwrap_or_default()
-    } else {
-        Vec::new()
-    };
-    let mut alone: Vec<Vec<f64>> = Vec::new();
+    let mut averaged: Vec<Vec<f64>> = Vec::new();
+    let mut noise = Vec::new();
+    if averaging && !windows_alone {
+        averaged = channels.iter().map(|c| c.to_vec()).collect();
+        noise = extractor
+            .prepare_record(&mut averaged, rate, shaft_speed_hz)
+            .unwrap_or_default();
+    }
     (0..windows)
         .map(|w| {
-            let cut = |s: &Vec<f64>| s[w * n..(w + 1) * n].to_vec();
+            let range = w * n..(w + 1) * n;
             if averaging && windows_alone {
-                alone = samples.iter().map(cut).collect();
+                averaged = channels.iter().map(|c| c[range.clone()].to_vec()).collect();
                 noise = extractor
-                    .prepare_record(&mut alone, rate, Some(shaft_speed_hz))
+                    .prepare_record(&mut averaged, rate, shaft_speed_hz)
                     .unwrap_or_default();
             }
-            let slices: Vec<(&str, &[f64])> = if averaging && windows_alone {
-                names
-                    .iter()
-                    .zip(&alone)
-                    .map(|(&name, s)| (name, s.as_slice()))
-                    .collect()
-            } else {
-                names
-                    .iter()
-                    .zip(samples.iter())
-                    .map(|(&name, s)| (name, &s[w * n..(w + 1) * n]))
-                    .collect()
-            };
-            let window = Window::new(&slices, rate, config.features.min_samples)?;
+            let slices: Vec<(&str, &[f64])> = names
+                .iter()
+                .zip(channels)
+                .enumerate()
+                .map(|(i, (&name, &raw))| match averaged.get(i) {
+                    Some(a) if windows_alone => (name, a.as_slice()),
+                    Some(a) => (name, &a[range.clone()]),
+                    None => (name, &raw[range.clone()]),
+                })
+                .collect();
+            let window = Window::new(&slices, rate, min_samples)?;
             let mut out = Vec::new();
             extractor.extract_window_in_record(
                 &window,
-                Some(shaft_speed_hz),
+                shaft_speed_hz,
                 &noise,
                 scratch,
                 &mut out,

@@ -58,6 +58,7 @@ fn retrain_request(
     state: &AppState,
     mut object: Map<String, Value>,
 ) -> Result<RetrainRequest, AppError> {
+    let has_dataset = object.contains_key("dataset");
     if let Some(recordings) = object.get_mut("recordings") {
         let Value::Object(settings) = recordings else {
             return Err(AppError::InvalidShape(
@@ -71,15 +72,13 @@ fn retrain_request(
                     .into(),
             ));
         }
-        if !object.contains_key("dataset") {
+        if !has_dataset {
             return Err(AppError::Unprocessable(
                 "`recordings` settings need a `dataset` to apply to (POST /admin/datasets)".into(),
             ));
         }
         // Filled in from the dataset below; the field is required by the configuration type.
-        if let Some(Value::Object(settings)) = object.get_mut("recordings") {
-            settings.insert("manifest".into(), Value::String(String::new()));
-        }
+        settings.insert("manifest".into(), Value::String(String::new()));
     }
     let string = |object: &mut Map<String, Value>, field: &str| match object.remove(field) {
         None | Some(Value::Null) => Ok(None),

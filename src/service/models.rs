@@ -43,6 +43,23 @@ const EMBEDDED_BUNDLED: &[(&str, &[u8])] = &[(
     include_bytes!("../../models/spectraquest.model"),
 )];
 
+/// The compiled-in bundled model of this name, parsed and checked once per process (listings
+/// ask for it on every call).
+fn embedded_bundled(name: &str) -> Option<&'static Result<DiagnosisModel, String>> {
+    static PARSED: std::sync::OnceLock<Vec<Result<DiagnosisModel, String>>> =
+        std::sync::OnceLock::new();
+    let parsed = PARSED.get_or_init(|| {
+        EMBEDDED_BUNDLED
+            .iter()
+            .map(|(_, bytes)| DiagnosisModel::from_bytes(bytes).map_err(|e| e.to_string()))
+            .collect()
+    });
+    EMBEDDED_BUNDLED
+        .iter()
+        .position(|(n, _)| *n == name)
+        .map(|i| &parsed[i])
+}
+
 /// Folder of the registries of names other than `default`.
 const NAMED_DIR: &str = "named";
 
@@ -182,12 +199,8 @@ impl ModelStore {
         let path = self.bundled_path(name)?;
         if !path.exists() {
             // Not in this model directory (a container's volume, say): the copy compiled in.
-            let bytes = EMBEDDED_BUNDLED
-                .iter()
-                .find(|(n, _)| *n == name.as_str())
-                .map(|(_, b)| *b)?;
-            return match DiagnosisModel::from_bytes(bytes) {
-                Ok(model) => Some((model, ModelSource::Embedded)),
+            return match embedded_bundled(name.as_str())? {
+                Ok(model) => Some((model.clone(), ModelSource::Embedded)),
                 Err(e) => {
                     if warn {
                         tracing::warn!(model = %name, error = %e, "embedded bundled model cannot be loaded; not served");

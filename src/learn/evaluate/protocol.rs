@@ -458,7 +458,6 @@ fn windows_alone(
         for w in 0..windows {
             let mut r = run.clone();
             r.id = alone.0.len();
-            r.windows_alone = true;
             alone.0.push(r);
             alone.1.push(Record {
                 samples: record
@@ -582,15 +581,13 @@ pub fn evaluate_model(
         noise_data.push((snr, data));
     }
     let mut alone = Vec::new();
-    let mut one_window = test.clone();
-    one_window.record_s = test.window_s;
     for snr in [None, Some(20.0), Some(10.0)] {
         let records = match snr {
             Some(snr) => noisy(&test_records, &test_runs, snr),
             None => test_records.clone(),
         };
         let (runs, records) = windows_alone(&records, &test_runs, test.window_samples());
-        let data = extract_dataset(&one_window, &runs, &records, &quiet, cancel)?;
+        let data = extract_dataset(&test, &runs, &records, &quiet, cancel)?;
         let name = snr.map_or("clean".to_owned(), |s| format!("{s} dB"));
         alone.push(test_set_report(
             &format!("{name}, windows sent alone"),
