@@ -19,7 +19,10 @@
 //! - [`service`]: the HTTP service on top of everything else: `POST /diagnose` and `/simulate`,
 //!   health, readiness, metrics, and the admin API that retrains on its own thread and swaps the
 //!   active model atomically (axum, tokio; nothing below it knows HTTP).
+//! - [`atomic_file`]: the one way files are written (temp, fsync, rename), for the CLI and the
+//!   service alike; nothing below them touches the file system.
 //! - [`cli`]: the command line (`stiffness`, `simulate`, ...), the I/O edge for scripts.
+pub mod atomic_file;
 pub mod cli;
 pub mod dynamics;
 pub mod features;
