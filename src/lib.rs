@@ -20,7 +20,8 @@
 //!   health, readiness, metrics, and the admin API that retrains on its own thread and swaps the
 //!   active model atomically (axum, tokio; nothing below it knows HTTP).
 //! - [`atomic_file`]: the one way files are written (temp, fsync, rename), for the CLI and the
-//!   service alike; nothing below them touches the file system.
+//!   service alike; nothing below them touches the file system. [`model_io`]: a model file read
+//!   from and written to a path, through it.
 //! - [`cli`]: the command line (`stiffness`, `simulate`, ...), the I/O edge for scripts.
 pub mod atomic_file;
 pub mod cli;
@@ -28,5 +29,6 @@ pub mod dynamics;
 pub mod features;
 pub mod gear;
 pub mod learn;
+pub mod model_io;
 pub mod recordings;
 pub mod service;

@@ -3,14 +3,15 @@
 use std::sync::atomic::AtomicBool;
 
 use gearbox_diag::features::FeatureSet;
-use gearbox_diag::learn::evaluate::predict_rows;
 use gearbox_diag::learn::grid::StandardisedFolds;
-use gearbox_diag::learn::scenario::{extract_dataset, plan_runs, simulate_runs, Dataset, RunSpec};
+use gearbox_diag::learn::scenario::{extract_dataset, plan_runs, simulate_runs};
+use gearbox_diag::learn::score::predict_rows;
 use gearbox_diag::learn::train::{fit_model, StageTimings};
 use gearbox_diag::learn::{
     group_k_fold, train, ChannelRecord, ClassSpec, DiagnoseBody, DiagnoseError, DiagnoseReply,
     DiagnoseRequest, DiagnosisModel, LearnError, Stage, TrainingConfig,
 };
+use gearbox_diag::learn::{Dataset, RunSpec};
 use ndarray::Array2;
 
 /// Healthy vs a deep crack, a handful of short runs: trains in about a second.

@@ -6,6 +6,7 @@ use gearbox_diag::learn::model_file::{FORMAT_VERSION, MAX_MODEL_BYTES};
 use gearbox_diag::learn::{
     default_model, ChannelRecord, DiagnoseRequest, DiagnosisModel, ModelFileError,
 };
+use gearbox_diag::model_io::ModelFileIo;
 
 fn temp_dir(tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!(

@@ -9,6 +9,7 @@ use gearbox_diag::learn::{
     train, train_on_manifest, ChannelRecord, DiagnoseError, DiagnoseRequest, DiagnosisModel,
     LearnError, RecordingsSource, TrainingConfig,
 };
+use gearbox_diag::model_io::ModelFileIo;
 use gearbox_diag::recordings::{Manifest, Recording, RecordingError};
 
 #[test]

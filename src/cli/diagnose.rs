@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use clap::Args;
 
 use crate::learn::{default_model, DiagnoseBody, DiagnosisModel};
+use crate::model_io::ModelFileIo;
 
 /// Arguments of `diagnose`.
 #[derive(Debug, Args)]

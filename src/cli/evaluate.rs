@@ -8,12 +8,14 @@ use std::sync::atomic::AtomicBool;
 use clap::Args;
 use plotters::prelude::*;
 
+use super::markdown::matrix_md;
 use super::train::progress_bar;
 use crate::learn::evaluate::protocol::{
     evaluate_model, EvaluationConfig, EvaluationReport, PairMatrix, TestSetReport,
 };
-use crate::learn::evaluate::ConfusionMatrix;
+use crate::learn::metrics::ConfusionMatrix;
 use crate::learn::{default_model, DiagnosisModel};
+use crate::model_io::ModelFileIo;
 
 /// Arguments of `evaluate`.
 #[derive(Debug, Args)]
@@ -146,25 +148,6 @@ fn pair_as_confusion(p: &PairMatrix) -> ConfusionMatrix {
         labels: vec![p.pair[0].clone(), format!("{} (cracked)", p.pair[1])],
         counts: p.counts.iter().map(|r| r.to_vec()).collect(),
     }
-}
-
-/// A confusion matrix as a Markdown table (truth in rows).
-pub(super) fn matrix_md(m: &ConfusionMatrix) -> String {
-    let mut s = String::from("| truth \\ predicted |");
-    for l in &m.labels {
-        let _ = write!(s, " {l} |");
-    }
-    s.push_str("\n|---|");
-    s.push_str(&"---:|".repeat(m.labels.len()));
-    s.push('\n');
-    for (l, row) in m.labels.iter().zip(&m.counts) {
-        let _ = write!(s, "| {l} |");
-        for c in row {
-            let _ = write!(s, " {c} |");
-        }
-        s.push('\n');
-    }
-    s
 }
 
 fn pair_md(p: &PairMatrix) -> String {

@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
-use super::evaluate::matrix_md;
+use super::markdown::matrix_md;
 use super::train::{progress_bar, read_config};
 use crate::learn::evaluate::groups::{leave_one_group_out, GroupOutReport};
 use crate::learn::{RecordingsSource, TrainingConfig};

@@ -8,6 +8,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::learn::{train, Progress, Stage, TrainingConfig};
+use crate::model_io::ModelFileIo;
 
 /// Arguments of `train`.
 #[derive(Debug, Args)]

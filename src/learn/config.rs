@@ -6,9 +6,12 @@
 //! and not a silently ignored setting. [`TrainingConfig::validate`] checks the whole
 //! configuration once; everything downstream trusts it.
 
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
 use serde::{Deserialize, Serialize};
 
-pub use super::recorded::RecordingsSource;
+use super::diagnosis::contract::MAX_SAMPLES_PER_CHANNEL;
 use super::LearnError;
 use crate::dynamics::{Channel, ParamPreset};
 use crate::features::phase_space::{PhaseSpaceMethod, Quantity};
@@ -348,19 +351,36 @@ impl TrainingConfig {
             .min(self.runs_per_class.saturating_sub(2))
     }
 
-    /// Rejects impossible or unsafe values with a message naming the field.
+    /// Rejects impossible or unsafe values with a message naming the field: the checks below,
+    /// in this order, the first failure reported.
     pub fn validate(&self) -> Result<(), LearnError> {
-        let bad = |field: &str, why: String| Err(LearnError::Config(format!("`{field}`: {why}")));
         if self.name.trim().is_empty() || self.name.len() > 100 {
-            return bad("name", "must be 1 to 100 characters".into());
+            return Err(LearnError::Config(
+                "`name`: must be 1 to 100 characters".to_owned(),
+            ));
         }
         if let Some(source) = &self.recordings {
             return self.validate_recorded(source);
         }
+        let max_depth_mm = Crack::max_depth_m(&GearPair::default(), Crack::DEFAULT_ANGLE_RAD) * 1e3;
+        self.check_classes(max_depth_mm)?;
+        self.check_runs()?;
+        self.check_variation()?;
+        self.check_sampling()?;
+        self.check_sensors()?;
+        let train_runs = self.runs_per_class - self.held_out_runs_per_class();
+        self.check_fitting(train_runs)?;
+        self.check_svm_size(train_runs)?;
+        self.check_depth(max_depth_mm)?;
+        self.check_report_pairs()
+    }
+
+    /// Simulated classes: named once each, distinct depths below the deepest crack, one healthy.
+    fn check_classes(&self, max_depth_mm: f64) -> Result<(), LearnError> {
+        let bad = |field: &str, why: String| Err(LearnError::Config(format!("`{field}`: {why}")));
         if self.classes.len() < 2 {
             return bad("classes", "at least two classes are needed".into());
         }
-        let max_depth_mm = Crack::max_depth_m(&GearPair::default(), Crack::DEFAULT_ANGLE_RAD) * 1e3;
         for (i, c) in self.classes.iter().enumerate() {
             if c.name.trim().is_empty() || c.name.len() > 64 {
                 return bad(
@@ -403,6 +423,12 @@ impl TrainingConfig {
                 format!("exactly one class must be healthy (depth 0), found {healthy}"),
             );
         }
+        Ok(())
+    }
+
+    /// Runs per class, the held-out share, and the total number of runs.
+    fn check_runs(&self) -> Result<(), LearnError> {
+        let bad = |field: &str, why: String| Err(LearnError::Config(format!("`{field}`: {why}")));
         if self.runs_per_class < 4 {
             return bad(
                 "runs_per_class",
@@ -431,6 +457,12 @@ impl TrainingConfig {
                 format!("{total_runs} runs in all, at most {MAX_TOTAL_RUNS}"),
             );
         }
+        Ok(())
+    }
+
+    /// Operating ranges and the per-run variation.
+    fn check_variation(&self) -> Result<(), LearnError> {
+        let bad = |field: &str, why: String| Err(LearnError::Config(format!("`{field}`: {why}")));
         check_range(
             "operating.speed_hz",
             self.operating.speed_hz,
@@ -470,6 +502,12 @@ impl TrainingConfig {
                 format!("{} is outside [0, 1]", v.clean_fraction),
             );
         }
+        Ok(())
+    }
+
+    /// Sample rate (resolving the mesh frequency), window, record, transient, internal rate.
+    fn check_sampling(&self) -> Result<(), LearnError> {
+        let bad = |field: &str, why: String| Err(LearnError::Config(format!("`{field}`: {why}")));
         if !(self.sample_rate_hz.is_finite()
             && (1_000.0..=200_000.0).contains(&self.sample_rate_hz))
         {
@@ -478,7 +516,7 @@ impl TrainingConfig {
                 format!("{} is outside [1000, 200000] Hz", self.sample_rate_hz),
             );
         }
-        let mesh_hz = 19.0 * self.operating.speed_hz[1];
+        let mesh_hz = f64::from(self.features.pinion_teeth) * self.operating.speed_hz[1];
         if self.sample_rate_hz < 2.5 * mesh_hz {
             return bad(
                 "sample_rate_hz",
@@ -532,6 +570,12 @@ impl TrainingConfig {
                 ),
             );
         }
+        Ok(())
+    }
+
+    /// Sensors: 1 to 8, distinct names, bearing-housing y signals of the phase-space quantity.
+    fn check_sensors(&self) -> Result<(), LearnError> {
+        let bad = |field: &str, why: String| Err(LearnError::Config(format!("`{field}`: {why}")));
         if self.sensors.is_empty() || self.sensors.len() > 8 {
             return bad("sensors", "1 to 8 sensors are needed".into());
         }
@@ -572,8 +616,12 @@ impl TrainingConfig {
                 Some(_) => {}
             }
         }
-        let train_runs = self.runs_per_class - self.held_out_runs_per_class();
-        self.check_fitting(train_runs)?;
+        Ok(())
+    }
+
+    /// The largest SVM problem stays tractable (its kernel matrix grows with n squared).
+    fn check_svm_size(&self, train_runs: usize) -> Result<(), LearnError> {
+        let bad = |field: &str, why: String| Err(LearnError::Config(format!("`{field}`: {why}")));
         let svm = &self.svm;
         let fit_windows = svm.windows_per_run.min(self.windows_per_record())
             * (train_runs * self.classes.len() + self.depth.extra_runs);
@@ -586,6 +634,12 @@ impl TrainingConfig {
                 ),
             );
         }
+        Ok(())
+    }
+
+    /// The depth range and enough cracked depths for the regressor.
+    fn check_depth(&self, max_depth_mm: f64) -> Result<(), LearnError> {
+        let bad = |field: &str, why: String| Err(LearnError::Config(format!("`{field}`: {why}")));
         let d = &self.depth;
         if d.enabled {
             check_range(
@@ -607,6 +661,12 @@ impl TrainingConfig {
                 );
             }
         }
+        Ok(())
+    }
+
+    /// Report pairs name two different known classes.
+    fn check_report_pairs(&self) -> Result<(), LearnError> {
+        let bad = |field: &str, why: String| Err(LearnError::Config(format!("`{field}`: {why}")));
         for pair in &self.report_pairs {
             for name in pair {
                 if !self.classes.iter().any(|c| &c.name == name) {
@@ -724,6 +784,103 @@ fn check_range(field: &str, r: Range2, min: f64, max: f64, unit: &str) -> Result
         )));
     }
     Ok(())
+}
+
+/// Where a recordings-trained model's data comes from: a manifest and how to cut it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecordingsSource {
+    /// The manifest (TOML, or JSON) listing the CSV files, labels, groups and rates. A relative
+    /// path is resolved against the folder of the training configuration file when the CLI
+    /// loads it ([`RecordingsSource::resolve_against`]); the library takes it as given.
+    pub manifest: PathBuf,
+    /// Samples per window (default 2048). With an unknown rate this is the only window length;
+    /// with a known one the window is `window_samples / rate` seconds.
+    pub window_samples: usize,
+    /// Channels to use, by their name after the manifest's mapping (empty, the default: every
+    /// channel of the first recording, which every other recording must also have).
+    pub channels: Vec<String>,
+    /// Label of the healthy class (default `healthy`); every other label is a fault.
+    pub healthy_label: String,
+    /// Crack depth of a faulty label, mm, where known. Labels not listed have an unknown depth;
+    /// the depth regressor is fitted only when every faulty label has one.
+    pub crack_depth_mm: BTreeMap<String, f64>,
+    /// Manifest groups held out of training and scored for the quality gate. Empty (the
+    /// default): a seeded `held_out_fraction` of the groups, at least one when it is above 0.
+    pub held_out_groups: Vec<String>,
+}
+
+impl Default for RecordingsSource {
+    fn default() -> Self {
+        Self {
+            manifest: PathBuf::new(),
+            window_samples: 2048,
+            channels: Vec::new(),
+            healthy_label: "healthy".to_owned(),
+            crack_depth_mm: BTreeMap::new(),
+            held_out_groups: Vec::new(),
+        }
+    }
+}
+
+impl RecordingsSource {
+    /// Makes a relative manifest path relative to `dir` (the training configuration's folder).
+    pub fn resolve_against(&mut self, dir: &Path) {
+        if self.manifest.is_relative() {
+            self.manifest = dir.join(&self.manifest);
+        }
+    }
+}
+
+impl TrainingConfig {
+    /// [`TrainingConfig::validate`] for a configuration with a recordings source: the source
+    /// and the learning settings (the simulation fields are not used). What depends on the
+    /// recordings themselves (labels, channels, groups) is checked when they are read.
+    pub(crate) fn validate_recorded(&self, source: &RecordingsSource) -> Result<(), LearnError> {
+        let bad = |field: &str, why: String| {
+            Err(LearnError::Config(format!("`recordings.{field}`: {why}")))
+        };
+        if source.manifest.as_os_str().is_empty() {
+            return bad("manifest", "is required".into());
+        }
+        if source.window_samples < self.features.min_samples
+            || source.window_samples > MAX_SAMPLES_PER_CHANNEL
+        {
+            return bad(
+                "window_samples",
+                format!(
+                    "{} is outside [{}, {MAX_SAMPLES_PER_CHANNEL}] (features.min_samples)",
+                    source.window_samples, self.features.min_samples
+                ),
+            );
+        }
+        if source.healthy_label.trim().is_empty() {
+            return bad("healthy_label", "must not be empty".into());
+        }
+        for (i, c) in source.channels.iter().enumerate() {
+            if c.trim().is_empty() || source.channels[..i].contains(c) {
+                return bad("channels", format!("`{c}` is empty or repeated"));
+            }
+        }
+        if let Some((label, d)) = source
+            .crack_depth_mm
+            .iter()
+            .find(|(_, d)| !(d.is_finite() && **d > 0.0 && **d < 100.0))
+        {
+            return bad(
+                "crack_depth_mm",
+                format!("`{label}`: {d} mm is not in (0, 100) mm"),
+            );
+        }
+        if !(0.0..0.9).contains(&self.held_out_fraction) {
+            return Err(LearnError::Config(format!(
+                "`held_out_fraction`: {} is outside [0, 0.9)",
+                self.held_out_fraction
+            )));
+        }
+        // Folds beyond the training groups are dropped by `group_k_fold`, so any count works.
+        self.check_fitting(usize::MAX)
+    }
 }
 
 #[cfg(test)]

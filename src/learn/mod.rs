@@ -3,13 +3,15 @@
 //!
 //! Data flow, in module order:
 //!
-//! - [`config`]: [`TrainingConfig`], the serialisable recipe of one training (TOML or JSON).
-//! - [`recorded`]: the other source of a [`Dataset`]: labelled recordings from a manifest, cut
-//!   into windows by the same extractor, with recordings (or their manifest groups) as the
-//!   groups, so the stages after the dataset are the same functions.
+//! - [`config`]: [`TrainingConfig`], the serialisable recipe of one training (TOML or JSON),
+//!   and where its data comes from (simulation, or [`RecordingsSource`]).
+//! - [`dataset`]: [`Dataset`], the feature windows of runs, the one shape both sources end in.
 //! - [`scenario`]: the runs a configuration asks for (operating point, crack phase, initial
 //!   state, noise, each drawn from a seeded stream per run), simulated in parallel and cut into
 //!   feature windows: a [`Dataset`] whose groups are runs.
+//! - [`recorded`]: the other source of a [`Dataset`]: labelled recordings from a manifest, cut
+//!   into windows by the same extractor, with recordings (or their manifest groups) as the
+//!   groups, so the stages after the dataset are the same functions.
 //! - [`folds`]: group k-fold by run, stratified by class (a run never straddles two folds), and
 //!   the paper's random-window folds for comparison.
 //! - [`scaler`]: standardisation, always fitted on the training rows of a split only.
@@ -17,45 +19,53 @@
 //!   vectors and coefficients; one-vs-one multi-class with Platt scaling and pairwise coupling.
 //! - [`grid`]: cross-validated grid search over C and gamma; [`selection`]: greedy forward
 //!   feature selection; [`ranking`]: Fisher scores per feature.
+//! - [`metrics`]: confusion matrices, accuracies, depth errors, as a model file stores them;
+//!   [`score`]: a model scored on dataset rows with the rules it serves with.
 //! - [`train`](mod@train): the whole pipeline behind [`train()`], with progress and cancellation.
-//! - [`evaluate`]: metrics (confusion matrices, accuracy, depth error) and the fair-vs-paper
-//!   evaluation protocol behind `gearbox-diag evaluate`.
-//! - [`contract`], [`diagnose`], [`model_file`]: the input contract, the request and response
-//!   shapes of `POST /diagnose`, and the versioned, checksummed [`DiagnosisModel`] artifact.
+//! - [`model_file`]: the versioned, checksummed bytes of a model and the consistency checks of
+//!   its payload; [`probe`]: the feature fingerprint; [`model`]: the runtime [`DiagnosisModel`]
+//!   and inference on one window.
+//! - [`diagnosis`]: one `POST /diagnose`, parse to apply: request, input contract, the model
+//!   over the windows, the decision rules, the response.
+//! - [`evaluate`]: the fair-vs-paper evaluation protocol behind `gearbox-diag evaluate`.
 //!
 //! Nothing here knows HTTP; the service and the CLI call [`DiagnosisModel::diagnose`] and
 //! [`train()`].
 
 pub mod config;
-pub mod contract;
-pub mod diagnose;
+pub mod dataset;
+pub mod diagnosis;
 pub mod evaluate;
 pub mod folds;
 pub mod grid;
+pub mod metrics;
+pub mod model;
 pub mod model_file;
+pub mod probe;
 pub mod ranking;
 pub mod recorded;
 pub mod scaler;
 pub mod scenario;
+pub mod score;
 pub mod selection;
 pub mod svm;
 pub mod train;
 
 pub use config::{
-    ClassSpec, DepthConfig, OperatingRanges, SelectionConfig, SensorSpec, SvmConfig,
-    TrainingConfig, VariationConfig,
+    ClassSpec, DepthConfig, OperatingRanges, RecordingsSource, SelectionConfig, SensorSpec,
+    SvmConfig, TrainingConfig, VariationConfig,
 };
-pub use contract::{ContractChannel, InputContract, MAX_SAMPLES_PER_CHANNEL};
-pub use diagnose::{
-    ChannelRecord, DiagnoseBody, DiagnoseError, DiagnoseReply, DiagnoseRequest, DiagnoseResponse,
-    ModelRef, Timing, WindowPrediction, WindowResult,
+pub use dataset::{Dataset, RunSpec};
+pub use diagnosis::{
+    ChannelRecord, ContractChannel, DiagnoseBody, DiagnoseError, DiagnoseReply, DiagnoseRequest,
+    DiagnoseResponse, InputContract, ModelRef, Timing, Verdict, WindowResult,
+    MAX_SAMPLES_PER_CHANNEL,
 };
 pub use folds::{group_k_fold, random_window_folds, Split};
-pub use model_file::{default_model, DiagnosisModel, ModelFileError, ModelMetadata};
-pub use recorded::{train_on_manifest, RecordingsSource};
+pub use model::{default_model, DiagnosisModel, ModelMetadata, WindowPrediction};
+pub use model_file::ModelFileError;
 pub use scaler::Standardiser;
-pub use scenario::{Dataset, RunSpec};
-pub use train::{train, TrainOutcome, TrainingReport};
+pub use train::{train, train_on_manifest, TrainOutcome, TrainingReport};
 
 use serde::{Deserialize, Serialize};
 

@@ -28,21 +28,17 @@
 //! README can only infer 32/80 teeth), and a wrong count puts the mesh "harmonics" on the wrong
 //! bins, which would make the indicators measure noise while looking plausible.
 
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::time::Instant;
 
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
+use super::config::RecordingsSource;
 use super::config::{ClassSpec, TrainingConfig};
-use super::contract::{ContractChannel, InputContract, MAX_SAMPLES_PER_CHANNEL};
-use super::scenario::{assemble, window_features, Dataset, RunSpec};
-use super::train::{fit_model, StageTimings, TrainOutcome};
+use super::dataset::{assemble, window_features, Dataset, RecordedInput, RunSpec};
+use super::diagnosis::contract::ContractChannel;
 use super::{LearnError, Progress, Stage};
 use crate::dynamics::OperatingPoint;
 use crate::features::phase_space::{PhaseSpaceMethod, Quantity};
@@ -51,203 +47,6 @@ use crate::recordings::{map_channels, LabelledRecording, Manifest, Recording};
 
 /// Stream of the seeded draw of held-out groups.
 const HOLD_OUT_STREAM: u64 = 0x4845_4c44;
-
-/// Where a recordings-trained model's data comes from: a manifest and how to cut it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct RecordingsSource {
-    /// The manifest (TOML, or JSON) listing the CSV files, labels, groups and rates. A relative
-    /// path is resolved against the folder of the training configuration file when the CLI
-    /// loads it ([`RecordingsSource::resolve_against`]); the library takes it as given.
-    pub manifest: PathBuf,
-    /// Samples per window (default 2048). With an unknown rate this is the only window length;
-    /// with a known one the window is `window_samples / rate` seconds.
-    pub window_samples: usize,
-    /// Channels to use, by their name after the manifest's mapping (empty, the default: every
-    /// channel of the first recording, which every other recording must also have).
-    pub channels: Vec<String>,
-    /// Label of the healthy class (default `healthy`); every other label is a fault.
-    pub healthy_label: String,
-    /// Crack depth of a faulty label, mm, where known. Labels not listed have an unknown depth;
-    /// the depth regressor is fitted only when every faulty label has one.
-    pub crack_depth_mm: BTreeMap<String, f64>,
-    /// Manifest groups held out of training and scored for the quality gate. Empty (the
-    /// default): a seeded `held_out_fraction` of the groups, at least one when it is above 0.
-    pub held_out_groups: Vec<String>,
-}
-
-impl Default for RecordingsSource {
-    fn default() -> Self {
-        Self {
-            manifest: PathBuf::new(),
-            window_samples: 2048,
-            channels: Vec::new(),
-            healthy_label: "healthy".to_owned(),
-            crack_depth_mm: BTreeMap::new(),
-            held_out_groups: Vec::new(),
-        }
-    }
-}
-
-impl RecordingsSource {
-    /// Makes a relative manifest path relative to `dir` (the training configuration's folder).
-    pub fn resolve_against(&mut self, dir: &Path) {
-        if self.manifest.is_relative() {
-            self.manifest = dir.join(&self.manifest);
-        }
-    }
-}
-
-/// What a dataset made from recordings knows about its channels, stored with it so that
-/// [`fit_model`] can write the model's input contract.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RecordedInput {
-    /// Every channel the windows were cut from (name, quantity, manifest unit), in order.
-    pub channels: Vec<ContractChannel>,
-    /// The recordings' common sample rate (`None`: unknown, per-sample units).
-    pub sample_rate_hz: Option<f64>,
-    /// Samples per window.
-    pub window_samples: usize,
-    /// [min, max] of the recordings' shaft speeds, Hz ([0, 0] when not known).
-    pub trained_speed_hz: [f64; 2],
-    /// Cross-validation group of each run (recording).
-    pub group_of_run: Vec<usize>,
-    /// Name of each group (the manifest `group`, or the file of a recording without one).
-    pub group_names: Vec<String>,
-    /// File of each run (recording), for reports.
-    pub files: Vec<String>,
-}
-
-impl RecordedInput {
-    /// The input contract of a model whose selected features are `selected_names`: the
-    /// channels they come from, in the manifest's unit, at the recordings' rate (or none).
-    pub fn contract(&self, selected_names: &[String], uses_indicators: bool) -> InputContract {
-        let channels = self
-            .channels
-            .iter()
-            .filter(|c| {
-                let prefix = format!("{}.", c.name);
-                selected_names.iter().any(|n| n.starts_with(&prefix))
-            })
-            .cloned()
-            .collect();
-        InputContract {
-            channels,
-            sample_rate_hz: self.sample_rate_hz,
-            window_samples: self.window_samples,
-            window_s: self.sample_rate_hz.map(|r| self.window_samples as f64 / r),
-            requires_shaft_speed: uses_indicators,
-            trained_speed_hz: self.trained_speed_hz,
-        }
-    }
-}
-
-impl TrainingConfig {
-    /// [`TrainingConfig::validate`] for a configuration with a recordings source: the source
-    /// and the learning settings (the simulation fields are not used). What depends on the
-    /// recordings themselves (labels, channels, groups) is checked when they are read.
-    pub(crate) fn validate_recorded(&self, source: &RecordingsSource) -> Result<(), LearnError> {
-        let bad = |field: &str, why: String| {
-            Err(LearnError::Config(format!("`recordings.{field}`: {why}")))
-        };
-        if source.manifest.as_os_str().is_empty() {
-            return bad("manifest", "is required".into());
-        }
-        if source.window_samples < self.features.min_samples
-            || source.window_samples > MAX_SAMPLES_PER_CHANNEL
-        {
-            return bad(
-                "window_samples",
-                format!(
-                    "{} is outside [{}, {MAX_SAMPLES_PER_CHANNEL}] (features.min_samples)",
-                    source.window_samples, self.features.min_samples
-                ),
-            );
-        }
-        if source.healthy_label.trim().is_empty() {
-            return bad("healthy_label", "must not be empty".into());
-        }
-        for (i, c) in source.channels.iter().enumerate() {
-            if c.trim().is_empty() || source.channels[..i].contains(c) {
-                return bad("channels", format!("`{c}` is empty or repeated"));
-            }
-        }
-        if let Some((label, d)) = source
-            .crack_depth_mm
-            .iter()
-            .find(|(_, d)| !(d.is_finite() && **d > 0.0 && **d < 100.0))
-        {
-            return bad(
-                "crack_depth_mm",
-                format!("`{label}`: {d} mm is not in (0, 100) mm"),
-            );
-        }
-        if !(0.0..0.9).contains(&self.held_out_fraction) {
-            return Err(LearnError::Config(format!(
-                "`held_out_fraction`: {} is outside [0, 0.9)",
-                self.held_out_fraction
-            )));
-        }
-        // Folds beyond the training groups are dropped by `group_k_fold`, so any count works.
-        self.check_fitting(usize::MAX)
-    }
-}
-
-/// Loads the source's manifest and trains on it (what [`super::train()`] does with a source).
-pub(crate) fn train_from_source(
-    config: &TrainingConfig,
-    source: &RecordingsSource,
-    progress: &(dyn Fn(Progress) + Sync),
-    cancel: &AtomicBool,
-) -> Result<TrainOutcome, LearnError> {
-    progress(Progress {
-        stage: Stage::Reading,
-        fraction: 0.0,
-    });
-    let manifest = Manifest::load(&source.manifest)?;
-    train_on_manifest(config, &manifest, progress, cancel)
-}
-
-/// Trains on an already parsed manifest (its `base_dir` locates the CSV files), with the
-/// settings of `config.recordings` (the defaults if it has none; its `manifest` path is then
-/// not used). This is [`super::train()`] for a manifest that is not a file, e.g. an upload.
-pub fn train_on_manifest(
-    config: &TrainingConfig,
-    manifest: &Manifest,
-    progress: &(dyn Fn(Progress) + Sync),
-    cancel: &AtomicBool,
-) -> Result<TrainOutcome, LearnError> {
-    let t_start = Instant::now();
-    let mut config = config.clone();
-    let mut source = config.recordings.clone().unwrap_or_default();
-    if source.manifest.as_os_str().is_empty() {
-        source.manifest = manifest.base_dir.join("manifest");
-    }
-    config.recordings = Some(source.clone());
-    config.validate()?;
-    let recordings = read_recordings(manifest, progress, cancel)?;
-    let mut timings = StageTimings {
-        simulating_s: t_start.elapsed().as_secs_f64(),
-        ..StageTimings::default()
-    };
-    let t = Instant::now();
-    let (effective, dataset) = recorded_dataset(
-        &config,
-        &source,
-        manifest,
-        &recordings,
-        &|f| {
-            progress(Progress {
-                stage: Stage::Features,
-                fraction: f,
-            })
-        },
-        cancel,
-    )?;
-    drop(recordings);
-    timings.features_s = t.elapsed().as_secs_f64();
-    fit_model(&effective, &dataset, progress, cancel, t_start, timings)
-}
 
 /// Reads and maps every recording of a manifest in parallel, in manifest order.
 pub fn read_recordings(

@@ -16,47 +16,21 @@
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use ndarray::Array2;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 use super::config::TrainingConfig;
+use super::dataset::{assemble, window_features, Dataset, RunSpec};
 use super::LearnError;
 use crate::dynamics::daq::add_white_noise;
 use crate::dynamics::{GearboxSpec, OperatingPoint, SimulationConfig};
-use crate::features::{ExtractScratch, FeatureExtractor, FeatureSet, SampleRate, Window};
+use crate::features::{ExtractScratch, FeatureExtractor, SampleRate};
 use crate::gear::MeshStiffnessTable;
 
 /// Stream of the held-out draw (run streams are 1, 2, ...).
 const HOLD_OUT_STREAM: u64 = 0;
-
-/// One simulated run: everything that makes it different from the others.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RunSpec {
-    /// Index of the run in its dataset.
-    pub id: usize,
-    /// Class index, or `None` for an extra run of the depth regressor.
-    pub class: Option<usize>,
-    /// Crack depth, mm (0: healthy).
-    pub crack_depth_mm: f64,
-    /// Speed and load.
-    pub operating_point: OperatingPoint,
-    /// Pinion angle of the cracked tooth at t = 0, rad.
-    pub crack_phase_rad: f64,
-    /// Noise level of the record (None: clean).
-    pub snr_db: Option<f64>,
-    /// Seed of the initial-state perturbation and the noise.
-    pub seed: u64,
-    /// Held out from training (used for the quality gate).
-    pub held_out: bool,
-    /// Cut into windows first and each window diagnosed as a record of its own (a request of
-    /// one window: nothing to average over but the window itself).
-    #[serde(default)]
-    pub windows_alone: bool,
-}
 
 fn draw(rng: &mut ChaCha8Rng, range: [f64; 2]) -> f64 {
     if range[1] > range[0] {
@@ -249,61 +223,6 @@ pub fn simulate_runs(
         .collect()
 }
 
-/// The feature matrix of a set of runs: one row per window.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Dataset {
-    /// Name of each column.
-    pub feature_names: Vec<String>,
-    /// Feature set of each column.
-    pub feature_sets: Vec<FeatureSet>,
-    /// Features, windows x features.
-    pub x: Array2<f64>,
-    /// Run (index into `runs`) of each row.
-    pub run: Vec<usize>,
-    /// Window index within its run of each row.
-    pub window: Vec<usize>,
-    /// The runs.
-    pub runs: Vec<RunSpec>,
-    /// For a dataset made from recordings: their channels, rate and groups (`None`: simulated
-    /// with the configuration's sensors, every run its own group).
-    pub recorded: Option<super::recorded::RecordedInput>,
-}
-
-impl Dataset {
-    /// Class of a row (None for extra depth runs).
-    pub fn class(&self, row: usize) -> Option<usize> {
-        self.runs[self.run[row]].class
-    }
-
-    /// Crack depth of a row's run, mm.
-    pub fn depth_mm(&self, row: usize) -> f64 {
-        self.runs[self.run[row]].crack_depth_mm
-    }
-
-    /// Cross-validation group of a row: its run, or its recording's manifest group.
-    pub fn group(&self, row: usize) -> usize {
-        let run = self.run[row];
-        self.recorded.as_ref().map_or(run, |r| r.group_of_run[run])
-    }
-
-    /// Number of rows.
-    pub fn len(&self) -> usize {
-        self.run.len()
-    }
-
-    /// Whether the dataset has no rows.
-    pub fn is_empty(&self) -> bool {
-        self.run.is_empty()
-    }
-
-    /// Rows that satisfy `keep`, given the row's run.
-    pub fn rows_where(&self, keep: impl Fn(&RunSpec, usize) -> bool) -> Vec<usize> {
-        (0..self.len())
-            .filter(|&r| keep(&self.runs[self.run[r]], self.window[r]))
-            .collect()
-    }
-}
-
 /// Names of the sensors, in order.
 pub fn sensor_names(config: &TrainingConfig) -> Vec<&str> {
     config.sensors.iter().map(|s| s.name.as_str()).collect()
@@ -330,68 +249,6 @@ pub fn record_features(
         windows_alone,
         scratch,
     )
-}
-
-/// Feature vectors of every whole window of `window_samples` of named channels: simulated runs
-/// and measured recordings alike.
-///
-/// The record-level step (the synchronous average, when the recipe has it) sees the whole
-/// record, or each window alone when `windows_alone` (a request of one window), as
-/// `POST /diagnose` applies it to a request.
-#[allow(clippy::too_many_arguments)]
-pub fn window_features(
-    extractor: &FeatureExtractor,
-    names: &[&str],
-    channels: &[&[f64]],
-    window_samples: usize,
-    rate: SampleRate,
-    shaft_speed_hz: Option<f64>,
-    min_samples: usize,
-    windows_alone: bool,
-    scratch: &mut ExtractScratch,
-) -> Result<Vec<Vec<f64>>, LearnError> {
-    let n = window_samples;
-    let windows = channels.first().map_or(0, |c| c.len() / n.max(1));
-    let averaging = extractor.config().synchronous_average;
-    let mut averaged: Vec<Vec<f64>> = Vec::new();
-    let mut noise = Vec::new();
-    if averaging && !windows_alone {
-        averaged = channels.iter().map(|c| c.to_vec()).collect();
-        noise = extractor
-            .prepare_record(&mut averaged, rate, shaft_speed_hz)
-            .unwrap_or_default();
-    }
-    (0..windows)
-        .map(|w| {
-            let range = w * n..(w + 1) * n;
-            if averaging && windows_alone {
-                averaged = channels.iter().map(|c| c[range.clone()].to_vec()).collect();
-                noise = extractor
-                    .prepare_record(&mut averaged, rate, shaft_speed_hz)
-                    .unwrap_or_default();
-            }
-            let slices: Vec<(&str, &[f64])> = names
-                .iter()
-                .zip(channels)
-                .enumerate()
-                .map(|(i, (&name, &raw))| match averaged.get(i) {
-                    Some(a) if windows_alone => (name, a.as_slice()),
-                    Some(a) => (name, &a[range.clone()]),
-                    None => (name, &raw[range.clone()]),
-                })
-                .collect();
-            let window = Window::new(&slices, rate, min_samples)?;
-            let mut out = Vec::new();
-            extractor.extract_window_in_record(
-                &window,
-                shaft_speed_hz,
-                &noise,
-                scratch,
-                &mut out,
-            )?;
-            Ok(out)
-        })
-        .collect()
 }
 
 /// Extracts every window of every record in parallel into a [`Dataset`].
@@ -427,44 +284,4 @@ pub fn extract_dataset(
         })
         .collect::<Result<_, _>>()?;
     assemble(descriptors, runs, per_run)
-}
-
-/// Stacks per-run window features into a [`Dataset`].
-pub fn assemble(
-    descriptors: Vec<crate::features::FeatureDescriptor>,
-    runs: &[RunSpec],
-    per_run: Vec<Vec<Vec<f64>>>,
-) -> Result<Dataset, LearnError> {
-    let d = descriptors.len();
-    let n: usize = per_run.iter().map(Vec::len).sum();
-    let mut x = Array2::zeros((n, d));
-    let (mut run_of, mut window_of) = (Vec::with_capacity(n), Vec::with_capacity(n));
-    let mut row = 0;
-    for (r, windows) in per_run.iter().enumerate() {
-        for (w, f) in windows.iter().enumerate() {
-            if f.len() != d {
-                return Err(LearnError::Data(format!(
-                    "run {r} window {w} has {} features, expected {d}",
-                    f.len()
-                )));
-            }
-            x.row_mut(row)
-                .assign(&ndarray::ArrayView1::from(f.as_slice()));
-            run_of.push(r);
-            window_of.push(w);
-            row += 1;
-        }
-    }
-    if x.iter().any(|v| !v.is_finite()) {
-        return Err(LearnError::Data("a feature value is not finite".into()));
-    }
-    Ok(Dataset {
-        feature_names: descriptors.iter().map(|d| d.name.clone()).collect(),
-        feature_sets: descriptors.iter().map(|d| d.set).collect(),
-        x,
-        run: run_of,
-        window: window_of,
-        runs: runs.to_vec(),
-        recorded: None,
-    })
 }

@@ -22,19 +22,24 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use super::config::TrainingConfig;
-use super::contract::{si_unit, ContractChannel, InputContract};
-use super::evaluate::{score_rows, ModelMetrics};
+use super::config::{RecordingsSource, TrainingConfig};
+use super::dataset::Dataset;
+use super::diagnosis::contract::{si_unit, ContractChannel, InputContract};
 use super::folds::group_k_fold;
 use super::grid::{grid_search, pick, GridPoint, StandardisedFolds};
-use super::model_file::{DepthModel, DiagnosisModel, ModelPayload, TrainingSummary};
+use super::metrics::ModelMetrics;
+use super::model::DiagnosisModel;
+use super::model_file::{DepthModel, ModelPayload, TrainingSummary};
 use super::ranking::{fisher_scores, ranked};
+use super::recorded::{read_recordings, recorded_dataset};
 use super::scaler::Standardiser;
-use super::scenario::{extract_dataset, plan_runs, simulate_runs, Dataset};
+use super::scenario::{extract_dataset, plan_runs, simulate_runs};
+use super::score::score_rows;
 use super::selection::forward_select;
 use super::svm::{fit_regression, OvoClassifier, Platt, SvmHyper};
 use super::{LearnError, Progress, Stage};
 use crate::features::FeatureSet;
+use crate::recordings::Manifest;
 
 /// Wall-clock seconds per stage.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -150,7 +155,7 @@ pub fn train(
 ) -> Result<TrainOutcome, LearnError> {
     config.validate()?;
     if let Some(source) = &config.recordings {
-        return super::recorded::train_from_source(config, source, progress, cancel);
+        return train_from_source(config, source, progress, cancel);
     }
     let t_start = Instant::now();
     let mut timings = StageTimings::default();
@@ -331,7 +336,7 @@ pub fn fit_model(
         None => simulated_contract(config, &selected_names, uses_indicators),
     };
     let placeholder_metrics = ModelMetrics {
-        held_out: super::evaluate::SetMetrics::empty(&config.classes),
+        held_out: super::metrics::SetMetrics::empty(&config.classes),
         cv_accuracy,
         selection_path: selection_path.clone(),
     };
@@ -414,6 +419,62 @@ pub fn fit_model(
         metrics,
     };
     Ok(TrainOutcome { model, report })
+}
+
+/// Loads the source's manifest and trains on it (what [`super::train()`] does with a source).
+pub(crate) fn train_from_source(
+    config: &TrainingConfig,
+    source: &RecordingsSource,
+    progress: &(dyn Fn(Progress) + Sync),
+    cancel: &AtomicBool,
+) -> Result<TrainOutcome, LearnError> {
+    progress(Progress {
+        stage: Stage::Reading,
+        fraction: 0.0,
+    });
+    let manifest = Manifest::load(&source.manifest)?;
+    train_on_manifest(config, &manifest, progress, cancel)
+}
+
+/// Trains on an already parsed manifest (its `base_dir` locates the CSV files), with the
+/// settings of `config.recordings` (the defaults if it has none; its `manifest` path is then
+/// not used). This is [`super::train()`] for a manifest that is not a file, e.g. an upload.
+pub fn train_on_manifest(
+    config: &TrainingConfig,
+    manifest: &Manifest,
+    progress: &(dyn Fn(Progress) + Sync),
+    cancel: &AtomicBool,
+) -> Result<TrainOutcome, LearnError> {
+    let t_start = Instant::now();
+    let mut config = config.clone();
+    let mut source = config.recordings.clone().unwrap_or_default();
+    if source.manifest.as_os_str().is_empty() {
+        source.manifest = manifest.base_dir.join("manifest");
+    }
+    config.recordings = Some(source.clone());
+    config.validate()?;
+    let recordings = read_recordings(manifest, progress, cancel)?;
+    let mut timings = StageTimings {
+        simulating_s: t_start.elapsed().as_secs_f64(),
+        ..StageTimings::default()
+    };
+    let t = Instant::now();
+    let (effective, dataset) = recorded_dataset(
+        &config,
+        &source,
+        manifest,
+        &recordings,
+        &|f| {
+            progress(Progress {
+                stage: Stage::Features,
+                fraction: f,
+            })
+        },
+        cancel,
+    )?;
+    drop(recordings);
+    timings.features_s = t.elapsed().as_secs_f64();
+    fit_model(&effective, &dataset, progress, cancel, t_start, timings)
 }
 
 /// The input contract of a model trained on simulated runs: the sensors its selected features

@@ -44,7 +44,7 @@ async fn diagnose(
     let mut count = |r: &DiagnoseResponse| {
         state
             .metrics
-            .observe_diagnosis(&r.verdict, r.timing.windows)
+            .observe_diagnosis(r.verdict.as_str(), r.timing.windows)
     };
     match &reply {
         DiagnoseReply::Single(r) => count(r),

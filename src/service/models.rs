@@ -29,6 +29,7 @@ use serde::Serialize;
 use super::registry::{ModelRegistry, RegistryError, MODEL_EXTENSION};
 use super::state::{ActiveModel, ModelSource};
 use crate::learn::DiagnosisModel;
+use crate::model_io::ModelFileIo;
 
 /// The name used when a request names no model.
 pub const DEFAULT_MODEL: &str = "default";

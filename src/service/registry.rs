@@ -19,6 +19,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::learn::{DiagnosisModel, ModelFileError};
+use crate::model_io::ModelFileIo;
 
 /// Extension of model version files.
 pub const MODEL_EXTENSION: &str = "model";

@@ -23,7 +23,7 @@ use super::{body, AppError, AppState};
 use crate::dynamics::{Channel, GearboxSpec, OperatingPoint, SimulationConfig};
 use crate::features::phase_space::Quantity;
 use crate::gear::MeshStiffnessTable;
-use crate::learn::contract::{quantity_name, InputContract};
+use crate::learn::diagnosis::contract::{quantity_name, InputContract};
 use crate::learn::{ChannelRecord, DiagnoseRequest};
 
 /// Most internal integrator steps one request may cost (about 0.5 s of CPU).

@@ -15,10 +15,11 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::protocol::restrict;
-use super::{decide_class, predict_rows, ConfusionMatrix};
 use crate::features::FeatureSet;
-use crate::learn::diagnose::combine_windows;
+use crate::learn::diagnosis::rules::{combine_windows, decide_class};
+use crate::learn::metrics::ConfusionMatrix;
 use crate::learn::recorded::{read_recordings, recorded_dataset};
+use crate::learn::score::predict_rows;
 use crate::learn::train::{fit_model, StageTimings};
 use crate::learn::{LearnError, Progress, Stage, TrainingConfig};
 use crate::recordings::Manifest;

@@ -28,18 +28,18 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::{decide_class, predict_rows, score_outcomes, ConfusionMatrix, SetMetrics};
 use crate::dynamics::OperatingPoint;
 use crate::features::FeatureSet;
 use crate::learn::config::TrainingConfig;
-use crate::learn::diagnose::{combine_windows, median};
+use crate::learn::dataset::{Dataset, RunSpec};
+use crate::learn::diagnosis::rules::{combine_windows, decide_class, median};
 use crate::learn::folds::{group_k_fold, random_window_folds, Split};
 use crate::learn::grid::{grid_search, pick, StandardisedFolds};
-use crate::learn::model_file::DiagnosisModel;
+use crate::learn::metrics::{ConfusionMatrix, SetMetrics};
+use crate::learn::model::DiagnosisModel;
 use crate::learn::ranking::fisher_scores;
-use crate::learn::scenario::{
-    add_noise, extract_dataset, plan_runs, simulate_runs, Dataset, Record, RunSpec,
-};
+use crate::learn::scenario::{add_noise, extract_dataset, plan_runs, simulate_runs, Record};
+use crate::learn::score::{predict_rows, score_outcomes};
 use crate::learn::svm::SvmHyper;
 use crate::learn::train::{fit_model, ClassifierProblem, StageTimings};
 use crate::learn::{LearnError, Progress, Stage};
@@ -298,7 +298,7 @@ pub fn test_set_report(
         records.push((truth, cracked));
     }
     let pairs = pair_indices(model, config);
-    let columns = super::model_columns(model, dataset).unwrap_or_default();
+    let columns = crate::learn::score::model_columns(model, dataset).unwrap_or_default();
     let flagged = (0..dataset.len())
         .filter(|&r| {
             let mut v: Vec<f64> = columns.iter().map(|&c| dataset.x[(r, c)]).collect();
@@ -333,7 +333,7 @@ fn cv_votes(
     cancel: &AtomicBool,
 ) -> Result<Vec<(usize, usize)>, LearnError> {
     use rayon::prelude::*;
-    let columns = super::model_columns(model, dataset)
+    let columns = crate::learn::score::model_columns(model, dataset)
         .map_err(|f| LearnError::Data(format!("dataset lacks feature `{f}`")))?;
     let x = pick(dataset.x.view(), rows, &columns);
     let labels: Vec<usize> = rows
@@ -748,7 +748,7 @@ fn depth_report(
         .map(|o| (o.depth_mm - data.runs[o.run].crack_depth_mm).abs())
         .sum::<f64>()
         / outcomes.len().max(1) as f64;
-    let mut by_run: std::collections::BTreeMap<usize, Vec<&super::WindowOutcome>> =
+    let mut by_run: std::collections::BTreeMap<usize, Vec<&crate::learn::score::WindowOutcome>> =
         Default::default();
     for o in &outcomes {
         by_run.entry(o.run).or_default().push(o);
@@ -784,8 +784,8 @@ fn measure_speed(
     runs: &[RunSpec],
     records: &[Record],
 ) -> Result<SpeedReport, LearnError> {
-    use crate::learn::contract::quantity_name;
-    use crate::learn::diagnose::{ChannelRecord, DiagnoseRequest};
+    use crate::learn::diagnosis::contract::quantity_name;
+    use crate::learn::diagnosis::request::{ChannelRecord, DiagnoseRequest};
     let contract = model.input_contract();
     let (mut windows, mut feature_us, mut predict_us) = (0usize, 0u64, 0u64);
     for (run, record) in runs.iter().zip(records) {
@@ -797,7 +797,8 @@ fn measure_speed(
             .map(|(s, samples)| ChannelRecord {
                 name: s.name.clone(),
                 quantity: quantity_name(s.quantity().unwrap_or_default()).to_owned(),
-                unit: crate::learn::contract::si_unit(s.quantity().unwrap_or_default()).to_owned(),
+                unit: crate::learn::diagnosis::contract::si_unit(s.quantity().unwrap_or_default())
+                    .to_owned(),
                 samples: samples.clone(),
             })
             .collect();

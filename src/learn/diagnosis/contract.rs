@@ -25,7 +25,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::diagnose::{DiagnoseError, DiagnoseRequest};
+use super::request::{DiagnoseError, DiagnoseRequest};
 use crate::dynamics::daq::kaiser_lowpass;
 use crate::features::phase_space::Quantity;
 
@@ -146,8 +146,14 @@ impl InputContract {
         format!("channels {} {rate}{speed}", channels.join(", "))
     }
 
-    /// Checks a request and converts it to the contract's channels, units and rate.
-    pub fn prepare(&self, request: &DiagnoseRequest) -> Result<PreparedRecord, DiagnoseError> {
+    /// Checks a request and converts it to the contract's channels, units and rate;
+    /// `pinion_teeth` is the tooth count of the pinion the model was trained on (its feature
+    /// configuration's), which puts the mesh frequency at that many times the shaft speed.
+    pub fn prepare(
+        &self,
+        request: &DiagnoseRequest,
+        pinion_teeth: u32,
+    ) -> Result<PreparedRecord, DiagnoseError> {
         let mut warnings = Vec::new();
         if request.channels.is_empty() {
             return Err(DiagnoseError::NoChannels {
@@ -193,7 +199,10 @@ impl InputContract {
         }
         let shaft_speed_hz = match request.shaft_speed_hz {
             Some(f) if !(f.is_finite() && (0.1..=1000.0).contains(&f)) => {
-                return Err(DiagnoseError::BadShaftSpeed { shaft_speed_hz: f })
+                return Err(DiagnoseError::BadShaftSpeed {
+                    shaft_speed_hz: f,
+                    pinion_teeth,
+                })
             }
             Some(f) => Some(f),
             None if self.requires_shaft_speed => {
@@ -217,8 +226,11 @@ impl InputContract {
                 ));
             }
             if let (true, Some(rate)) = (self.requires_shaft_speed, self.sample_rate_hz) {
-                if 19.0 * f >= rate / 2.0 {
-                    return Err(DiagnoseError::BadShaftSpeed { shaft_speed_hz: f });
+                if f64::from(pinion_teeth) * f >= rate / 2.0 {
+                    return Err(DiagnoseError::BadShaftSpeed {
+                        shaft_speed_hz: f,
+                        pinion_teeth,
+                    });
                 }
             }
         }

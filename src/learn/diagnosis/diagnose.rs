@@ -1,0 +1,175 @@
+//! One diagnosis, parse to apply: a checked record cut into windows, each window through the
+//! model, the windows combined by [`super::rules`].
+//!
+//! The last step of the data flow: a request is checked against the model's input contract
+//! ([`super::contract`]), cut into windows, each window goes through the feature extractor, the
+//! scaler, the one-vs-one SVMs with calibrated probabilities and the depth regressor
+//! ([`crate::learn::model`]); the windows of a record are then combined. The service and
+//! `gearbox-diag diagnose` both call [`DiagnosisModel::diagnose_body`], so they share one format
+//! and one code path.
+
+use std::cell::RefCell;
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use super::request::{DiagnoseBody, DiagnoseError, DiagnoseRequest, MAX_BATCH_RECORDS};
+use super::response::{DiagnoseReply, DiagnoseResponse, ModelRef, Timing, Verdict, WindowResult};
+use super::rules::{combine_windows, decide_class, median};
+use crate::features::{ExtractScratch, SampleRate, Window};
+use crate::learn::model::{DiagnosisModel, WindowPrediction};
+
+thread_local! {
+    /// Feature scratch reused by every diagnosis on this thread (no allocation per window).
+    static SCRATCH: RefCell<(ExtractScratch, Vec<f64>)> = RefCell::new(Default::default());
+}
+
+impl DiagnosisModel {
+    /// Diagnoses a single record or a batch (the whole of `POST /diagnose`).
+    pub fn diagnose_body(&self, body: &DiagnoseBody) -> Result<DiagnoseReply, DiagnoseError> {
+        match body {
+            DiagnoseBody::Single(r) => Ok(DiagnoseReply::Single(self.diagnose(r)?)),
+            DiagnoseBody::Batch { records } => {
+                if records.is_empty() || records.len() > MAX_BATCH_RECORDS {
+                    return Err(DiagnoseError::BatchSize {
+                        got: records.len(),
+                        max: MAX_BATCH_RECORDS,
+                    });
+                }
+                let results = records
+                    .iter()
+                    .enumerate()
+                    .map(|(index, r)| {
+                        self.diagnose(r).map_err(|e| DiagnoseError::InRecord {
+                            index,
+                            source: Box::new(e),
+                        })
+                    })
+                    .collect::<Result<_, _>>()?;
+                Ok(DiagnoseReply::Batch { results })
+            }
+        }
+    }
+
+    /// Diagnoses one record: every whole window, then the windows combined.
+    pub fn diagnose(&self, request: &DiagnoseRequest) -> Result<DiagnoseResponse, DiagnoseError> {
+        let t0 = Instant::now();
+        let contract = self.input_contract();
+        let mut record = contract.prepare(request, self.payload().feature_config.pinion_teeth)?;
+        let rate = SampleRate::from_option(contract.sample_rate_hz)
+            .expect("the contract's rate was checked when the model was loaded");
+        let noise = self.prepare_record(&mut record, rate);
+        let n = contract.window_samples;
+        let names = self.channel_names();
+        let mut features: Vec<Vec<f64>> = Vec::with_capacity(record.windows);
+        SCRATCH.with(|cell| {
+            let (scratch, out) = &mut *cell.borrow_mut();
+            for w in 0..record.windows {
+                let slices: Vec<(&str, &[f64])> = names
+                    .iter()
+                    .zip(&record.channels)
+                    .map(|(name, s)| (name.as_str(), &s[w * n..(w + 1) * n]))
+                    .collect();
+                let window = Window::new(&slices, rate, 1)
+                    .expect("prepare() checked lengths, names and finiteness");
+                features.push(self.selected_features_in_record(
+                    &window,
+                    record.shaft_speed_hz,
+                    &noise,
+                    scratch,
+                    out,
+                ));
+            }
+        });
+        let t1 = Instant::now();
+        let predictions: Vec<WindowPrediction> =
+            features.iter().map(|f| self.predict_features(f)).collect();
+        let mut warnings = record.warnings;
+        let outside = features
+            .iter()
+            .filter(|f| self.outside_training_range(f))
+            .count();
+        if outside > 0 {
+            warnings.push(format!(
+                "{outside} of {} windows have features outside the range the model was trained \
+                 on (more noise than trained, or another operating point); the verdict is \
+                 unreliable",
+                features.len()
+            ));
+        }
+        let response = self.combine(&predictions, &warnings, contract.window_s);
+        let t2 = Instant::now();
+        Ok(DiagnoseResponse {
+            timing: Timing {
+                windows: predictions.len(),
+                feature_us: (t1 - t0).as_micros() as u64,
+                predict_us: (t2 - t1).as_micros() as u64,
+            },
+            ..response
+        })
+    }
+
+    /// Turns per-window predictions into the record's response (timing left at zero).
+    fn combine(
+        &self,
+        predictions: &[WindowPrediction],
+        warnings: &[String],
+        window_s: Option<f64>,
+    ) -> DiagnoseResponse {
+        let classes = self.class_names();
+        let per_window: Vec<&[f64]> = predictions
+            .iter()
+            .map(|p| p.probabilities.as_slice())
+            .collect();
+        let record_p = combine_windows(&per_window, classes.len());
+        let median = median(predictions.iter().map(|p| p.depth_mm).collect());
+        let (verdict, class, depth) = self.decide(&record_p, median);
+        let windows = predictions
+            .iter()
+            .enumerate()
+            .map(|(index, p)| {
+                let (verdict, class, depth) = self.decide(&p.probabilities, p.depth_mm);
+                WindowResult {
+                    index,
+                    start_s: window_s.map(|s| s * index as f64),
+                    verdict,
+                    class,
+                    crack_depth_mm: depth,
+                    probabilities: named(classes, &p.probabilities),
+                }
+            })
+            .collect();
+        DiagnoseResponse {
+            verdict,
+            class,
+            crack_depth_mm: depth,
+            probabilities: named(classes, &record_p),
+            windows,
+            model: ModelRef {
+                name: self.name().to_owned(),
+                version: self.version().to_owned(),
+            },
+            timing: Timing {
+                windows: 0,
+                feature_us: 0,
+                predict_us: 0,
+            },
+            warnings: warnings.to_vec(),
+        }
+    }
+
+    /// Verdict, class and depth from class probabilities (see the module docs).
+    fn decide(&self, probabilities: &[f64], depth_mm: f64) -> (Verdict, String, f64) {
+        let healthy = self.healthy_class();
+        let classes = self.class_names();
+        let (class, _) = decide_class(probabilities, healthy);
+        if class == healthy {
+            (Verdict::Healthy, classes[healthy].clone(), 0.0)
+        } else {
+            (Verdict::Cracked, classes[class].clone(), depth_mm)
+        }
+    }
+}
+
+fn named(classes: &[String], p: &[f64]) -> BTreeMap<String, f64> {
+    classes.iter().cloned().zip(p.iter().copied()).collect()
+}

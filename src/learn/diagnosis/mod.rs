@@ -1,0 +1,24 @@
+//! Diagnosis: everything `POST /diagnose` does, parse to apply, in four files.
+//!
+//! - [`request`]: the body (one record or a batch) and [`DiagnoseError`], why one is refused;
+//! - [`contract`]: the model's [`InputContract`], checked once against a request, which comes
+//!   out as a [`PreparedRecord`](contract::PreparedRecord) (channels in order, units converted,
+//!   resampled, at least one window);
+//! - [`diagnose`](mod@diagnose): `impl DiagnosisModel { diagnose_body, diagnose }`, the windows of a
+//!   record through the model ([`crate::learn::model`]);
+//! - [`rules`]: the verdict rule and the combination of windows, which training and evaluation
+//!   score with too;
+//! - [`response`]: the answer, with the [`Verdict`] of the record and of each window.
+//!
+//! [`DiagnosisModel`]: crate::learn::DiagnosisModel
+
+pub mod contract;
+pub mod diagnose;
+pub mod request;
+pub mod response;
+pub mod rules;
+
+pub use contract::{ContractChannel, InputContract, MAX_SAMPLES_PER_CHANNEL};
+pub use request::{ChannelRecord, DiagnoseBody, DiagnoseError, DiagnoseRequest, MAX_BATCH_RECORDS};
+pub use response::{DiagnoseReply, DiagnoseResponse, ModelRef, Timing, Verdict, WindowResult};
+pub use rules::{combine_windows, decide_class, median};

@@ -1,0 +1,255 @@
+//! The request side of `POST /diagnose`: one record or a batch, and why one is refused.
+//!
+//! Parsed from JSON by serde (the body's two shapes in one pass), then checked against the
+//! model's [`InputContract`](super::contract::InputContract) in [`super::contract`].
+
+use serde::{Deserialize, Serialize};
+
+/// Most records in one batch request.
+pub const MAX_BATCH_RECORDS: usize = 1000;
+
+/// One sensor channel of a request.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChannelRecord {
+    /// Channel name, e.g. `pinion_y`.
+    pub name: String,
+    /// Measured quantity, e.g. `acceleration`.
+    pub quantity: String,
+    /// Unit of the samples, e.g. `m/s^2`.
+    pub unit: String,
+    /// The samples, equally spaced at the request's sample rate.
+    pub samples: Vec<f64>,
+}
+
+/// One record to diagnose: simultaneous channels at one sample rate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DiagnoseRequest {
+    /// Sample rate of every channel, Hz.
+    #[serde(default)]
+    pub sample_rate_hz: Option<f64>,
+    /// Pinion (input) shaft speed, Hz, if known.
+    #[serde(default)]
+    pub shaft_speed_hz: Option<f64>,
+    /// The channels.
+    pub channels: Vec<ChannelRecord>,
+}
+
+/// The body of `POST /diagnose`: one record, or `{"records": [...]}`.
+///
+/// Parsed in one pass through [`RawBody`], which knows every field of both shapes, so unknown
+/// fields are rejected and a body that mixes the shapes gets a message saying so.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged, try_from = "RawBody")]
+pub enum DiagnoseBody {
+    /// Several records, diagnosed independently.
+    Batch {
+        /// The records.
+        records: Vec<DiagnoseRequest>,
+    },
+    /// One record.
+    Single(DiagnoseRequest),
+}
+
+/// Both body shapes at once, for [`DiagnoseBody`]'s deserialisation.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawBody {
+    #[serde(default)]
+    records: Option<Vec<DiagnoseRequest>>,
+    #[serde(default)]
+    sample_rate_hz: Option<f64>,
+    #[serde(default)]
+    shaft_speed_hz: Option<f64>,
+    #[serde(default)]
+    channels: Option<Vec<ChannelRecord>>,
+}
+
+impl TryFrom<RawBody> for DiagnoseBody {
+    type Error = String;
+
+    fn try_from(raw: RawBody) -> Result<Self, String> {
+        match raw {
+            RawBody {
+                records: Some(records),
+                sample_rate_hz: None,
+                shaft_speed_hz: None,
+                channels: None,
+            } => Ok(DiagnoseBody::Batch { records }),
+            RawBody {
+                records: None,
+                sample_rate_hz,
+                shaft_speed_hz,
+                channels: Some(channels),
+            } => Ok(DiagnoseBody::Single(DiagnoseRequest {
+                sample_rate_hz,
+                shaft_speed_hz,
+                channels,
+            })),
+            RawBody {
+                records: Some(_), ..
+            } => Err(
+                "a batch body has only `records`; put sample_rate_hz, shaft_speed_hz and \
+                      channels inside each record"
+                    .to_owned(),
+            ),
+            _ => Err("missing field `channels` (or `records` for a batch)".to_owned()),
+        }
+    }
+}
+
+/// Why a request cannot be diagnosed: always the client's input, with what the model needs.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DiagnoseError {
+    /// The request has no channels.
+    #[error("the request has no channels; the model needs {needed}")]
+    NoChannels {
+        /// The input contract, described.
+        needed: String,
+    },
+    /// A channel the model needs is absent.
+    #[error("channel `{channel}` is missing; the model needs {needed}")]
+    MissingChannel {
+        /// The missing channel.
+        channel: String,
+        /// The input contract, described.
+        needed: String,
+    },
+    /// Two channels share a name.
+    #[error("channel `{0}` appears twice")]
+    DuplicateChannel(String),
+    /// A channel measures another quantity than the model was trained on.
+    #[error("channel `{channel}` has quantity `{got}`; the model needs `{expected}`")]
+    WrongQuantity {
+        /// The channel.
+        channel: String,
+        /// What the request says.
+        got: String,
+        /// What the model needs.
+        expected: String,
+    },
+    /// A channel's unit is not one the model can convert from.
+    #[error("channel `{channel}` has unit `{got}`; the model needs `{expected}` (accepted: {})", accepted.join(", "))]
+    WrongUnit {
+        /// The channel.
+        channel: String,
+        /// What the request says.
+        got: String,
+        /// The model's unit.
+        expected: String,
+        /// Units converted automatically.
+        accepted: Vec<String>,
+    },
+    /// The request has no sample rate but the model needs one.
+    #[error("sample_rate_hz is missing; the model needs {expected_hz} Hz")]
+    MissingSampleRate {
+        /// The model's rate.
+        expected_hz: f64,
+    },
+    /// The sample rate is neither the model's nor an integer multiple of it.
+    #[error("sample rate {got_hz} Hz cannot be used; the model needs {expected_hz} Hz or an integer multiple of it up to {max_multiple}x")]
+    UnsupportedSampleRate {
+        /// The request's rate.
+        got_hz: f64,
+        /// The model's rate.
+        expected_hz: f64,
+        /// Largest multiple that is decimated.
+        max_multiple: usize,
+    },
+    /// The model uses gear indicators, which need the shaft speed.
+    #[error("shaft_speed_hz is missing; the model needs {needed}")]
+    MissingShaftSpeed {
+        /// The input contract, described.
+        needed: String,
+    },
+    /// The shaft speed is not plausible.
+    #[error("shaft speed {shaft_speed_hz} Hz is not usable: it must be finite, from 0.1 to 1000 Hz, and put the mesh frequency ({pinion_teeth} x speed) below Nyquist")]
+    BadShaftSpeed {
+        /// The request's speed.
+        shaft_speed_hz: f64,
+        /// Teeth of the pinion the model was trained on (its mesh frequency is this many times
+        /// the shaft speed).
+        pinion_teeth: u32,
+    },
+    /// The record is shorter than one window.
+    #[error("channel `{channel}` has {samples} samples; the model needs at least {needed} (one window{})", needed_s.map(|s| format!(" of {s} s")).unwrap_or_default())]
+    TooShort {
+        /// The channel.
+        channel: String,
+        /// Samples given.
+        samples: usize,
+        /// Samples needed at the request's rate.
+        needed: usize,
+        /// Window length, s.
+        needed_s: Option<f64>,
+    },
+    /// Channels of one record differ in length.
+    #[error("channel `{channel}` has {len} samples but channel `{first}` has {expected}; all channels of a record must be equally long")]
+    LengthMismatch {
+        /// The first channel.
+        first: String,
+        /// Its length.
+        expected: usize,
+        /// The offending channel.
+        channel: String,
+        /// Its length.
+        len: usize,
+    },
+    /// A sample is NaN or infinite.
+    #[error("channel `{channel}`: sample {index} is not a finite number")]
+    NonFinite {
+        /// The channel.
+        channel: String,
+        /// Index of the first bad sample.
+        index: usize,
+    },
+    /// A channel is longer than accepted.
+    #[error("channel `{channel}` has {samples} samples; at most {max} are accepted per channel")]
+    TooManySamples {
+        /// The channel.
+        channel: String,
+        /// Samples given.
+        samples: usize,
+        /// Limit.
+        max: usize,
+    },
+    /// A batch has no records, or too many.
+    #[error("a batch needs 1 to {max} records, got {got}")]
+    BatchSize {
+        /// Records given.
+        got: usize,
+        /// Limit.
+        max: usize,
+    },
+    /// One record of a batch failed.
+    #[error("record {index}: {source}")]
+    InRecord {
+        /// Index of the record in the batch.
+        index: usize,
+        /// What is wrong with it.
+        source: Box<DiagnoseError>,
+    },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn body_parses_single_and_batch_and_rejects_unknown_fields() {
+        let one = r#"{"sample_rate_hz": 20000, "channels": [{"name": "pinion_y",
+            "quantity": "acceleration", "unit": "m/s^2", "samples": [0.1, 0.2]}]}"#;
+        assert!(matches!(
+            serde_json::from_str::<DiagnoseBody>(one).unwrap(),
+            DiagnoseBody::Single(_)
+        ));
+        let batch = format!(r#"{{"records": [{one}, {one}]}}"#);
+        match serde_json::from_str::<DiagnoseBody>(&batch).unwrap() {
+            DiagnoseBody::Batch { records } => assert_eq!(records.len(), 2),
+            other => panic!("{other:?}"),
+        }
+        let unknown = r#"{"channels": [], "sampel_rate_hz": 1}"#;
+        assert!(serde_json::from_str::<DiagnoseBody>(unknown).is_err());
+    }
+}

@@ -1,0 +1,109 @@
+//! The response side of `POST /diagnose`: the verdict of each record and of each window.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+/// The diagnosis of a record or a window: serialised as `"healthy"` or `"cracked"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// The healthy class is at least as probable as all cracked classes together.
+    Healthy,
+    /// A cracked class; the response names which.
+    Cracked,
+}
+
+impl Verdict {
+    /// The serialised name (`healthy` or `cracked`), also the metrics label.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Verdict::Healthy => "healthy",
+            Verdict::Cracked => "cracked",
+        }
+    }
+}
+
+impl std::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl PartialEq<&str> for Verdict {
+    fn eq(&self, other: &&str) -> bool {
+        self.as_str() == *other
+    }
+}
+
+/// The answer to a [`DiagnoseBody`]: one response, or `{"results": [...]}` in record order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum DiagnoseReply {
+    /// Responses of a batch, in record order.
+    Batch {
+        /// One response per record.
+        results: Vec<DiagnoseResponse>,
+    },
+    /// Response to a single record.
+    Single(DiagnoseResponse),
+}
+
+/// The diagnosis of one window of a record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WindowResult {
+    /// Window index within the record (0-based).
+    pub index: usize,
+    /// Start of the window, s from the record's first sample (if the rate is known).
+    pub start_s: Option<f64>,
+    /// `healthy` or `cracked`.
+    pub verdict: Verdict,
+    /// Most probable class (consistent with the verdict).
+    pub class: String,
+    /// Estimated crack depth, mm (0 for a healthy verdict).
+    pub crack_depth_mm: f64,
+    /// Calibrated probability of every class.
+    pub probabilities: BTreeMap<String, f64>,
+}
+
+/// Name and version of the model that answered.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ModelRef {
+    /// Model name.
+    pub name: String,
+    /// Model version (unique per trained model).
+    pub version: String,
+}
+
+/// Where the time went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Timing {
+    /// Windows diagnosed.
+    pub windows: usize,
+    /// Time in validation, conversion and feature extraction, microseconds.
+    pub feature_us: u64,
+    /// Time in scaling, SVMs and combination, microseconds.
+    pub predict_us: u64,
+}
+
+/// The diagnosis of one record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiagnoseResponse {
+    /// `healthy` or `cracked`.
+    pub verdict: Verdict,
+    /// Most probable class (consistent with the verdict).
+    pub class: String,
+    /// Estimated crack depth, mm (0 for a healthy verdict).
+    pub crack_depth_mm: f64,
+    /// Calibrated class probabilities of the whole record.
+    pub probabilities: BTreeMap<String, f64>,
+    /// Per-window results.
+    pub windows: Vec<WindowResult>,
+    /// The model that answered.
+    pub model: ModelRef,
+    /// Timing.
+    pub timing: Timing,
+    /// Notes: ignored channels or samples, resampling, operating point outside training.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
+}
