@@ -24,6 +24,7 @@ use super::jobs::{training_config, RetrainRequest};
 use super::models::{ModelName, ModelQuery, ModelSummary};
 use super::registry::RegistryError;
 use super::upload::dataset_error;
+use super::admission::blocking;
 use super::{auth, body, upload, AppError, AppState};
 use crate::learn::TrainingConfig;
 
@@ -163,15 +164,6 @@ fn registry_error(e: RegistryError) -> AppError {
         RegistryError::Corrupt { .. } => AppError::Conflict(e.to_string()),
         RegistryError::Io { .. } => AppError::Internal(e.to_string()),
     }
-}
-
-/// Runs file-system work (registry, datasets) on tokio's blocking pool.
-pub(super) async fn blocking<T: Send + 'static>(
-    work: impl FnOnce() -> Result<T, AppError> + Send + 'static,
-) -> Result<T, AppError> {
-    tokio::task::spawn_blocking(work)
-        .await
-        .map_err(|e| AppError::Internal(format!("file task failed: {e}")))?
 }
 
 async fn list_models(State(state): State<Arc<AppState>>) -> Result<Json<Value>, AppError> {

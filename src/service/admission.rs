@@ -105,6 +105,18 @@ impl WorkerPool {
     }
 }
 
+/// Runs file-system work (registry, datasets) on tokio's blocking pool.
+///
+/// Admin file work is rare and waits on the disk, not the CPU, so the thread growth that keeps
+/// diagnoses off `spawn_blocking` (see the module note) does not arise here.
+pub async fn blocking<T: Send + 'static>(
+    work: impl FnOnce() -> Result<T, AppError> + Send + 'static,
+) -> Result<T, AppError> {
+    tokio::task::spawn_blocking(work)
+        .await
+        .map_err(|e| AppError::Internal(format!("file task failed: {e}")))?
+}
+
 /// Requests in flight over all routes.
 #[derive(Debug)]
 pub struct InFlight {

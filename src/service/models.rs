@@ -27,7 +27,6 @@ use std::sync::Arc;
 use serde::Serialize;
 
 use super::registry::{ModelRegistry, RegistryError, MODEL_EXTENSION};
-use super::state::{ActiveModel, ModelSource};
 use crate::learn::DiagnosisModel;
 
 /// The name used when a request names no model.
@@ -119,6 +118,38 @@ impl std::fmt::Display for ModelName {
 pub struct ModelQuery {
     /// The model name.
     pub model: Option<String>,
+}
+
+/// Where the active model came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelSource {
+    /// A version file in the model directory.
+    Registry,
+    /// The default model compiled into the binary.
+    Embedded,
+    /// A bundled model file at the top of the model directory (`<name>.model`).
+    Bundled,
+}
+
+impl ModelSource {
+    /// The serialised name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelSource::Registry => "registry",
+            ModelSource::Embedded => "embedded",
+            ModelSource::Bundled => "bundled",
+        }
+    }
+}
+
+/// A model in service, with where it came from.
+#[derive(Debug)]
+pub struct ActiveModel {
+    /// The model.
+    pub model: DiagnosisModel,
+    /// Registry, embedded or bundled.
+    pub source: ModelSource,
 }
 
 /// The models in service, by name. Swapped as a whole (see `AppState::activate`).

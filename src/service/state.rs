@@ -10,7 +10,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 use arc_swap::ArcSwap;
-use serde::Serialize;
 
 use super::admission::{InFlight, WorkerPool};
 use super::auth::AdminToken;
@@ -18,43 +17,11 @@ use super::config::{Limits, ServeConfig};
 use super::datasets::DatasetStore;
 use super::jobs::JobRunner;
 use super::metrics::{Gauges, Metrics};
-use super::models::{ModelName, ModelStore, ModelTable};
+use super::models::{ActiveModel, ModelName, ModelSource, ModelStore, ModelTable};
 use super::registry::RegistryError;
 use super::simulate::StiffnessCache;
 use super::AppError;
 use crate::learn::DiagnosisModel;
-
-/// Where the active model came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ModelSource {
-    /// A version file in the model directory.
-    Registry,
-    /// The default model compiled into the binary.
-    Embedded,
-    /// A bundled model file at the top of the model directory (`<name>.model`).
-    Bundled,
-}
-
-impl ModelSource {
-    /// The serialised name.
-    pub fn name(self) -> &'static str {
-        match self {
-            ModelSource::Registry => "registry",
-            ModelSource::Embedded => "embedded",
-            ModelSource::Bundled => "bundled",
-        }
-    }
-}
-
-/// A model in service, with where it came from.
-#[derive(Debug)]
-pub struct ActiveModel {
-    /// The model.
-    pub model: DiagnosisModel,
-    /// Registry, embedded or bundled.
-    pub source: ModelSource,
-}
 
 /// Everything the handlers share.
 #[derive(Debug)]

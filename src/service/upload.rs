@@ -26,7 +26,7 @@ use serde::Deserialize;
 use serde_json::{json, Value};
 use tokio::io::AsyncWriteExt;
 
-use super::admin::blocking;
+use super::admission::blocking;
 use super::datasets::{DatasetError, DatasetSummary, Staging};
 use super::{body, AppError, AppState};
 
