@@ -20,11 +20,10 @@ use axum::routing::{get, post, MethodRouter};
 use axum::{middleware, Json};
 use serde_json::{json, Map, Value};
 
-use super::jobs::{training_config, RetrainRequest};
-use super::models::{ModelName, ModelQuery, ModelSummary};
-use super::registry::RegistryError;
-use super::upload::dataset_error;
 use super::admission::blocking;
+use super::datasets::DatasetError;
+use super::jobs::{training_config, RetrainRequest};
+use super::models::{BadModelName, ModelName, ModelQuery, ModelSummary};
 use super::{auth, body, upload, AppError, AppState};
 use crate::learn::TrainingConfig;
 
@@ -49,70 +48,106 @@ pub fn routes(state: &Arc<AppState>) -> Vec<(&'static str, MethodRouter<Arc<AppS
         .collect()
 }
 
+/// Why a retrain body cannot become a job (before the configuration itself is checked).
+#[derive(Debug, thiserror::Error)]
+pub enum RetrainError {
+    /// `recordings` is not an object.
+    #[error("the body does not have the expected shape: `recordings` must be an object of recording settings")]
+    RecordingsNotObject,
+    /// `recordings.manifest` names a server path, which a client must never do.
+    #[error(
+        "`recordings.manifest` cannot be set in a request: upload the recordings with \
+         POST /admin/datasets and name the dataset with `dataset`"
+    )]
+    ManifestInRequest,
+    /// `recordings` settings without a dataset to apply them to.
+    #[error("`recordings` settings need a `dataset` to apply to (POST /admin/datasets)")]
+    RecordingsWithoutDataset,
+    /// `model` or `dataset` is not a string.
+    #[error("the body does not have the expected shape: `{field}` must be a string, got {got}")]
+    NotAString {
+        /// The field.
+        field: &'static str,
+        /// What was sent instead.
+        got: Value,
+    },
+    /// `model` is not a model name.
+    #[error(transparent)]
+    BadModelName(BadModelName),
+    /// The rest is not a training configuration.
+    #[error("the body does not have the expected shape: {0}")]
+    Config(serde_json::Error),
+    /// `dataset` names no stored dataset.
+    #[error("`dataset`: {0}")]
+    Dataset(DatasetError),
+}
+
 /// Parses a retrain body: a training configuration (every field optional) plus `model` (the
 /// target name, `default` if absent) and `dataset` (an uploaded dataset id to train on).
-///
-/// `recordings.manifest` is refused: a client must never name a server path; only a dataset
-/// id, which the store resolves, leads to files. The other `recordings` settings (window
-/// length, channels, healthy label, depths, held-out groups) may come with a `dataset`.
 fn retrain_request(
     state: &AppState,
     mut object: Map<String, Value>,
-) -> Result<RetrainRequest, AppError> {
-    let has_dataset = object.contains_key("dataset");
-    if let Some(recordings) = object.get_mut("recordings") {
-        let Value::Object(settings) = recordings else {
-            return Err(AppError::InvalidShape(
-                "`recordings` must be an object of recording settings".into(),
-            ));
-        };
-        if settings.contains_key("manifest") {
-            return Err(AppError::Unprocessable(
-                "`recordings.manifest` cannot be set in a request: upload the recordings with \
-                 POST /admin/datasets and name the dataset with `dataset`"
-                    .into(),
-            ));
-        }
-        if !has_dataset {
-            return Err(AppError::Unprocessable(
-                "`recordings` settings need a `dataset` to apply to (POST /admin/datasets)".into(),
-            ));
-        }
-        // Filled in from the dataset below; the field is required by the configuration type.
-        settings.insert("manifest".into(), Value::String(String::new()));
-    }
-    let string = |object: &mut Map<String, Value>, field: &str| match object.remove(field) {
-        None | Some(Value::Null) => Ok(None),
-        Some(Value::String(s)) => Ok(Some(s)),
-        Some(other) => Err(AppError::InvalidShape(format!(
-            "`{field}` must be a string, got {other}"
-        ))),
-    };
-    let model = match string(&mut object, "model")? {
-        Some(text) => {
-            ModelName::parse(&text).map_err(|e| AppError::Unprocessable(e.to_string()))?
-        }
+) -> Result<RetrainRequest, RetrainError> {
+    check_recordings(&mut object)?;
+    let model = match take_string(&mut object, "model")? {
+        Some(text) => ModelName::parse(&text).map_err(RetrainError::BadModelName)?,
         None => ModelName::default_name(),
     };
-    let dataset = string(&mut object, "dataset")?;
+    let dataset = take_string(&mut object, "dataset")?;
     let named = object.contains_key("name");
-    let mut config: TrainingConfig = serde_json::from_value(Value::Object(object))
-        .map_err(|e| AppError::InvalidShape(e.to_string()))?;
+    let mut config: TrainingConfig =
+        serde_json::from_value(Value::Object(object)).map_err(RetrainError::Config)?;
     if !named && !model.is_default() {
         config.name = model.to_string();
     }
-    let manifest: Option<PathBuf> =
-        match &dataset {
-            Some(id) => Some(state.datasets.manifest_path(id).map_err(|e| {
-                AppError::Unprocessable(format!("`dataset`: {}", dataset_error(e)))
-            })?),
-            None => None,
-        };
+    let manifest: Option<PathBuf> = match &dataset {
+        Some(id) => Some(
+            state
+                .datasets
+                .manifest_path(id)
+                .map_err(RetrainError::Dataset)?,
+        ),
+        None => None,
+    };
     Ok(RetrainRequest {
         model,
         dataset,
         config: training_config(config, manifest),
     })
+}
+
+/// `recordings.manifest` is refused: a client must never name a server path; only a dataset
+/// id, which the store resolves, leads to files. The other `recordings` settings (window
+/// length, channels, healthy label, depths, held-out groups) may come with a `dataset`.
+fn check_recordings(object: &mut Map<String, Value>) -> Result<(), RetrainError> {
+    let has_dataset = object.contains_key("dataset");
+    let Some(recordings) = object.get_mut("recordings") else {
+        return Ok(());
+    };
+    let Value::Object(settings) = recordings else {
+        return Err(RetrainError::RecordingsNotObject);
+    };
+    if settings.contains_key("manifest") {
+        return Err(RetrainError::ManifestInRequest);
+    }
+    if !has_dataset {
+        return Err(RetrainError::RecordingsWithoutDataset);
+    }
+    // Filled in from the dataset later; the field is required by the configuration type.
+    settings.insert("manifest".into(), Value::String(String::new()));
+    Ok(())
+}
+
+/// Removes an optional string field from the body.
+fn take_string(
+    object: &mut Map<String, Value>,
+    field: &'static str,
+) -> Result<Option<String>, RetrainError> {
+    match object.remove(field) {
+        None | Some(Value::Null) => Ok(None),
+        Some(Value::String(s)) => Ok(Some(s)),
+        Some(got) => Err(RetrainError::NotAString { field, got }),
+    }
 }
 
 async fn retrain(
@@ -145,7 +180,7 @@ async fn get_job(
     State(state): State<Arc<AppState>>,
     Path(id): Path<String>,
 ) -> Result<Json<super::jobs::JobStatus>, AppError> {
-    state.jobs.get(&id).map(Json)
+    Ok(Json(state.jobs.get(&id)?))
 }
 
 async fn cancel_job(
@@ -156,16 +191,6 @@ async fn cancel_job(
     Ok((StatusCode::ACCEPTED, Json(status)).into_response())
 }
 
-fn registry_error(e: RegistryError) -> AppError {
-    match e {
-        RegistryError::BadVersion(_) | RegistryError::UnknownVersion { .. } => {
-            AppError::NotFound(e.to_string())
-        }
-        RegistryError::Corrupt { .. } => AppError::Conflict(e.to_string()),
-        RegistryError::Io { .. } => AppError::Internal(e.to_string()),
-    }
-}
-
 async fn list_models(State(state): State<Arc<AppState>>) -> Result<Json<Value>, AppError> {
     let worker = state.clone();
     let listed = blocking(move || {
@@ -174,11 +199,7 @@ async fn list_models(State(state): State<Arc<AppState>>) -> Result<Json<Value>, 
             .names()
             .into_iter()
             .map(|name| {
-                let versions = worker
-                    .store
-                    .registry(&name)
-                    .list()
-                    .map_err(registry_error)?;
+                let versions = worker.store.registry(&name).list()?;
                 let fallback = worker.store.fallback_quiet(&name);
                 Ok((name, versions, fallback))
             })
@@ -215,19 +236,12 @@ async fn activate(
     Query(query): Query<ModelQuery>,
 ) -> Result<Json<Value>, AppError> {
     let name = match query.model.as_deref() {
-        Some(text) => {
-            ModelName::parse(text).map_err(|e| AppError::InvalidParameter(e.to_string()))?
-        }
+        Some(text) => ModelName::parse(text)?,
         None => ModelName::default_name(),
     };
     let worker = state.clone();
     let target = name.clone();
-    blocking(move || {
-        worker
-            .activate_version(&target, &version)
-            .map_err(registry_error)
-    })
-    .await?;
+    blocking(move || Ok(worker.activate_version(&target, &version)?)).await?;
     let active = state.model(&name)?;
     Ok(Json(json!({
         "model": name,

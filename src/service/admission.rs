@@ -25,6 +25,20 @@ use super::{AppError, AppState};
 
 type Job = Box<dyn FnOnce() + Send>;
 
+/// Work that was admitted but did not hand back its result (a bug or a dying process: a 500).
+#[derive(Debug, thiserror::Error)]
+pub enum WorkerError {
+    /// The pool's threads are gone.
+    #[error("the {0} have stopped")]
+    Stopped(&'static str),
+    /// The job panicked on its worker.
+    #[error("a job of the {0} panicked")]
+    Panicked(&'static str),
+    /// A file task on tokio's blocking pool failed.
+    #[error("file task failed: {0}")]
+    FileTask(#[from] tokio::task::JoinError),
+}
+
 /// A fixed pool of threads for CPU-bound work, with a bounded queue in front.
 #[derive(Debug)]
 pub struct WorkerPool {
@@ -98,10 +112,8 @@ impl WorkerPool {
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .send(job)
-            .map_err(|_| AppError::Internal(format!("the {what} have stopped")))?;
-        result
-            .await
-            .map_err(|_| AppError::Internal(format!("a job of the {what} panicked")))
+            .map_err(|_| WorkerError::Stopped(what))?;
+        result.await.map_err(|_| WorkerError::Panicked(what).into())
     }
 }
 
@@ -114,7 +126,7 @@ pub async fn blocking<T: Send + 'static>(
 ) -> Result<T, AppError> {
     tokio::task::spawn_blocking(work)
         .await
-        .map_err(|e| AppError::Internal(format!("file task failed: {e}")))?
+        .map_err(WorkerError::FileTask)?
 }
 
 /// Requests in flight over all routes.

@@ -56,7 +56,7 @@ pub fn from_slice<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, AppError> {
     if bytes.iter().all(u8::is_ascii_whitespace) {
         return Err(AppError::EmptyBody);
     }
-    serde_json::from_slice(bytes).map_err(|e| AppError::from_json(&e))
+    serde_json::from_slice(bytes).map_err(AppError::from_json)
 }
 
 /// Reads a request body of at most `limit_bytes`; 413 beyond.
@@ -72,8 +72,7 @@ pub async fn read(mut body: Body, limit_bytes: usize) -> Result<Bytes, AppError>
     }
     let mut buffer = Vec::with_capacity(hint);
     while let Some(frame) = std::future::poll_fn(|cx| Pin::new(&mut body).poll_frame(cx)).await {
-        let frame =
-            frame.map_err(|e| AppError::InvalidJson(format!("the body could not be read: {e}")))?;
+        let frame = frame.map_err(AppError::UnreadableBody)?;
         if let Ok(data) = frame.into_data() {
             if buffer.len() + data.len() > limit_bytes {
                 drain(body).await;

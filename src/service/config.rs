@@ -1,13 +1,15 @@
 //! Server configuration: one clap struct, every flag also readable from an environment variable.
 //!
-//! `gearbox-diag serve --help` lists them; docs/api.md has the same table. [`ServeConfig::check`]
+//! `gearbox-diag serve --help` lists them. The clap attributes are the one source of each
+//! default: `Default` parses no arguments, and a test checks that the tables in README.md and
+//! docs/api.md list the same flags, variables and defaults. [`ServeConfig::check`]
 //! turns it into [`Limits`], which cannot hold a zero timeout or a gate outside 0..=1.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use clap::{Parser, ValueEnum};
+use clap::{CommandFactory, FromArgMatches, Parser, ValueEnum};
 
 /// Log line format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -75,26 +77,14 @@ pub struct ServeConfig {
 }
 
 impl Default for ServeConfig {
-    /// The defaults, ignoring the environment (for tests and embedding).
+    /// The defaults of the clap definitions above (their one source), ignoring the environment
+    /// (for tests and embedding).
     fn default() -> Self {
-        Self {
-            addr: SocketAddr::from(([127, 0, 0, 1], 8080)),
-            model_dir: PathBuf::from("models"),
-            body_limit_bytes: 16 * 1024 * 1024,
-            upload_limit_bytes: 256 * 1024 * 1024,
-            upload_json_limit_bytes: 32 * 1024 * 1024,
-            request_timeout_s: 30.0,
-            max_in_flight: 1024,
-            workers: 0,
-            queue: 256,
-            simulate_max_duration_s: 10.0,
-            admin_token: None,
-            quality_gate: 0.9,
-            train_threads: 1,
-            drain_delay_s: 0.0,
-            shutdown_timeout_s: 30.0,
-            log_format: LogFormat::Text,
-        }
+        let command = Self::command().mut_args(|arg| arg.env(None::<&'static str>));
+        let matches = command
+            .try_get_matches_from(["serve"])
+            .expect("every flag of `serve` has a default or is optional");
+        Self::from_arg_matches(&matches).expect("the defaults are values of their flags")
     }
 }
 
@@ -188,5 +178,74 @@ impl ServeConfig {
     /// The admin token, if the admin API is on (an empty token counts as none).
     pub fn admin_token(&self) -> Option<&str> {
         self.admin_token.as_deref().filter(|t| !t.is_empty())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// (flag, env variable, default) of every row of the configuration table in `markdown`: the
+    /// rows whose first cell is a `--flag`. The default is the cell's first word without
+    /// backticks; "unset" means none.
+    fn table_rows(markdown: &str) -> Vec<(String, String, Option<String>)> {
+        markdown
+            .lines()
+            .filter_map(|line| {
+                let cells: Vec<&str> = line.trim().strip_prefix('|')?.split('|').collect();
+                let cell = |i: usize| cells.get(i).map(|c| c.trim().trim_matches('`').to_string());
+                let flag = cell(0)?;
+                if !flag.starts_with("--") {
+                    return None;
+                }
+                let default = cell(2)?
+                    .split_whitespace()
+                    .next()
+                    .map(|word| word.trim_matches('`').to_string())
+                    .filter(|word| word != "unset");
+                Some((flag, cell(1)?, default))
+            })
+            .collect()
+    }
+
+    fn clap_rows() -> Vec<(String, String, Option<String>)> {
+        ServeConfig::command()
+            .get_arguments()
+            .filter_map(|arg| {
+                let flag = format!("--{}", arg.get_long()?);
+                let env = arg.get_env()?.to_string_lossy().into_owned();
+                let default = arg
+                    .get_default_values()
+                    .first()
+                    .map(|v| v.to_string_lossy().into_owned());
+                Some((flag, env, default))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_readme_and_api_guide_list_the_flags_env_variables_and_defaults_of_clap() {
+        let expected = clap_rows();
+        assert_eq!(expected.len(), 16, "{expected:?}");
+        for doc in ["README.md", "docs/api.md"] {
+            let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(doc);
+            let text = std::fs::read_to_string(&path).unwrap();
+            assert_eq!(
+                table_rows(&text),
+                expected,
+                "the configuration table of {doc}"
+            );
+        }
+    }
+
+    #[test]
+    fn default_is_what_clap_parses_from_no_arguments() {
+        let config = ServeConfig::default();
+        assert_eq!(config.addr, SocketAddr::from(([127, 0, 0, 1], 8080)));
+        assert_eq!(config.body_limit_bytes, 16 * 1024 * 1024);
+        assert_eq!(config.quality_gate, 0.9);
+        assert_eq!(config.log_format, LogFormat::Text);
+        assert!(config.admin_token.is_none());
+        assert!(config.check().is_ok());
     }
 }

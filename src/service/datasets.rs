@@ -24,6 +24,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::atomic_file::{sync_dir, write_atomic};
 use crate::recordings::{map_channels, Manifest, Recording, RecordingError};
 
 /// Folder of the datasets inside the model directory.
@@ -240,80 +241,23 @@ impl DatasetStore {
         manifest_text: &str,
     ) -> Result<DatasetSummary, DatasetError> {
         let mut manifest = Manifest::parse(manifest_text, "manifest")?;
-        let uploaded = staging.files.clone();
-        let mut listed = BTreeSet::new();
-        for (i, entry) in manifest.recordings.iter_mut().enumerate() {
-            let file = entry
-                .file
-                .file_name()
-                .and_then(|n| n.to_str())
-                .unwrap_or("")
-                .to_string();
-            if !uploaded.contains(&file) {
-                return Err(DatasetError::NotUploaded {
-                    entry: i + 1,
-                    file: entry.file.display().to_string(),
-                    uploaded: if uploaded.is_empty() {
-                        "none".into()
-                    } else {
-                        uploaded.iter().cloned().collect::<Vec<_>>().join(", ")
-                    },
-                });
-            }
-            if !listed.insert(file.clone()) {
-                return Err(DatasetError::DuplicateFile(file));
-            }
-            entry.file = PathBuf::from(file);
-        }
-        if let Some(extra) = uploaded.difference(&listed).next() {
-            return Err(DatasetError::NotListed(extra.clone()));
-        }
-        let mut recordings = Vec::with_capacity(manifest.recordings.len());
-        for entry in &manifest.recordings {
-            let name = entry.file.display().to_string();
-            let path = staging.dir.join(&entry.file);
-            let file = fs::File::open(&path).map_err(io_error("cannot open", &path))?;
-            let recording = Recording::from_csv(BufReader::new(file), &name)?;
-            let rows = recording.len();
-            let mapped = map_channels(entry, recording)?;
-            recordings.push(RecordingSummary {
-                file: name,
-                label: mapped.label,
-                group: entry.group.clone(),
-                sample_rate_hz: entry.sample_rate_hz,
-                rows,
-                channels: mapped.channel_names,
-            });
-        }
+        match_files(&mut manifest, &staging.files)?;
+        let recordings = read_recordings(&staging.dir, &manifest)?;
         let id = uuid::Uuid::new_v4().to_string();
-        let mut labels = BTreeMap::new();
-        for r in &recordings {
-            *labels.entry(r.label.clone()).or_insert(0) += 1;
-        }
-        let summary = DatasetSummary {
-            id: id.clone(),
-            created: time::OffsetDateTime::now_utc()
-                .format(&time::format_description::well_known::Rfc3339)
-                .unwrap_or_default(),
-            files: recordings.len(),
-            rows: recordings.iter().map(|r| r.rows).sum(),
-            bytes: staging.bytes,
-            labels,
-            recordings,
-        };
+        let summary = summarise(id.clone(), staging.bytes, recordings);
         let manifest_toml = toml::to_string(&manifest).map_err(|e| DatasetError::Io {
             action: "cannot write the manifest of",
             path: staging.dir.display().to_string(),
             source: std::io::Error::other(e),
         })?;
-        write_synced(&staging.dir.join(MANIFEST_FILE), manifest_toml.as_bytes())?;
+        write_file(&staging.dir.join(MANIFEST_FILE), manifest_toml.as_bytes())?;
         let summary_json = serde_json::to_vec_pretty(&summary).unwrap_or_default();
-        write_synced(&staging.dir.join(SUMMARY_FILE), &summary_json)?;
+        write_file(&staging.dir.join(SUMMARY_FILE), &summary_json)?;
         let target = self.dir.join(&id);
         fs::rename(&staging.dir, &target).map_err(io_error("cannot store", &target))?;
         staging.committed = true;
         // The rename is durable only once the directory entry is.
-        let _ = fs::File::open(&self.dir).and_then(|d| d.sync_all());
+        let _ = sync_dir(&self.dir);
         tracing::info!(dataset = %id, files = summary.files, rows = summary.rows, "dataset stored");
         Ok(summary)
     }
@@ -377,14 +321,83 @@ impl DatasetStore {
     }
 }
 
-fn write_synced(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
-    use std::io::Write;
-    let write = || -> std::io::Result<()> {
-        let mut file = fs::File::create(path)?;
-        file.write_all(bytes)?;
-        file.sync_all()
-    };
-    write().map_err(io_error("cannot write", path))
+/// Matches every manifest entry to one uploaded file (by its last path component) and every
+/// uploaded file to one entry; the entries are rewritten to name the bare file.
+fn match_files(manifest: &mut Manifest, uploaded: &BTreeSet<String>) -> Result<(), DatasetError> {
+    let mut listed = BTreeSet::new();
+    for (i, entry) in manifest.recordings.iter_mut().enumerate() {
+        let file = entry
+            .file
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or("")
+            .to_string();
+        if !uploaded.contains(&file) {
+            return Err(DatasetError::NotUploaded {
+                entry: i + 1,
+                file: entry.file.display().to_string(),
+                uploaded: if uploaded.is_empty() {
+                    "none".into()
+                } else {
+                    uploaded.iter().cloned().collect::<Vec<_>>().join(", ")
+                },
+            });
+        }
+        if !listed.insert(file.clone()) {
+            return Err(DatasetError::DuplicateFile(file));
+        }
+        entry.file = PathBuf::from(file);
+    }
+    match uploaded.difference(&listed).next() {
+        Some(extra) => Err(DatasetError::NotListed(extra.clone())),
+        None => Ok(()),
+    }
+}
+
+/// Parses every CSV of the staging folder as training will, and says what each holds.
+fn read_recordings(dir: &Path, manifest: &Manifest) -> Result<Vec<RecordingSummary>, DatasetError> {
+    let mut recordings = Vec::with_capacity(manifest.recordings.len());
+    for entry in &manifest.recordings {
+        let name = entry.file.display().to_string();
+        let path = dir.join(&entry.file);
+        let file = fs::File::open(&path).map_err(io_error("cannot open", &path))?;
+        let recording = Recording::from_csv(BufReader::new(file), &name)?;
+        let rows = recording.len();
+        let mapped = map_channels(entry, recording)?;
+        recordings.push(RecordingSummary {
+            file: name,
+            label: mapped.label,
+            group: entry.group.clone(),
+            sample_rate_hz: entry.sample_rate_hz,
+            rows,
+            channels: mapped.channel_names,
+        });
+    }
+    Ok(recordings)
+}
+
+/// The summary of a dataset of `recordings` (`bytes` of CSV) stored as `id` now.
+fn summarise(id: String, bytes: u64, recordings: Vec<RecordingSummary>) -> DatasetSummary {
+    let mut labels = BTreeMap::new();
+    for r in &recordings {
+        *labels.entry(r.label.clone()).or_insert(0) += 1;
+    }
+    DatasetSummary {
+        id,
+        created: time::OffsetDateTime::now_utc()
+            .format(&time::format_description::well_known::Rfc3339)
+            .unwrap_or_default(),
+        files: recordings.len(),
+        rows: recordings.iter().map(|r| r.rows).sum(),
+        bytes,
+        labels,
+        recordings,
+    }
+}
+
+/// A file of the dataset, whole and durable before the folder is renamed into place.
+fn write_file(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
+    write_atomic(path, bytes).map_err(io_error("cannot write", path))
 }
 
 #[cfg(test)]

@@ -35,10 +35,7 @@ async fn diagnose(
         .compute
         .run("diagnosis workers", move || {
             let request: DiagnoseBody = body::from_slice(&bytes)?;
-            active
-                .model
-                .diagnose_body(&request)
-                .map_err(|e| AppError::Unprocessable(e.to_string()))
+            Ok::<_, AppError>(active.model.diagnose_body(&request)?)
         })
         .await??;
     let mut count = |r: &DiagnoseResponse| {

@@ -12,7 +12,18 @@ use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use serde::Serialize;
 
+use axum::extract::multipart::{MultipartError, MultipartRejection};
 use tower_http::request_id::RequestId;
+
+use super::admin::RetrainError;
+use super::admission::WorkerError;
+use super::datasets::DatasetError;
+use super::jobs::JobError;
+use super::models::{BadModelName, UnknownModel};
+use super::registry::RegistryError;
+use super::simulate::SimulateError;
+use super::upload::UploadError;
+use crate::learn::DiagnoseError;
 
 /// Media type of every error body.
 pub const PROBLEM_JSON: &str = "application/problem+json";
@@ -20,7 +31,9 @@ pub const PROBLEM_JSON: &str = "application/problem+json";
 /// Prefix of the `type` URI of the problems this service defines (documented in docs/api.md).
 const TYPE_PREFIX: &str = "urn:gearbox-diag:problem:";
 
-/// Everything a handler can fail with.
+/// Everything a handler can fail with: the edge's own failures (content type, body, admission,
+/// token) with typed fields, and each domain error as it came, so its text is written once, by
+/// its own `Display`, and its status is chosen once, in [`AppError::kind`].
 #[derive(Debug, thiserror::Error)]
 pub enum AppError {
     /// The body's content type is not one the route takes.
@@ -36,16 +49,19 @@ pub enum AppError {
     EmptyBody,
     /// The body is not well-formed JSON (this includes NaN and Infinity, which JSON cannot spell).
     #[error("the body is not valid JSON: {0}")]
-    InvalidJson(String),
-    /// A multipart/form-data body that does not parse.
-    #[error("the multipart body cannot be read: {0}")]
-    InvalidMultipart(String),
+    InvalidJson(serde_json::Error),
+    /// The body could not be read off the connection.
+    #[error("the body is not valid JSON: the body could not be read: {0}")]
+    UnreadableBody(axum::Error),
+    /// A multipart/form-data body whose framing does not parse.
+    #[error("the multipart body cannot be read: {}", .0.body_text())]
+    MultipartRejected(MultipartRejection),
+    /// A part of a multipart/form-data body that does not parse.
+    #[error("the multipart body cannot be read: {}", .0.body_text())]
+    InvalidMultipart(MultipartError),
     /// Well-formed JSON of the wrong shape: a missing or unknown field, a wrong type.
     #[error("the body does not have the expected shape: {0}")]
-    InvalidShape(String),
-    /// Well-formed input the model or simulator cannot take (the message says what it needs).
-    #[error("{0}")]
-    Unprocessable(String),
+    InvalidShape(serde_json::Error),
     /// The body is larger than the configured limit.
     #[error("the request body exceeds the limit of {limit_bytes} bytes")]
     BodyTooLarge {
@@ -64,7 +80,7 @@ pub enum AppError {
         /// The cap (--max-in-flight).
         limit: usize,
     },
-    /// No model is loaded yet, or the server is shutting down.
+    /// The server is shutting down.
     #[error("{0}")]
     NotReady(&'static str),
     /// An admin call without a bearer token, or with a wrong one.
@@ -73,97 +89,240 @@ pub enum AppError {
     /// The admin API is off because no token is configured.
     #[error("the admin API is off: start the server with GEARBOX_ADMIN_TOKEN set to enable it")]
     AdminDisabled,
-    /// A job id, model version or dataset that does not exist.
-    #[error("{0}")]
-    NotFound(String),
-    /// A model name that no model is served under (the message lists those that are).
-    #[error("{0}")]
-    UnknownModel(String),
-    /// A query parameter with a value it cannot take (e.g. a malformed model name).
-    #[error("{0}")]
-    InvalidParameter(String),
-    /// An uploaded recording or manifest that does not parse (the message names file and line).
-    #[error("{0}")]
-    InvalidRecording(String),
-    /// The request conflicts with the current state (a job running, a job already finished).
-    #[error("{0}")]
-    Conflict(String),
-    /// A bug or an I/O failure on our side; logged in full, sent as a generic message.
-    #[error("internal error: {0}")]
-    Internal(String),
+    /// A `?model=` parameter that cannot be a model name.
+    #[error(transparent)]
+    BadModelName(#[from] BadModelName),
+    /// A model name that no model is served under.
+    #[error(transparent)]
+    UnknownModel(#[from] UnknownModel),
+    /// A record the model cannot take.
+    #[error(transparent)]
+    Diagnose(#[from] DiagnoseError),
+    /// A simulation request the simulator cannot take.
+    #[error(transparent)]
+    Simulate(#[from] SimulateError),
+    /// A retrain body that cannot become a job.
+    #[error(transparent)]
+    Retrain(#[from] RetrainError),
+    /// A job that cannot be started, found or cancelled.
+    #[error(transparent)]
+    Job(#[from] JobError),
+    /// A registry operation (list, activate) that failed.
+    #[error(transparent)]
+    Registry(#[from] RegistryError),
+    /// An upload or dataset operation that failed.
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+    /// An upload body that is not what the route takes.
+    #[error(transparent)]
+    Upload(#[from] UploadError),
+    /// A worker pool or file task that did not hand back its result.
+    #[error(transparent)]
+    Worker(#[from] WorkerError),
+}
+
+/// The kinds of problem this service names: each has one status and one `type` URI slug
+/// (documented in docs/api.md and openapi.yaml).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// 415 `unsupported-media-type`.
+    UnsupportedMediaType,
+    /// 400 `empty-body`.
+    EmptyBody,
+    /// 400 `invalid-json`.
+    InvalidJson,
+    /// 400 `invalid-multipart`.
+    InvalidMultipart,
+    /// 422 `invalid-shape`.
+    InvalidShape,
+    /// 422 `unprocessable-input`.
+    Unprocessable,
+    /// 413 `body-too-large`.
+    BodyTooLarge,
+    /// 429 `overloaded`.
+    Overloaded,
+    /// 503 `at-capacity`.
+    AtCapacity,
+    /// 503 `not-ready`.
+    NotReady,
+    /// 401 `unauthorized`.
+    Unauthorized,
+    /// 404 `admin-disabled`.
+    AdminDisabled,
+    /// 404 `not-found`.
+    NotFound,
+    /// 404 `unknown-model`.
+    UnknownModel,
+    /// 400 `invalid-parameter`.
+    InvalidParameter,
+    /// 422 `invalid-recording`.
+    InvalidRecording,
+    /// 409 `conflict`.
+    Conflict,
+    /// 500 `internal`: logged in full, sent as a generic message.
+    Internal,
+}
+
+impl Kind {
+    fn status(self) -> StatusCode {
+        match self {
+            Kind::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            Kind::EmptyBody
+            | Kind::InvalidJson
+            | Kind::InvalidMultipart
+            | Kind::InvalidParameter => StatusCode::BAD_REQUEST,
+            Kind::InvalidShape | Kind::Unprocessable | Kind::InvalidRecording => {
+                StatusCode::UNPROCESSABLE_ENTITY
+            }
+            Kind::BodyTooLarge => StatusCode::PAYLOAD_TOO_LARGE,
+            Kind::Overloaded => StatusCode::TOO_MANY_REQUESTS,
+            Kind::NotReady | Kind::AtCapacity => StatusCode::SERVICE_UNAVAILABLE,
+            Kind::Unauthorized => StatusCode::UNAUTHORIZED,
+            Kind::AdminDisabled | Kind::NotFound | Kind::UnknownModel => StatusCode::NOT_FOUND,
+            Kind::Conflict => StatusCode::CONFLICT,
+            Kind::Internal => StatusCode::INTERNAL_SERVER_ERROR,
+        }
+    }
+
+    fn slug(self) -> &'static str {
+        match self {
+            Kind::UnsupportedMediaType => "unsupported-media-type",
+            Kind::EmptyBody => "empty-body",
+            Kind::InvalidJson => "invalid-json",
+            Kind::InvalidMultipart => "invalid-multipart",
+            Kind::InvalidShape => "invalid-shape",
+            Kind::Unprocessable => "unprocessable-input",
+            Kind::BodyTooLarge => "body-too-large",
+            Kind::Overloaded => "overloaded",
+            Kind::AtCapacity => "at-capacity",
+            Kind::NotReady => "not-ready",
+            Kind::Unauthorized => "unauthorized",
+            Kind::AdminDisabled => "admin-disabled",
+            Kind::NotFound => "not-found",
+            Kind::UnknownModel => "unknown-model",
+            Kind::InvalidParameter => "invalid-parameter",
+            Kind::InvalidRecording => "invalid-recording",
+            Kind::Conflict => "conflict",
+            Kind::Internal => "internal",
+        }
+    }
 }
 
 impl AppError {
     /// Sorts a serde_json error: malformed JSON is a 400, a well-formed document of the wrong
     /// shape a 422 (the split axum's own `Json` extractor makes).
-    pub fn from_json(error: &serde_json::Error) -> Self {
+    pub fn from_json(error: serde_json::Error) -> Self {
         use serde_json::error::Category;
         match error.classify() {
-            Category::Data => AppError::InvalidShape(error.to_string()),
-            Category::Syntax | Category::Eof | Category::Io => {
-                AppError::InvalidJson(error.to_string())
-            }
+            Category::Data => AppError::InvalidShape(error),
+            Category::Syntax | Category::Eof | Category::Io => AppError::InvalidJson(error),
         }
     }
 
-    fn status(&self) -> StatusCode {
+    /// The kind of problem: the one place a domain error is given a status.
+    pub fn kind(&self) -> Kind {
         match self {
-            AppError::UnsupportedMediaType { .. } => StatusCode::UNSUPPORTED_MEDIA_TYPE,
-            AppError::EmptyBody
-            | AppError::InvalidJson(_)
-            | AppError::InvalidMultipart(_)
-            | AppError::InvalidParameter(_) => StatusCode::BAD_REQUEST,
-            AppError::InvalidShape(_)
-            | AppError::Unprocessable(_)
-            | AppError::InvalidRecording(_) => StatusCode::UNPROCESSABLE_ENTITY,
-            AppError::BodyTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
-            AppError::Overloaded { .. } => StatusCode::TOO_MANY_REQUESTS,
-            AppError::NotReady(_) | AppError::AtCapacity { .. } => StatusCode::SERVICE_UNAVAILABLE,
-            AppError::Unauthorized(_) => StatusCode::UNAUTHORIZED,
-            AppError::AdminDisabled | AppError::NotFound(_) | AppError::UnknownModel(_) => {
-                StatusCode::NOT_FOUND
+            AppError::UnsupportedMediaType { .. } => Kind::UnsupportedMediaType,
+            AppError::EmptyBody => Kind::EmptyBody,
+            AppError::InvalidJson(_) | AppError::UnreadableBody(_) => Kind::InvalidJson,
+            AppError::MultipartRejected(_) | AppError::InvalidMultipart(_) => {
+                Kind::InvalidMultipart
             }
-            AppError::Conflict(_) => StatusCode::CONFLICT,
-            AppError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
-        }
-    }
-
-    fn slug(&self) -> &'static str {
-        match self {
-            AppError::UnsupportedMediaType { .. } => "unsupported-media-type",
-            AppError::EmptyBody => "empty-body",
-            AppError::InvalidJson(_) => "invalid-json",
-            AppError::InvalidMultipart(_) => "invalid-multipart",
-            AppError::InvalidShape(_) => "invalid-shape",
-            AppError::Unprocessable(_) => "unprocessable-input",
-            AppError::BodyTooLarge { .. } => "body-too-large",
-            AppError::Overloaded { .. } => "overloaded",
-            AppError::AtCapacity { .. } => "at-capacity",
-            AppError::NotReady(_) => "not-ready",
-            AppError::Unauthorized(_) => "unauthorized",
-            AppError::AdminDisabled => "admin-disabled",
-            AppError::NotFound(_) => "not-found",
-            AppError::UnknownModel(_) => "unknown-model",
-            AppError::InvalidParameter(_) => "invalid-parameter",
-            AppError::InvalidRecording(_) => "invalid-recording",
-            AppError::Conflict(_) => "conflict",
-            AppError::Internal(_) => "internal",
+            AppError::InvalidShape(_) => Kind::InvalidShape,
+            AppError::BodyTooLarge { .. } => Kind::BodyTooLarge,
+            AppError::Overloaded { .. } => Kind::Overloaded,
+            AppError::AtCapacity { .. } => Kind::AtCapacity,
+            AppError::NotReady(_) => Kind::NotReady,
+            AppError::Unauthorized(_) => Kind::Unauthorized,
+            AppError::AdminDisabled => Kind::AdminDisabled,
+            AppError::BadModelName(_) => Kind::InvalidParameter,
+            AppError::UnknownModel(_) => Kind::UnknownModel,
+            AppError::Diagnose(_) | AppError::Simulate(_) => Kind::Unprocessable,
+            AppError::Retrain(e) => retrain_kind(e),
+            AppError::Job(e) => job_kind(e),
+            AppError::Registry(e) => registry_kind(e),
+            AppError::Dataset(e) => dataset_kind(e),
+            AppError::Upload(e) => upload_kind(e),
+            AppError::Worker(_) => Kind::Internal,
         }
     }
 }
 
+fn retrain_kind(e: &RetrainError) -> Kind {
+    match e {
+        RetrainError::RecordingsNotObject
+        | RetrainError::NotAString { .. }
+        | RetrainError::Config(_) => Kind::InvalidShape,
+        RetrainError::ManifestInRequest
+        | RetrainError::RecordingsWithoutDataset
+        | RetrainError::BadModelName(_) => Kind::Unprocessable,
+        // Only an id the store does not know is the client's; a disk failure is ours.
+        RetrainError::Dataset(inner) => match dataset_kind(inner) {
+            Kind::Internal => Kind::Internal,
+            _ => Kind::Unprocessable,
+        },
+    }
+}
+
+fn job_kind(e: &JobError) -> Kind {
+    match e {
+        JobError::InvalidConfig(_) => Kind::Unprocessable,
+        JobError::ShuttingDown => Kind::NotReady,
+        JobError::Busy { .. } | JobError::Finished { .. } => Kind::Conflict,
+        JobError::Unknown(_) => Kind::NotFound,
+        JobError::Thread(_) => Kind::Internal,
+    }
+}
+
+fn registry_kind(e: &RegistryError) -> Kind {
+    match e {
+        RegistryError::BadVersion(_) | RegistryError::UnknownVersion { .. } => Kind::NotFound,
+        RegistryError::Corrupt { .. } => Kind::Conflict,
+        RegistryError::Io { .. } => Kind::Internal,
+    }
+}
+
+/// The client's input is a 422, an unknown id a 404, the disk a 500.
+fn dataset_kind(e: &DatasetError) -> Kind {
+    match e {
+        DatasetError::Recording(_) => Kind::InvalidRecording,
+        DatasetError::BadFileName(_)
+        | DatasetError::DuplicateFile(_)
+        | DatasetError::NoManifest
+        | DatasetError::NotUploaded { .. }
+        | DatasetError::NotListed(_) => Kind::Unprocessable,
+        DatasetError::Unknown(_) => Kind::NotFound,
+        DatasetError::Io { .. } => Kind::Internal,
+    }
+}
+
+fn upload_kind(e: &UploadError) -> Kind {
+    match e {
+        UploadError::TwoManifests | UploadError::ManifestTooLarge | UploadError::NoFileName(_) => {
+            Kind::Unprocessable
+        }
+        UploadError::ManifestNotUtf8 => Kind::InvalidRecording,
+        UploadError::ManifestShape => Kind::InvalidShape,
+        UploadError::DatasetInUse { .. } => Kind::Conflict,
+    }
+}
+
+/// What a client is told about an internal error: where to look, not what happened.
+const INTERNAL_DETAIL: &str =
+    "the server failed to handle this request; the log has the details (search for the request id)";
+
 impl IntoResponse for AppError {
     fn into_response(self) -> Response {
-        let status = self.status();
-        let detail = match &self {
-            AppError::Internal(message) => {
-                tracing::error!(error = %message, "internal error");
-                "the server failed to handle this request; the log has the details (search for the request id)".to_string()
-            }
-            other => other.to_string(),
+        let kind = self.kind();
+        let status = kind.status();
+        let detail = if kind == Kind::Internal {
+            tracing::error!(error = %self, "internal error");
+            INTERNAL_DETAIL.to_string()
+        } else {
+            self.to_string()
         };
         let problem = Problem {
-            type_uri: format!("{TYPE_PREFIX}{}", self.slug()),
+            type_uri: format!("{TYPE_PREFIX}{}", kind.slug()),
             title: status.canonical_reason().unwrap_or("Error").to_string(),
             status: status.as_u16(),
             detail,
@@ -171,13 +330,13 @@ impl IntoResponse for AppError {
             request_id: None,
         };
         let mut response = status.into_response();
-        match self {
-            AppError::Overloaded { .. } | AppError::AtCapacity { .. } | AppError::NotReady(_) => {
+        match kind {
+            Kind::Overloaded | Kind::AtCapacity | Kind::NotReady => {
                 response
                     .headers_mut()
                     .insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
             }
-            AppError::Unauthorized(_) => {
+            Kind::Unauthorized => {
                 response.headers_mut().insert(
                     header::WWW_AUTHENTICATE,
                     HeaderValue::from_static("Bearer realm=\"gearbox-diag admin\""),

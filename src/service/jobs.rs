@@ -23,7 +23,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::models::ModelName;
-use super::{AppError, AppState};
+use super::AppState;
 use crate::learn::{LearnError, Progress, Stage, TrainOutcome, TrainingConfig};
 
 /// A checked retrain request.
@@ -46,6 +46,40 @@ pub fn training_config(mut config: TrainingConfig, manifest: Option<PathBuf>) ->
         config.recordings = Some(source);
     }
     config
+}
+
+/// Why a job cannot be started, found or cancelled.
+#[derive(Debug, thiserror::Error)]
+pub enum JobError {
+    /// The training configuration has an impossible value.
+    #[error(transparent)]
+    InvalidConfig(#[from] LearnError),
+    /// Shutdown has begun.
+    #[error("the server is shutting down")]
+    ShuttingDown,
+    /// Another job is running.
+    #[error(
+        "job {id} is running and only one runs at a time; wait for it or cancel it \
+         with DELETE /admin/jobs/{id}"
+    )]
+    Busy {
+        /// The running job.
+        id: String,
+    },
+    /// No job with this id is kept.
+    #[error("no retrain job with id `{0}`")]
+    Unknown(String),
+    /// The job has finished already.
+    #[error("job {id} has already finished ({})", state.name())]
+    Finished {
+        /// The job.
+        id: String,
+        /// The state it ended in.
+        state: JobState,
+    },
+    /// The OS would not start the job's thread.
+    #[error("cannot start the retrain thread: {0}")]
+    Thread(std::io::Error),
 }
 
 /// States a job ends in, as /metrics labels them.
@@ -195,25 +229,21 @@ impl JobRunner {
         &self,
         state: &Arc<AppState>,
         request: RetrainRequest,
-    ) -> Result<JobStatus, AppError> {
+    ) -> Result<JobStatus, JobError> {
         let RetrainRequest {
             model,
             dataset,
             config,
         } = request;
-        config
-            .validate()
-            .map_err(|e| AppError::Unprocessable(e.to_string()))?;
+        config.validate()?;
         if state.is_draining() {
-            return Err(AppError::NotReady("the server is shutting down"));
+            return Err(JobError::ShuttingDown);
         }
         let mut jobs = self.lock();
         if let Some(running) = jobs.iter().find(|j| j.status.state == JobState::Running) {
-            let id = &running.status.id;
-            return Err(AppError::Conflict(format!(
-                "job {id} is running and only one runs at a time; wait for it or cancel it \
-                 with DELETE /admin/jobs/{id}"
-            )));
+            return Err(JobError::Busy {
+                id: running.status.id.clone(),
+            });
         }
         let id = uuid::Uuid::new_v4().to_string();
         let cancel = Arc::new(AtomicBool::new(false));
@@ -246,7 +276,7 @@ impl JobRunner {
         std::thread::Builder::new()
             .name("retrain".into())
             .spawn(move || run_job(&thread_state, &thread_id, &model, &config, &cancel, threads))
-            .map_err(|e| AppError::Internal(format!("cannot start the retrain thread: {e}")))?;
+            .map_err(JobError::Thread)?;
         jobs.push_back(job);
         while jobs.len() > KEPT_JOBS {
             match jobs
@@ -264,12 +294,12 @@ impl JobRunner {
     }
 
     /// The job's status; 404 for an unknown id.
-    pub fn get(&self, id: &str) -> Result<JobStatus, AppError> {
+    pub fn get(&self, id: &str) -> Result<JobStatus, JobError> {
         self.lock()
             .iter()
             .find(|j| j.status.id == id)
             .map(Job::snapshot)
-            .ok_or_else(|| unknown_job(id))
+            .ok_or_else(|| JobError::Unknown(id.to_string()))
     }
 
     /// Every kept job, newest first.
@@ -278,17 +308,17 @@ impl JobRunner {
     }
 
     /// Asks a running job to stop; 404 for an unknown id, 409 if it has finished.
-    pub fn cancel(&self, id: &str) -> Result<JobStatus, AppError> {
+    pub fn cancel(&self, id: &str) -> Result<JobStatus, JobError> {
         let jobs = self.lock();
         let job = jobs
             .iter()
             .find(|j| j.status.id == id)
-            .ok_or_else(|| unknown_job(id))?;
+            .ok_or_else(|| JobError::Unknown(id.to_string()))?;
         if job.status.state != JobState::Running {
-            return Err(AppError::Conflict(format!(
-                "job {id} has already finished ({})",
-                job.status.state.name()
-            )));
+            return Err(JobError::Finished {
+                id: id.to_string(),
+                state: job.status.state,
+            });
         }
         job.cancel.store(true, Ordering::Relaxed);
         tracing::info!(job = %id, "retrain job cancellation requested");
@@ -311,10 +341,6 @@ impl JobRunner {
             f(job);
         }
     }
-}
-
-fn unknown_job(id: &str) -> AppError {
-    AppError::NotFound(format!("no retrain job with id `{id}`"))
 }
 
 /// The job thread: trains, then saves, gates and maybe activates.

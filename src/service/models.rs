@@ -75,6 +75,21 @@ pub struct ModelName(String);
 #[error("`{0}` is not a model name (letters, digits, `_` and `-`, 1 to {MAX_NAME_LEN} characters)")]
 pub struct BadModelName(pub String);
 
+/// A model name no model is served under.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("no model named `{name}` is served; served: {}", list(served))]
+pub struct UnknownModel {
+    /// The name asked for.
+    pub name: ModelName,
+    /// The names served now.
+    pub served: Vec<ModelName>,
+}
+
+fn list(names: &[ModelName]) -> String {
+    let names: Vec<&str> = names.iter().map(ModelName::as_str).collect();
+    names.join(", ")
+}
+
 impl ModelName {
     /// Checks `text`.
     pub fn parse(text: &str) -> Result<Self, BadModelName> {

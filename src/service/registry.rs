@@ -8,16 +8,16 @@
 //! The versions live in their own folder so that other files in the model directory (the
 //! repository's `models/` holds `default.model` and the configuration that trained it) are
 //! never mistaken for versions.
-//! Both are written to a temporary file, fsynced and renamed over the old one, so a crash leaves
-//! either the old file or the new one. The pointer is what survives a restart; the in-memory
+//! Both are written with [`crate::atomic_file`] (temporary file, fsync, rename, directory fsync),
+//! so a crash leaves either the old file or the new one. The pointer is what survives a restart; the in-memory
 //! swap is done by the caller after the pointer is on disk.
 
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::atomic_file::write_atomic;
 use crate::learn::{DiagnosisModel, ModelFileError};
 
 /// Extension of model version files.
@@ -194,28 +194,13 @@ impl ModelRegistry {
         Ok(path)
     }
 
-    /// Points `active` at `version` (temporary file, fsync, rename, fsync of the directory).
+    /// Points `active` at `version` (written by [`write_atomic`]).
     pub fn set_active(&self, version: &str) -> Result<(), RegistryError> {
         check_version(version)?;
         fs::create_dir_all(&self.dir).map_err(io_error("cannot create", &self.dir))?;
         let target = self.dir.join(ACTIVE_FILE);
-        let temp = self.dir.join(format!(
-            ".{ACTIVE_FILE}.tmp-{}-{}",
-            std::process::id(),
-            uuid::Uuid::new_v4().simple()
-        ));
-        let write = || -> std::io::Result<()> {
-            let mut file = fs::File::create(&temp)?;
-            file.write_all(format!("{version}\n").as_bytes())?;
-            file.sync_all()?;
-            fs::rename(&temp, &target)?;
-            // The rename is durable only once the directory entry is.
-            fs::File::open(&self.dir)?.sync_all()
-        };
-        write().map_err(|e| {
-            let _ = fs::remove_file(&temp);
-            io_error("cannot write", &target)(e)
-        })
+        write_atomic(&target, format!("{version}\n").as_bytes())
+            .map_err(io_error("cannot write", &target))
     }
 
     /// Every version file, newest first, with what its file says about it.

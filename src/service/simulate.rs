@@ -20,11 +20,11 @@ use axum::Json;
 use serde::{Deserialize, Deserializer};
 
 use super::{body, AppError, AppState};
-use crate::dynamics::{Channel, GearboxSpec, OperatingPoint, SimulationConfig};
+use crate::dynamics::{Channel, DynamicsError, GearboxSpec, OperatingPoint, SimulationConfig};
 use crate::features::phase_space::Quantity;
 use crate::gear::MeshStiffnessTable;
 use crate::learn::contract::{quantity_name, InputContract};
-use crate::learn::{ChannelRecord, DiagnoseRequest};
+use crate::learn::{ChannelRecord, DiagnoseRequest, MAX_SAMPLES_PER_CHANNEL};
 
 /// Most internal integrator steps one request may cost (about 0.5 s of CPU).
 const MAX_INTERNAL_STEPS: f64 = 3.0e6;
@@ -37,6 +37,47 @@ const MAX_PHASE_RAD: f64 = 1000.0;
 
 /// Sensor locations the simulator can play.
 const LOCATIONS: [&str; 2] = ["pinion_y", "gear_y"];
+
+/// A simulation request the simulator cannot take (every one a 422).
+#[derive(Debug, thiserror::Error)]
+pub enum SimulateError {
+    /// `duration_s` outside (0, --simulate-max-duration-s].
+    #[error("duration_s {duration_s}: expected more than 0 and at most {max_duration_s} s")]
+    Duration {
+        /// Asked for.
+        duration_s: f64,
+        /// The server's cap.
+        max_duration_s: f64,
+    },
+    /// `transient_s` outside [0, 2].
+    #[error("transient_s {0}: expected 0 to {MAX_TRANSIENT_S} s", MAX_TRANSIENT_S = MAX_TRANSIENT_S)]
+    Transient(f64),
+    /// `crack_phase_rad` too large to step through (see `check_request`).
+    #[error("crack_phase_rad {0}: expected -{max} to {max} rad", max = MAX_PHASE_RAD)]
+    Phase(f64),
+    /// More integrator steps than one request may cost.
+    #[error(
+        "this record needs {0:.3e} integrator steps, at most {max:.0e} are allowed per request; \
+         shorten duration_s or transient_s, or lower sample_rate_hz",
+        max = MAX_INTERNAL_STEPS
+    )]
+    TooManySteps(f64),
+    /// More samples per channel than `/diagnose` accepts.
+    #[error("{0} samples per channel; /diagnose accepts at most {max}", max = MAX_SAMPLES_PER_CHANNEL)]
+    TooManySamples(usize),
+    /// `channels` is an empty list.
+    #[error("channels is empty; name one or more of {}", LOCATIONS.join(", "))]
+    NoChannels,
+    /// A channel the simulator has no sensor for.
+    #[error("unknown channel `{0}`; the simulator has {all}", all = LOCATIONS.join(", "))]
+    UnknownChannel(String),
+    /// A channel named twice.
+    #[error("channel `{0}` is named twice")]
+    DuplicateChannel(String),
+    /// The simulator refused the configuration or failed.
+    #[error(transparent)]
+    Dynamics(#[from] DynamicsError),
+}
 
 /// Stiffness tables kept (each is 32768 doubles, 256 KiB).
 const CACHED_TABLES: usize = 8;
@@ -114,17 +155,15 @@ pub struct StiffnessCache {
 }
 
 impl StiffnessCache {
-    fn get(&self, spec: &GearboxSpec) -> Result<Arc<MeshStiffnessTable>, AppError> {
+    fn get(&self, spec: &GearboxSpec) -> Result<Arc<MeshStiffnessTable>, DynamicsError> {
         let key = spec.crack_depth_mm.to_bits();
         let lock = || self.tables.lock().unwrap_or_else(|p| p.into_inner());
         if let Some((_, table)) = lock().iter().find(|(k, _)| *k == key) {
             return Ok(table.clone());
         }
         // Built outside the lock: two requests may build the same table, neither waits.
-        let table = Arc::new(
-            spec.stiffness_table(MeshStiffnessTable::DEFAULT_POINTS_PER_REVOLUTION)
-                .map_err(|e| AppError::Unprocessable(e.to_string()))?,
-        );
+        let table =
+            Arc::new(spec.stiffness_table(MeshStiffnessTable::DEFAULT_POINTS_PER_REVOLUTION)?);
         let mut tables = lock();
         tables.retain(|(k, _)| *k != key);
         tables.insert(0, (key, table.clone()));
@@ -181,75 +220,18 @@ fn simulate(
     request: &SimulateRequest,
     contract: &InputContract,
     max_duration_s: f64,
-) -> Result<DiagnoseRequest, AppError> {
-    let bad = |m: String| Err(AppError::Unprocessable(m));
+) -> Result<DiagnoseRequest, SimulateError> {
     let (names, quantity) = sensors(request, contract)?;
-    let sample_rate_hz = request
-        .sample_rate_hz
-        .or(contract.sample_rate_hz)
-        .unwrap_or(20_000.0);
-    let duration_s = request.duration_s.or(contract.window_s).unwrap_or(0.05);
-    if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= max_duration_s) {
-        return bad(format!(
-            "duration_s {duration_s}: expected more than 0 and at most {max_duration_s} s"
-        ));
-    }
-    if !(request.transient_s.is_finite() && (0.0..=MAX_TRANSIENT_S).contains(&request.transient_s))
-    {
-        return bad(format!(
-            "transient_s {}: expected 0 to {MAX_TRANSIENT_S} s",
-            request.transient_s
-        ));
-    }
-    // A finite but huge angle leaves no precision for the steps of the mesh angle (at 5.7e16
-    // rad one ulp is 8 rad), and the integrator's search for the next stiffness jump then never
-    // advances; a thousand radians is 160 revolutions, more than any phase needs.
-    if !(request.crack_phase_rad.is_finite() && request.crack_phase_rad.abs() <= MAX_PHASE_RAD) {
-        return bad(format!(
-            "crack_phase_rad {}: expected -{MAX_PHASE_RAD} to {MAX_PHASE_RAD} rad",
-            request.crack_phase_rad
-        ));
-    }
-    let spec = GearboxSpec::with_crack_mm(request.crack_depth_mm);
     let channels: Vec<Channel> = names
         .iter()
         .map(|name| simulator_channel(name, quantity))
         .collect();
-    let config = SimulationConfig {
-        operating_point: OperatingPoint {
-            input_speed_hz: request.speed_hz,
-            load_torque_nm: request.load_nm,
-        },
-        cracked_tooth_angle_rad: request.crack_phase_rad,
-        duration_s,
-        transient_s: request.transient_s,
-        sample_rate_hz,
-        snr_db: request.snr_db,
-        seed: request.seed,
-        channels: channels.clone(),
-        ..SimulationConfig::default()
-    };
-    config
-        .validate(spec.pair.pinion_teeth as usize)
-        .map_err(|e| AppError::Unprocessable(e.to_string()))?;
-    let steps = (duration_s + request.transient_s) * sample_rate_hz * config.decimation() as f64;
-    if steps > MAX_INTERNAL_STEPS {
-        return bad(format!(
-            "this record needs {steps:.3e} integrator steps, at most {MAX_INTERNAL_STEPS:.0e} \
-             are allowed per request; shorten duration_s or transient_s, or lower sample_rate_hz"
-        ));
-    }
-    if crate::learn::MAX_SAMPLES_PER_CHANNEL < (duration_s * sample_rate_hz) as usize {
-        return bad(format!(
-            "{} samples per channel; /diagnose accepts at most {}",
-            (duration_s * sample_rate_hz) as usize,
-            crate::learn::MAX_SAMPLES_PER_CHANNEL
-        ));
-    }
+    let config = simulation_config(request, contract, channels.clone(), max_duration_s)?;
+    let spec = GearboxSpec::with_crack_mm(request.crack_depth_mm);
+    config.validate(spec.pair.pinion_teeth as usize)?;
+    check_cost(&config)?;
     let table = cache.get(&spec)?;
-    let output = spec
-        .simulate(&table, &config, &mut |_| {})
-        .map_err(|e| AppError::Unprocessable(e.to_string()))?;
+    let output = spec.simulate(&table, &config, &mut |_| {})?;
     let channels = names
         .iter()
         .zip(&channels)
@@ -272,6 +254,75 @@ fn simulate(
     })
 }
 
+/// The simulator's configuration for a request, with the request's own ranges checked (the
+/// contract fills in what the request leaves out).
+fn simulation_config(
+    request: &SimulateRequest,
+    contract: &InputContract,
+    channels: Vec<Channel>,
+    max_duration_s: f64,
+) -> Result<SimulationConfig, SimulateError> {
+    let sample_rate_hz = request
+        .sample_rate_hz
+        .or(contract.sample_rate_hz)
+        .unwrap_or(20_000.0);
+    let duration_s = request.duration_s.or(contract.window_s).unwrap_or(0.05);
+    check_request(request, duration_s, max_duration_s)?;
+    Ok(SimulationConfig {
+        operating_point: OperatingPoint {
+            input_speed_hz: request.speed_hz,
+            load_torque_nm: request.load_nm,
+        },
+        cracked_tooth_angle_rad: request.crack_phase_rad,
+        duration_s,
+        transient_s: request.transient_s,
+        sample_rate_hz,
+        snr_db: request.snr_db,
+        seed: request.seed,
+        channels,
+        ..SimulationConfig::default()
+    })
+}
+
+/// The ranges only this route sets: the record's length, the transient and the crack phase.
+fn check_request(
+    request: &SimulateRequest,
+    duration_s: f64,
+    max_duration_s: f64,
+) -> Result<(), SimulateError> {
+    if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= max_duration_s) {
+        return Err(SimulateError::Duration {
+            duration_s,
+            max_duration_s,
+        });
+    }
+    if !(request.transient_s.is_finite() && (0.0..=MAX_TRANSIENT_S).contains(&request.transient_s))
+    {
+        return Err(SimulateError::Transient(request.transient_s));
+    }
+    // A finite but huge angle leaves no precision for the steps of the mesh angle (at 5.7e16
+    // rad one ulp is 8 rad), and the integrator's search for the next stiffness jump then never
+    // advances; a thousand radians is 160 revolutions, more than any phase needs.
+    if !(request.crack_phase_rad.is_finite() && request.crack_phase_rad.abs() <= MAX_PHASE_RAD) {
+        return Err(SimulateError::Phase(request.crack_phase_rad));
+    }
+    Ok(())
+}
+
+/// Caps the CPU a request costs and the record's size (what /diagnose would accept).
+fn check_cost(config: &SimulationConfig) -> Result<(), SimulateError> {
+    let (duration_s, sample_rate_hz) = (config.duration_s, config.sample_rate_hz);
+    let steps = (duration_s + config.transient_s) * sample_rate_hz * config.decimation() as f64;
+    if steps > MAX_INTERNAL_STEPS {
+        return Err(SimulateError::TooManySteps(steps));
+    }
+    let samples = (duration_s * sample_rate_hz) as usize;
+    if MAX_SAMPLES_PER_CHANNEL < samples {
+        return Err(SimulateError::TooManySamples(samples));
+    }
+    Ok(())
+}
+
 /// `x` to 7 significant digits, about what a 24-bit acquisition resolves.
 ///
 /// The simulator's full 17 digits are noise a real sensor never delivers, and they double the
@@ -284,7 +335,7 @@ fn sensor_precision(x: f64) -> f64 {
 fn sensors(
     request: &SimulateRequest,
     contract: &InputContract,
-) -> Result<(Vec<String>, Quantity), AppError> {
+) -> Result<(Vec<String>, Quantity), SimulateError> {
     let from_contract: Vec<&str> = contract
         .channels
         .iter()
@@ -298,22 +349,14 @@ fn sensors(
         None => LOCATIONS.iter().map(|n| n.to_string()).collect(),
     };
     if names.is_empty() {
-        return Err(AppError::Unprocessable(format!(
-            "channels is empty; name one or more of {}",
-            LOCATIONS.join(", ")
-        )));
+        return Err(SimulateError::NoChannels);
     }
     for (i, name) in names.iter().enumerate() {
         if !LOCATIONS.contains(&name.as_str()) {
-            return Err(AppError::Unprocessable(format!(
-                "unknown channel `{name}`; the simulator has {}",
-                LOCATIONS.join(", ")
-            )));
+            return Err(SimulateError::UnknownChannel(name.clone()));
         }
         if names[..i].contains(name) {
-            return Err(AppError::Unprocessable(format!(
-                "channel `{name}` is named twice"
-            )));
+            return Err(SimulateError::DuplicateChannel(name.clone()));
         }
     }
     let quantity = request

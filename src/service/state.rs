@@ -17,7 +17,7 @@ use super::config::{Limits, ServeConfig};
 use super::datasets::DatasetStore;
 use super::jobs::JobRunner;
 use super::metrics::{Gauges, Metrics};
-use super::models::{ActiveModel, ModelName, ModelSource, ModelStore, ModelTable};
+use super::models::{ActiveModel, ModelName, ModelSource, ModelStore, ModelTable, UnknownModel};
 use super::registry::RegistryError;
 use super::simulate::StiffnessCache;
 use super::AppError;
@@ -96,15 +96,12 @@ impl AppState {
         }))
     }
 
-    /// The model serving `name`; 404 naming the served models if there is none.
-    pub fn model(&self, name: &ModelName) -> Result<Arc<ActiveModel>, AppError> {
+    /// The model serving `name`; the error names the served models if there is none.
+    pub fn model(&self, name: &ModelName) -> Result<Arc<ActiveModel>, UnknownModel> {
         let table = self.models.load();
-        table.get(name).cloned().ok_or_else(|| {
-            let served: Vec<&str> = table.keys().map(ModelName::as_str).collect();
-            AppError::UnknownModel(format!(
-                "no model named `{name}` is served; served: {}",
-                served.join(", ")
-            ))
+        table.get(name).cloned().ok_or_else(|| UnknownModel {
+            name: name.clone(),
+            served: table.keys().cloned().collect(),
         })
     }
 
@@ -113,9 +110,8 @@ impl AppState {
         match name {
             None => Ok(self.default_model()),
             Some(text) => {
-                let name = ModelName::parse(text)
-                    .map_err(|e| AppError::InvalidParameter(e.to_string()))?;
-                self.model(&name)
+                let name = ModelName::parse(text)?;
+                Ok(self.model(&name)?)
             }
         }
     }

@@ -49,18 +49,39 @@ pub fn routes(state: &Arc<AppState>) -> Vec<(&'static str, MethodRouter<Arc<AppS
     ]
 }
 
-/// Maps storage errors: the client's input is a 422, an unknown id a 404, the disk a 500.
-pub fn dataset_error(e: DatasetError) -> AppError {
-    match e {
-        DatasetError::Recording(_) => AppError::InvalidRecording(e.to_string()),
-        DatasetError::BadFileName(_)
-        | DatasetError::DuplicateFile(_)
-        | DatasetError::NoManifest
-        | DatasetError::NotUploaded { .. }
-        | DatasetError::NotListed(_) => AppError::Unprocessable(e.to_string()),
-        DatasetError::Unknown(_) => AppError::NotFound(e.to_string()),
-        DatasetError::Io { .. } => AppError::Internal(e.to_string()),
-    }
+/// An upload body that is not what the route takes (the storage's own checks are
+/// [`DatasetError`]s).
+#[derive(Debug, thiserror::Error)]
+pub enum UploadError {
+    /// Two `manifest` parts.
+    #[error("two parts are named `manifest`; send one")]
+    TwoManifests,
+    /// A manifest part over [`MAX_MANIFEST_BYTES`].
+    #[error("the manifest part exceeds {MAX_MANIFEST_BYTES} bytes")]
+    ManifestTooLarge,
+    /// A manifest part that is not text.
+    #[error("manifest: not UTF-8 text")]
+    ManifestNotUtf8,
+    /// A part other than `manifest` without a file name.
+    #[error(
+        "part `{0}` has no file name; every part but `manifest` is a CSV file \
+         (Content-Disposition: form-data; name=\"file\"; filename=\"h30hz0.csv\")"
+    )]
+    NoFileName(String),
+    /// A JSON upload whose `manifest` is neither an object nor text.
+    #[error("the body does not have the expected shape: `manifest` is a manifest object or its TOML text")]
+    ManifestShape,
+    /// A dataset a running job trains on cannot be deleted.
+    #[error(
+        "retrain job {job} is training on dataset {id}; wait for it or cancel it with \
+         DELETE /admin/jobs/{job}"
+    )]
+    DatasetInUse {
+        /// The job.
+        job: String,
+        /// The dataset.
+        id: String,
+    },
 }
 
 fn media_type(headers: &HeaderMap) -> String {
@@ -116,7 +137,7 @@ fn multipart_error(
         if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
             AppError::BodyTooLarge { limit_bytes }
         } else {
-            AppError::InvalidMultipart(e.body_text())
+            AppError::InvalidMultipart(e)
         }
     }
 }
@@ -134,42 +155,35 @@ async fn upload_multipart(
     let too_large = multipart_error(limit);
     let mut multipart = Multipart::from_request(request, state)
         .await
-        .map_err(|e| AppError::InvalidMultipart(e.body_text()))?;
+        .map_err(AppError::MultipartRejected)?;
     let store = state.datasets.clone();
-    let mut staging: Staging = blocking(move || store.stage().map_err(dataset_error)).await?;
+    let mut staging: Staging = blocking(move || Ok(store.stage()?)).await?;
     let mut manifest: Option<String> = None;
     while let Some(mut field) = multipart.next_field().await.map_err(&too_large)? {
         let part = field.name().unwrap_or("").to_string();
         if part == "manifest" {
             if manifest.is_some() {
-                return Err(AppError::Unprocessable(
-                    "two parts are named `manifest`; send one".into(),
-                ));
+                return Err(UploadError::TwoManifests.into());
             }
             let mut text = Vec::new();
             while let Some(chunk) = field.chunk().await.map_err(&too_large)? {
                 if text.len() + chunk.len() > MAX_MANIFEST_BYTES {
-                    return Err(AppError::Unprocessable(format!(
-                        "the manifest part exceeds {MAX_MANIFEST_BYTES} bytes"
-                    )));
+                    return Err(UploadError::ManifestTooLarge.into());
                 }
                 text.extend_from_slice(&chunk);
             }
-            manifest = Some(
-                String::from_utf8(text)
-                    .map_err(|_| AppError::InvalidRecording("manifest: not UTF-8 text".into()))?,
-            );
+            manifest = Some(String::from_utf8(text).map_err(|_| UploadError::ManifestNotUtf8)?);
             continue;
         }
         let Some(file_name) = field.file_name().map(str::to_string) else {
-            return Err(AppError::Unprocessable(format!(
-                "part `{part}` has no file name; every part but `manifest` is a CSV file \
-                 (Content-Disposition: form-data; name=\"file\"; filename=\"h30hz0.csv\")"
-            )));
+            return Err(UploadError::NoFileName(part).into());
         };
-        let path = staging.add_file(&file_name).map_err(dataset_error)?;
-        let write_failed =
-            |e: std::io::Error| AppError::Internal(format!("cannot write {}: {e}", path.display()));
+        let path = staging.add_file(&file_name)?;
+        let write_failed = |source| DatasetError::Io {
+            action: "cannot write",
+            path: path.display().to_string(),
+            source,
+        };
         let mut file = tokio::fs::File::create(&path).await.map_err(write_failed)?;
         while let Some(chunk) = field.chunk().await.map_err(&too_large)? {
             file.write_all(&chunk).await.map_err(write_failed)?;
@@ -177,9 +191,9 @@ async fn upload_multipart(
         }
         file.sync_all().await.map_err(write_failed)?;
     }
-    let manifest = manifest.ok_or_else(|| dataset_error(DatasetError::NoManifest))?;
+    let manifest = manifest.ok_or(DatasetError::NoManifest)?;
     let store = state.datasets.clone();
-    blocking(move || store.commit(staging, &manifest).map_err(dataset_error)).await
+    blocking(move || Ok(store.commit(staging, &manifest)?)).await
 }
 
 /// The JSON upload body.
@@ -201,27 +215,26 @@ async fn upload_json(state: &Arc<AppState>, request: Request) -> Result<DatasetS
         let manifest = match upload.manifest {
             Value::String(text) => text,
             object @ Value::Object(_) => object.to_string(),
-            _ => {
-                return Err(AppError::InvalidShape(
-                    "`manifest` is a manifest object or its TOML text".into(),
-                ))
-            }
+            _ => return Err(UploadError::ManifestShape.into()),
         };
-        let mut staging = store.stage().map_err(dataset_error)?;
+        let mut staging = store.stage()?;
         for (name, text) in upload.files {
-            let path = staging.add_file(&name).map_err(dataset_error)?;
-            std::fs::write(&path, text.as_bytes())
-                .map_err(|e| AppError::Internal(format!("cannot write {}: {e}", path.display())))?;
+            let path = staging.add_file(&name)?;
+            std::fs::write(&path, text.as_bytes()).map_err(|source| DatasetError::Io {
+                action: "cannot write",
+                path: path.display().to_string(),
+                source,
+            })?;
             staging.add_bytes(text.len());
         }
-        store.commit(staging, &manifest).map_err(dataset_error)
+        Ok(store.commit(staging, &manifest)?)
     })
     .await
 }
 
 async fn list_datasets(State(state): State<Arc<AppState>>) -> Result<Json<Value>, AppError> {
     let store = state.datasets.clone();
-    let datasets = blocking(move || store.list().map_err(dataset_error)).await?;
+    let datasets = blocking(move || Ok(store.list()?)).await?;
     Ok(Json(json!({ "datasets": datasets })))
 }
 
@@ -230,9 +243,7 @@ async fn get_dataset(
     Path(id): Path<String>,
 ) -> Result<Json<DatasetSummary>, AppError> {
     let store = state.datasets.clone();
-    blocking(move || store.get(&id).map_err(dataset_error))
-        .await
-        .map(Json)
+    Ok(Json(blocking(move || Ok(store.get(&id)?)).await?))
 }
 
 async fn delete_dataset(
@@ -240,13 +251,8 @@ async fn delete_dataset(
     Path(id): Path<String>,
 ) -> Result<Json<DatasetSummary>, AppError> {
     if let Some(job) = state.jobs.running_on_dataset(&id) {
-        return Err(AppError::Conflict(format!(
-            "retrain job {job} is training on dataset {id}; wait for it or cancel it with \
-             DELETE /admin/jobs/{job}"
-        )));
+        return Err(UploadError::DatasetInUse { job, id }.into());
     }
     let store = state.datasets.clone();
-    blocking(move || store.delete(&id).map_err(dataset_error))
-        .await
-        .map(Json)
+    Ok(Json(blocking(move || Ok(store.delete(&id)?)).await?))
 }
