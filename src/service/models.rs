@@ -27,7 +27,6 @@ use std::sync::Arc;
 use serde::Serialize;
 
 use super::registry::{ModelRegistry, RegistryError, MODEL_EXTENSION};
-use super::state::{ActiveModel, ModelSource};
 use crate::learn::DiagnosisModel;
 use crate::model_io::ModelFileIo;
 
@@ -77,6 +76,21 @@ pub struct ModelName(String);
 #[error("`{0}` is not a model name (letters, digits, `_` and `-`, 1 to {MAX_NAME_LEN} characters)")]
 pub struct BadModelName(pub String);
 
+/// A model name no model is served under.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("no model named `{name}` is served; served: {}", list(served))]
+pub struct UnknownModel {
+    /// The name asked for.
+    pub name: ModelName,
+    /// The names served now.
+    pub served: Vec<ModelName>,
+}
+
+fn list(names: &[ModelName]) -> String {
+    let names: Vec<&str> = names.iter().map(ModelName::as_str).collect();
+    names.join(", ")
+}
+
 impl ModelName {
     /// Checks `text`.
     pub fn parse(text: &str) -> Result<Self, BadModelName> {
@@ -120,6 +134,38 @@ impl std::fmt::Display for ModelName {
 pub struct ModelQuery {
     /// The model name.
     pub model: Option<String>,
+}
+
+/// Where the active model came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelSource {
+    /// A version file in the model directory.
+    Registry,
+    /// The default model compiled into the binary.
+    Embedded,
+    /// A bundled model file at the top of the model directory (`<name>.model`).
+    Bundled,
+}
+
+impl ModelSource {
+    /// The serialised name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelSource::Registry => "registry",
+            ModelSource::Embedded => "embedded",
+            ModelSource::Bundled => "bundled",
+        }
+    }
+}
+
+/// A model in service, with where it came from.
+#[derive(Debug)]
+pub struct ActiveModel {
+    /// The model.
+    pub model: DiagnosisModel,
+    /// Registry, embedded or bundled.
+    pub source: ModelSource,
 }
 
 /// The models in service, by name. Swapped as a whole (see `AppState::activate`).
