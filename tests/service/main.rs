@@ -1,0 +1,17 @@
+//! The HTTP service against a real server on 127.0.0.1:0, and the router against openapi.yaml.
+//!
+//! Every response a test receives is checked against the schema openapi.yaml gives for its
+//! route, method, status and content type (`support::openapi`), so the spec cannot drift from
+//! what the server sends. One file per concern, the harness in `support`:
+//! - `contract`: routes and operations against the spec, every endpoint once, the checker;
+//! - `diagnose`: bad input to /diagnose and /simulate;
+//! - `admin`: the token, retraining, jobs, the registry, activation, named models, hot swap;
+//! - `datasets`: uploads of labelled recordings and a model trained on them;
+//! - `lifecycle`: startup, readiness, shutdown and drain, admission (503 at the caps).
+
+mod admin;
+mod contract;
+mod datasets;
+mod diagnose;
+mod lifecycle;
+mod support;
