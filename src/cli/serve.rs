@@ -23,6 +23,10 @@ pub fn run(config: ServeConfig) -> Result<(), String> {
         let addr = listener
             .local_addr()
             .map_err(|e| format!("cannot read the bound address: {e}"))?;
+        if let Some(path) = &config.addr_file {
+            crate::atomic_file::write_atomic(path, format!("{addr}\n").as_bytes())
+                .map_err(|e| format!("cannot write the bound address: {e}"))?;
+        }
         tracing::info!(%addr, admin = state.admin_token.is_some(), "listening");
         service::run(listener, service::shutdown::signal(), state)
             .await

@@ -25,6 +25,10 @@ pub struct ServeConfig {
     /// Address to listen on (use 0.0.0.0:8080 in a container).
     #[arg(long, env = "GEARBOX_ADDR", default_value = "127.0.0.1:8080")]
     pub addr: SocketAddr,
+    /// Once listening, write the bound address (`host:port` and a newline) to this file, so a
+    /// health probe finds the port however it was set (the image sets /tmp/gearbox-diag.addr).
+    #[arg(long, env = "GEARBOX_ADDR_FILE")]
+    pub addr_file: Option<PathBuf>,
     /// Model directory: the registry of `default` (`active` + `versions/`), the other names under
     /// `named/<name>/`, bundled `<name>.model` files and uploaded `datasets/`.
     #[arg(long, env = "GEARBOX_MODEL_DIR", default_value = "models")]
@@ -79,6 +83,7 @@ impl Default for ServeConfig {
     fn default() -> Self {
         Self {
             addr: SocketAddr::from(([127, 0, 0, 1], 8080)),
+            addr_file: None,
             model_dir: PathBuf::from("models"),
             body_limit_bytes: 16 * 1024 * 1024,
             upload_limit_bytes: 256 * 1024 * 1024,

@@ -13,7 +13,8 @@
 //!
 //! Around them: [`config`] (flags and env), [`state`] (the shared [`AppState`], the models in
 //! service in an `ArcSwap`), [`admission`] (worker pools and the in-flight cap), [`body`] (JSON bodies),
-//! [`error`] (the one mapping to status codes), [`metrics`] (Prometheus text) and [`shutdown`].
+//! [`error`] (the one mapping to status codes), [`metrics`] (Prometheus text), [`startup`] (the
+//! model directory is writable before the server is ready) and [`shutdown`].
 //!
 //! [`app`] builds the router (tests drive it with `tower::ServiceExt::oneshot`); [`run`] serves it
 //! on a bound listener until a shutdown future resolves, then drains.
@@ -33,6 +34,7 @@ pub mod ops;
 pub mod registry;
 pub mod shutdown;
 pub mod simulate;
+pub mod startup;
 pub mod state;
 pub mod upload;
 

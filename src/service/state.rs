@@ -21,6 +21,7 @@ use super::metrics::{Gauges, Metrics};
 use super::models::{ModelName, ModelStore, ModelTable};
 use super::registry::RegistryError;
 use super::simulate::StiffnessCache;
+use super::startup::{self, UnwritableModelDir};
 use super::AppError;
 use crate::learn::DiagnosisModel;
 
@@ -96,10 +97,14 @@ pub enum StartupError {
     /// The model directory names an active model that cannot be loaded.
     #[error(transparent)]
     Registry(#[from] RegistryError),
+    /// The admin API is on but the model directory cannot be written.
+    #[error(transparent)]
+    ModelDir(#[from] UnwritableModelDir),
 }
 
 impl AppState {
-    /// Checks the configuration and loads the active model.
+    /// Checks the configuration, that the model directory can be written if the admin API is on,
+    /// and loads the active model.
     ///
     /// A model directory with an `active` pointer must yield that model: if the file is missing,
     /// truncated or corrupt, startup fails with the path and the reason. Falling back to the
@@ -108,6 +113,9 @@ impl AppState {
     /// or none at all) the embedded default serves, with a warning.
     pub fn new(config: &ServeConfig) -> Result<Arc<Self>, StartupError> {
         let limits = config.check().map_err(StartupError::Config)?;
+        if config.admin_token().is_some() {
+            startup::check_model_dir_writable(&config.model_dir)?;
+        }
         let store = ModelStore::new(&config.model_dir);
         let models = store.load_all()?;
         let datasets = DatasetStore::new(&config.model_dir);
