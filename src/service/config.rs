@@ -199,7 +199,9 @@ mod tests {
                 let cells: Vec<&str> = line.trim().strip_prefix('|')?.split('|').collect();
                 let cell = |i: usize| cells.get(i).map(|c| c.trim().trim_matches('`').to_string());
                 let flag = cell(0)?;
-                if !flag.starts_with("--") {
+                // `--flag` cells only: a `|---|` separator row starts with dashes too.
+                let name = flag.strip_prefix("--")?;
+                if !name.starts_with(|c: char| c.is_ascii_alphabetic()) {
                     return None;
                 }
                 let default = cell(2)?
@@ -230,7 +232,12 @@ mod tests {
     #[test]
     fn the_readme_and_api_guide_list_the_flags_env_variables_and_defaults_of_clap() {
         let expected = clap_rows();
-        assert_eq!(expected.len(), 16, "{expected:?}");
+        // Every flag has a variable, so none can be left out of the rows compared below.
+        let flags = ServeConfig::command()
+            .get_arguments()
+            .filter(|arg| arg.get_long().is_some())
+            .count();
+        assert_eq!(expected.len(), flags, "{expected:?}");
         for doc in ["README.md", "docs/api.md"] {
             let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(doc);
             let text = std::fs::read_to_string(&path).unwrap();

@@ -462,21 +462,35 @@ async fn retrain_by_name_and_from_a_dataset_touches_only_its_name() {
     assert_eq!(submitted.body["dataset"], dataset.as_str());
     let id = submitted.body["id"].as_str().unwrap().to_string();
     let path = format!("/admin/datasets/{dataset}");
+    let job_path = format!("/admin/jobs/{id}");
+    // Five rows make a job that fails within milliseconds, so each step below checks the
+    // rule for the state the job was in: a running job's dataset cannot be deleted (409), a
+    // running job can be cancelled (202), and whichever way it ended, nothing is served.
     let busy = server
         .admin(Method::DELETE, "/admin/datasets/{id}", &path, None)
         .await;
-    assert_eq!(busy.status, 409, "{}", busy.body);
-    let job_path = format!("/admin/jobs/{id}");
-    let cancel = server
-        .admin(Method::DELETE, "/admin/jobs/{id}", &job_path, None)
-        .await;
-    assert_eq!(cancel.status, 202);
-    let done = server.wait_for_job(&id, Duration::from_secs(60)).await;
-    assert_eq!(done["state"], "cancelled", "{done}");
+    if busy.status == 409 {
+        let cancel = server
+            .admin(Method::DELETE, "/admin/jobs/{id}", &job_path, None)
+            .await;
+        assert!(matches!(cancel.status, 202 | 409), "{}", cancel.body);
+        let done = server.wait_for_job(&id, Duration::from_secs(60)).await;
+        let expected = if cancel.status == 202 {
+            "cancelled"
+        } else {
+            "failed"
+        };
+        assert_eq!(done["state"], expected, "{done}");
+        let deleted = server
+            .admin(Method::DELETE, "/admin/datasets/{id}", &path, None)
+            .await;
+        assert_eq!(deleted.status, 200, "{}", deleted.body);
+    } else {
+        // The job had ended: the dataset was free to go.
+        assert_eq!(busy.status, 200, "{}", busy.body);
+        let done = server.wait_for_job(&id, Duration::from_secs(60)).await;
+        assert_eq!(done["state"], "failed", "{done}");
+    }
     assert_eq!(server.get("/model?model=plant-8").await.status, 404);
-    let deleted = server
-        .admin(Method::DELETE, "/admin/datasets/{id}", &path, None)
-        .await;
-    assert_eq!(deleted.status, 200, "{}", deleted.body);
     server.shutdown().await;
 }
