@@ -283,6 +283,8 @@ impl Sample {
     }
 }
 
+/// (what was broken, the response it was broken in, how).
+type BrokenBody<'a> = (&'a str, &'a Sample, fn(&mut Value));
 #[tokio::test]
 async fn the_response_checker_refuses_bodies_that_break_the_spec() {
     let app = service::app(AppState::new(&config("checker")).unwrap());
@@ -304,7 +306,7 @@ async fn the_response_checker_refuses_bodies_that_break_the_spec() {
     assert_eq!(simulated.errors(&nullable), Vec::<String>::new());
 
     // Each changed in one way, each must be refused.
-    let cases: Vec<(&str, &Sample, fn(&mut Value))> = vec![
+    let cases: Vec<BrokenBody> = vec![
         ("a required field missing", &simulated, |b| {
             b.as_object_mut().unwrap().remove("channels");
         }),
