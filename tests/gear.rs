@@ -547,7 +547,7 @@ fn healthy_stiffness_magnitudes() {
     let material = Material::default();
     let t = table(None, MeshStiffnessTable::DEFAULT_POINTS_PER_REVOLUTION);
     assert!(
-        rel(t.min_n_per_m(), 5.78876e8) < 1e-5,
+        rel(t.min_n_per_m(), 5.78936e8) < 1e-5,
         "min {:e}",
         t.min_n_per_m()
     );
@@ -557,7 +557,7 @@ fn healthy_stiffness_magnitudes() {
         t.max_n_per_m()
     );
     assert!(
-        rel(t.mean_n_per_m(), 8.85392e8) < 1e-5,
+        rel(t.mean_n_per_m(), 8.85427e8) < 1e-5,
         "mean {:e}",
         t.mean_n_per_m()
     );
@@ -637,13 +637,14 @@ fn table_1_numbers() {
         let window = t.mean_stiffness_between(0.0, span);
         let healthy_window = healthy.mean_stiffness_between(0.0, span);
         println!(
-            "{label}: min {:.5e} max {:.5e} mean {:.5e} N/m; min {:+.2} %, mean over tooth 0's engagement {:+.2} % vs healthy; build {:.1} ms ({n} points)",
+            "{label}: min {:.5e} max {:.5e} mean {:.5e} N/m; min {:+.2} %, mean over tooth 0's engagement {:+.2} % vs healthy; build {:.1} ms ({} points)",
             t.min_n_per_m(),
             t.max_n_per_m(),
             t.mean_n_per_m(),
             100.0 * (t.min_n_per_m() / healthy.min_n_per_m() - 1.0),
             100.0 * (window / healthy_window - 1.0),
-            elapsed.as_secs_f64() * 1e3
+            elapsed.as_secs_f64() * 1e3,
+            t.points_per_revolution()
         );
         // Generous bound: the build is ~10 ms in release on two cores; tests may share the machine.
         assert!(elapsed.as_secs_f64() < 2.0);

@@ -301,12 +301,16 @@ pub struct MeshStiffnessTable {
     /// `cumulative[i]` = integral of the interpolant from 0 to i * step (N rad / m); N + 1 entries.
     cumulative: Vec<f64>,
     step_rad: f64,
+    /// Samples per tooth pitch: the table holds a whole number of them (see [`Self::build`]).
+    points_per_pitch: usize,
+    pitch_rad: f64,
     min_n_per_m: f64,
     max_n_per_m: f64,
 }
 
 impl MeshStiffnessTable {
-    /// The default resolution, 2^15 samples per revolution (about 1724 per mesh period).
+    /// The default resolution, at least 2^15 samples per revolution (32775 = 19 x 1725 for
+    /// Table 1's pinion).
     pub const DEFAULT_POINTS_PER_REVOLUTION: usize = 1 << 15;
 
     /// The fewest samples accepted for a pair: 16 per mesh period, so that single and double
@@ -318,6 +322,15 @@ impl MeshStiffnessTable {
     /// Samples the mesh stiffness at pinion angles i 2 pi / N, i = 0..N, by summing the healthy
     /// or (for tooth 0 of a cracked pinion) cracked single-pair stiffness of the pairs in contact.
     /// Validates the pair, material, crack and resolution.
+    ///
+    /// N is `points_per_revolution` rounded up to a whole number M of samples per tooth pitch,
+    /// and sample j M + r sits at exactly j pitch + r pitch / M, the expression the contact rule
+    /// uses: every tooth's engagement then falls on a sample and its disengagement at the same
+    /// place in a cell, so a healthy table repeats every tooth to rounding. With N not a multiple
+    /// of the tooth count, each tooth's stiffness jump sat at a different point of its cell; the
+    /// interpolant moved the jump by up to half a cell (0.5 us at 30 Hz), differently for each
+    /// tooth, and the simulated healthy response carried shaft orders that are not mesh
+    /// harmonics (`tests/mesh_periodic.rs`).
     pub fn build(
         pair: &GearPair,
         material: &Material,
@@ -337,7 +350,10 @@ impl MeshStiffnessTable {
             });
         }
         let model = PairModel::new(pair, material, crack);
-        let step_rad = TAU / points_per_revolution as f64;
+        let teeth = pair.pinion_teeth as usize;
+        let points_per_pitch = points_per_revolution.div_ceil(teeth);
+        let points_per_revolution = points_per_pitch * teeth;
+        let pitch_rad = pair.tooth_pitch_angle_rad();
         let mut samples = vec![0.0; points_per_revolution];
         const CHUNK: usize = 512;
         samples
@@ -345,15 +361,16 @@ impl MeshStiffnessTable {
             .enumerate()
             .for_each(|(c, chunk)| {
                 for (k, value) in chunk.iter_mut().enumerate() {
-                    let theta = (c * CHUNK + k) as f64 * step_rad;
+                    let theta = sample_angle_rad(c * CHUNK + k, points_per_pitch, pitch_rad);
                     *value = model.mesh_stiffness_n_per_m(theta);
                 }
             });
-        Ok(Self::from_samples(samples, step_rad))
+        Ok(Self::from_samples(samples, points_per_pitch, pitch_rad))
     }
 
-    fn from_samples(samples_n_per_m: Vec<f64>, step_rad: f64) -> Self {
+    fn from_samples(samples_n_per_m: Vec<f64>, points_per_pitch: usize, pitch_rad: f64) -> Self {
         let n = samples_n_per_m.len();
+        let step_rad = TAU / n as f64;
         let mut cumulative = Vec::with_capacity(n + 1);
         let mut total = 0.0;
         cumulative.push(total);
@@ -374,9 +391,16 @@ impl MeshStiffnessTable {
             samples_n_per_m,
             cumulative,
             step_rad,
+            points_per_pitch,
+            pitch_rad,
             min_n_per_m,
             max_n_per_m,
         }
+    }
+
+    /// The pinion angle at which sample i was taken (i 2 pi / N up to rounding), radians.
+    pub fn sample_angle_rad(&self, i: usize) -> f64 {
+        sample_angle_rad(i, self.points_per_pitch, self.pitch_rad)
     }
 
     /// Number of samples per pinion revolution.
@@ -460,6 +484,14 @@ impl MeshStiffnessTable {
     }
 }
 
+/// Angle of sample i of a table with M samples per pitch: j pitch + r (pitch / M) for
+/// i = j M + r, so that r = 0 is bit for bit the engagement angle of tooth j in
+/// [`GearPair::tooth_contact`].
+fn sample_angle_rad(i: usize, points_per_pitch: usize, pitch_rad: f64) -> f64 {
+    let (tooth, r) = (i / points_per_pitch, i % points_per_pitch);
+    tooth as f64 * pitch_rad + r as f64 * (pitch_rad / points_per_pitch as f64)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -512,11 +544,12 @@ mod tests {
         let pair = GearPair::default();
         let material = Material::default();
         let crack = Crack::new(1.3e-3, Crack::DEFAULT_ANGLE_RAD, &pair).unwrap();
-        let n = 19 * 64;
+        let n = 19 * 64 - 5;
         let table = MeshStiffnessTable::build(&pair, &material, Some(&crack), n).unwrap();
-        let step = TAU / n as f64;
-        for i in (0..n).step_by(7) {
-            let theta = i as f64 * step;
+        assert_eq!(table.points_per_revolution(), 19 * 64);
+        for i in (0..19 * 64).step_by(7) {
+            let theta = table.sample_angle_rad(i);
+            assert!((theta - i as f64 * TAU / (19.0 * 64.0)).abs() < 1e-14);
             let expected: f64 = pair
                 .contacts(theta)
                 .as_slice()
