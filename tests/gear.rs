@@ -359,7 +359,7 @@ impl Tooth {
         Tooth {
             rb: rp * a0.cos(),
             alpha2: PI / (2.0 * teeth) + a0.tan() - a0,
-            ra: rp + pair.module_m,
+            ra: rp + pair.addendum_coefficient * pair.module_m,
         }
     }
 
@@ -490,28 +490,22 @@ fn beam_energy_compliance(
     total
 }
 
-#[test]
-fn alpha_form_equals_direct_integration_of_beam_energies() {
-    let pair = GearPair::default();
+/// Worst relative difference between the alpha-form compliances and the beam energies of one
+/// pair, over cracks (depth in mm, `None`: healthy) and contact positions (mm from T1).
+fn alpha_form_vs_beam_energy(pair: &GearPair, cases: &[(Option<f64>, &[f64])]) -> f64 {
     let material = Material::default();
-    let pinion = Tooth::new(19.0, &pair);
-    let gear = Tooth::new(48.0, &pair);
+    let pinion = Tooth::new(f64::from(pair.pinion_teeth), pair);
+    let gear = Tooth::new(f64::from(pair.gear_teeth), pair);
     let loa = pair.line_of_action_length_m();
-    let cases: [(Option<f64>, &[f64]); 4] = [
-        (None, &[2.2, 5.0, 9.0, 12.0, 15.0, 17.5]),
-        // 1.3 mm (case 1): contacts below and above -alpha_g (at s = 14.65 mm).
-        (Some(1.3), &[3.0, 8.0, 12.0, 14.0, 15.5, 17.5]),
-        (Some(3.1), &[3.0, 10.0, 17.5]),
-        (Some(3.8), &[4.0, 16.0]),
-    ];
     let mut worst: f64 = 0.0;
-    for (depth_mm, positions_mm) in cases {
-        let crack = depth_mm.map(crack);
+    for &(depth_mm, positions_mm) in cases {
+        let crack = depth_mm.map(|q| Crack::new(q * MM, Crack::DEFAULT_ANGLE_RAD, pair).unwrap());
         let hc = depth_mm
             .map(|q| pinion.rb * pinion.alpha2.sin() - q * MM * Crack::DEFAULT_ANGLE_RAD.sin());
         for &s_mm in positions_mm {
             let s = s_mm * MM;
-            let alpha = tooth_pair_compliance(&pair, &material, crack.as_ref(), s);
+            assert!(s >= pair.contact_start_m() && s <= pair.contact_end_m());
+            let alpha = tooth_pair_compliance(pair, &material, crack.as_ref(), s);
             let p = beam_energy_compliance(&pinion, s, &material, pair.face_width_m, hc);
             let g = beam_energy_compliance(&gear, loa - s, &material, pair.face_width_m, None);
             let pairs = [
@@ -532,7 +526,181 @@ fn alpha_form_equals_direct_integration_of_beam_energies() {
             }
         }
     }
+    worst
+}
+
+#[test]
+fn alpha_form_equals_direct_integration_of_beam_energies() {
+    let cases: [(Option<f64>, &[f64]); 4] = [
+        (None, &[2.2, 5.0, 9.0, 12.0, 15.0, 17.5]),
+        // 1.3 mm (case 1): contacts below and above -alpha_g (at s = 14.65 mm).
+        (Some(1.3), &[3.0, 8.0, 12.0, 14.0, 15.5, 17.5]),
+        (Some(3.1), &[3.0, 10.0, 17.5]),
+        (Some(3.8), &[4.0, 16.0]),
+    ];
+    let worst = alpha_form_vs_beam_energy(&GearPair::default(), &cases);
     eprintln!("worst relative difference alpha form vs beam energy: {worst:e}");
+}
+
+/// An industrial pair unlike the paper's: 23/87 teeth, module 4 mm, 20 degrees, 40 mm face.
+fn industrial_pair() -> GearPair {
+    GearPair {
+        pinion_teeth: 23,
+        gear_teeth: 87,
+        module_m: 4e-3,
+        face_width_m: 0.040,
+        ..GearPair::default()
+    }
+}
+
+#[test]
+fn second_pair_alpha_form_equals_direct_integration_of_beam_energies() {
+    let pair = industrial_pair();
+    pair.validate().unwrap();
+    let (s0, s1) = (pair.contact_start_m() / MM, pair.contact_end_m() / MM);
+    let along: Vec<f64> = (0..=6)
+        .map(|i| s0 + (s1 - s0) * f64::from(i) / 6.0)
+        .collect();
+    let q_max = Crack::max_depth_m(&pair, Crack::DEFAULT_ANGLE_RAD) / MM;
+    // One crack in each of Tian's cases, and one close to the centre line.
+    let shallow = 0.25 * q_max;
+    let deep = 0.8 * q_max;
+    let cases: [(Option<f64>, &[f64]); 4] = [
+        (None, &along),
+        (Some(shallow), &along),
+        (Some(deep), &along),
+        (Some(0.97 * q_max), &along),
+    ];
+    let case_of = |q: f64| {
+        Crack::new(q * MM, Crack::DEFAULT_ANGLE_RAD, &pair)
+            .unwrap()
+            .case(&pair)
+    };
+    assert_eq!(case_of(shallow), CrackCase::Case1);
+    assert_eq!(case_of(deep), CrackCase::Case2);
+    let worst = alpha_form_vs_beam_energy(&pair, &cases);
+    eprintln!("23/87 pair: worst relative difference alpha form vs beam energy: {worst:e}");
+}
+
+// ---------------------------------------------------------------- scaling laws
+
+/// Healthy and cracked (a crack at the same fraction of the largest depth) tables of a pair.
+fn scaled_tables(pair: &GearPair, material: &Material) -> [MeshStiffnessTable; 2] {
+    let q = 0.6 * Crack::max_depth_m(pair, Crack::DEFAULT_ANGLE_RAD);
+    let crack = Crack::new(q, Crack::DEFAULT_ANGLE_RAD, pair).unwrap();
+    let points = 64 * pair.pinion_teeth as usize;
+    [None, Some(&crack)].map(|c| MeshStiffnessTable::build(pair, material, c, points).unwrap())
+}
+
+/// Largest relative difference between `scale` times one table's samples and another's.
+fn worst_scaled_difference(a: &MeshStiffnessTable, b: &MeshStiffnessTable, scale: f64) -> f64 {
+    a.samples_n_per_m()
+        .iter()
+        .zip(b.samples_n_per_m())
+        .map(|(x, y)| rel(scale * x, *y))
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn stiffness_is_proportional_to_face_width_and_youngs_modulus() {
+    // Every energy term is a dimensionless integral over E L (Hertz: pi E L / 4 (1 - nu^2)), so
+    // k scales exactly with E at fixed nu and with L.
+    for pair in [GearPair::default(), industrial_pair()] {
+        let material = Material::default();
+        let base = scaled_tables(&pair, &material);
+        let wider = GearPair {
+            face_width_m: 2.5 * pair.face_width_m,
+            ..pair.clone()
+        };
+        let stiffer = Material {
+            youngs_modulus_pa: 1.37 * material.youngs_modulus_pa,
+            ..material
+        };
+        for (table, scaled, factor) in [
+            (&base, scaled_tables(&wider, &material), 2.5),
+            (&base, scaled_tables(&pair, &stiffer), 1.37),
+        ] {
+            for (a, b) in table.iter().zip(&scaled) {
+                let d = worst_scaled_difference(a, b, factor);
+                assert!(d < 1e-12, "x{factor}: relative difference {d:e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn stiffness_does_not_change_when_the_module_scales() {
+    // At fixed tooth counts and coefficients the tooth shape is similar: lengths scale with m and
+    // the energy integrals are dimensionless, so k(theta) is the same (contact ratio too).
+    for pair in [GearPair::default(), industrial_pair()] {
+        let material = Material::default();
+        let base = scaled_tables(&pair, &material);
+        for factor in [0.3, 4.0] {
+            let scaled_pair = GearPair {
+                module_m: factor * pair.module_m,
+                ..pair.clone()
+            };
+            assert!(rel(scaled_pair.contact_ratio(), pair.contact_ratio()) < 1e-13);
+            for (a, b) in base.iter().zip(&scaled_tables(&scaled_pair, &material)) {
+                let d = worst_scaled_difference(a, b, 1.0);
+                assert!(d < 1e-10, "module x{factor}: relative difference {d:e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn contact_ratio_matches_its_closed_form_for_any_pair() {
+    // eps = [N1 (tan alpha_a1 - tan alpha0) + N2 (tan alpha_a2 - tan alpha0)] / (2 pi), with the
+    // tip pressure angles cos alpha_a = rb / ra (a different closed form from the path of contact
+    // over the base pitch that the geometry code uses), and the double-contact fraction eps - 1.
+    let pairs = [
+        GearPair::default(),
+        industrial_pair(),
+        GearPair {
+            pinion_teeth: 31,
+            gear_teeth: 31,
+            pressure_angle_rad: 25f64.to_radians(),
+            ..GearPair::default()
+        },
+        GearPair {
+            pinion_teeth: 17,
+            gear_teeth: 120,
+            module_m: 2e-3,
+            pressure_angle_rad: 22.5f64.to_radians(),
+            addendum_coefficient: 0.9,
+            dedendum_coefficient: 1.2,
+            ..GearPair::default()
+        },
+    ];
+    for pair in pairs {
+        pair.validate().unwrap();
+        let a0 = pair.pressure_angle_rad;
+        let term = |teeth: u32| {
+            let z = f64::from(teeth);
+            let rp = 0.5 * pair.module_m * z;
+            let ra = rp + pair.addendum_coefficient * pair.module_m;
+            let tip_angle = (rp * a0.cos() / ra).acos();
+            z * (tip_angle.tan() - a0.tan())
+        };
+        let closed = (term(pair.pinion_teeth) + term(pair.gear_teeth)) / TAU;
+        assert!(
+            rel(pair.contact_ratio(), closed) < 1e-12,
+            "{}/{}: {} vs {closed}",
+            pair.pinion_teeth,
+            pair.gear_teeth,
+            pair.contact_ratio()
+        );
+        let n = 100_000;
+        let double = (0..n)
+            .filter(|&i| pair.pairs_in_contact(i as f64 * TAU / n as f64) == 2)
+            .count() as f64
+            / n as f64;
+        assert!(
+            (double - (closed - 1.0)).abs() < 1e-3,
+            "double fraction {double}"
+        );
+    }
 }
 
 // ---------------------------------------------------------------- published values
