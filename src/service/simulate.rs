@@ -79,7 +79,7 @@ pub enum SimulateError {
     Dynamics(#[from] DynamicsError),
 }
 
-/// Stiffness tables kept (each is 32768 doubles, 256 KiB).
+/// Stiffness tables kept (each is 32,775 doubles for Table 1, about 256 KiB).
 const CACHED_TABLES: usize = 8;
 
 /// The operating conditions to simulate; every field is optional.
