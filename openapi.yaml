@@ -696,7 +696,7 @@ components:
             metrics: {type: object}
     JobStatus:
       type: object
-      required: [id, model, state, stage_progress, cancel_requested, submitted_at, elapsed_s, quality_gate, activated]
+      required: [id, model, state, stage_progress, cancel_requested, submitted_at, elapsed_s, quality_gate, config, activated]
       properties:
         id: {type: string, format: uuid}
         model: {type: string, description: The model name the job trains for.}
@@ -709,6 +709,7 @@ components:
         finished_at: {type: string}
         elapsed_s: {type: number, minimum: 0}
         quality_gate: {type: number}
+        config: {type: object, description: 'The effective training configuration: the request laid over the recipe of the model it replaces (the active version of that name, else models/default.toml).'}
         model_version: {type: string}
         held_out_accuracy: {type: number}
         activated: {type: boolean}
@@ -817,7 +818,7 @@ components:
     RetrainRequest:
       type: object
       additionalProperties: false
-      description: A training configuration plus the target model name and an optional dataset. Every field is optional; see models/default.toml and docs/model.md for the meaning and defaults of the training fields.
+      description: 'A patch over the recipe of the model the job would replace (the training configuration of the active version of that name, or models/default.toml for a new name) plus the target model name and an optional dataset. Every field is optional: an empty body retrains that recipe as it is; objects merge field by field, other values replace, null resets a field to the shipped default. See models/default.toml and docs/model.md for the meaning of the training fields.'
       properties:
         model: {type: string, description: 'The model name the new version is for (`default` if absent; the training `name` defaults to it).', example: plant-7}
         dataset: {type: string, description: 'An uploaded dataset id to train on (else simulated runs).'}

@@ -73,6 +73,10 @@ fn small_config() -> TrainingConfig {
         manifest = "data/spectraquest.toml"
         window_samples = 2048
         channels = ["a1", "a2", "a3", "a4"]
+        # Every feature set, without the synchronous average (no sample rate to average by).
+        [features]
+        sets = { pst = true, statistics = true, indicators = true }
+        synchronous_average = false
         [svm]
         folds = 2
         c_grid = [1.0, 10.0]

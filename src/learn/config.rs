@@ -2,8 +2,10 @@
 //!
 //! This is the first step of the learning data flow (configuration -> scenarios -> dataset ->
 //! model). It deserialises from TOML (`models/default.toml`) and JSON (the admin retrain
-//! endpoint); every field has a default and unknown fields are rejected, so a typo is an error
-//! and not a silently ignored setting. [`TrainingConfig::validate`] checks the whole
+//! endpoint); unknown fields are rejected, so a typo is an error and not a silently ignored
+//! setting. The defaults are the shipped recipe itself: `models/default.toml` is compiled in
+//! and [`TrainingConfig::default`] parses it, so the file and the code cannot differ (a field
+//! a text leaves out is taken from it; inside a section, from that section's own `Default`). [`TrainingConfig::validate`] checks the whole
 //! configuration once; everything downstream trusts it.
 
 use std::collections::BTreeMap;
@@ -221,99 +223,154 @@ impl Default for DepthConfig {
     }
 }
 
-/// Everything one training run needs; every field has a default (see `models/default.toml`).
+/// Everything one training run needs; every field has a default: the shipped recipe,
+/// `models/default.toml` (see [`TrainingConfig::default`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 pub struct TrainingConfig {
     /// Model name (the version is made at training time).
+    #[serde(default = "shipped::name")]
     pub name: String,
     /// Seed of everything random: the same seed gives the same dataset bit for bit.
+    #[serde(default = "shipped::seed")]
     pub seed: u64,
     /// The classes, healthy (depth 0) first by convention; exactly one has depth 0.
+    #[serde(default = "shipped::classes")]
     pub classes: Vec<ClassSpec>,
     /// Simulated runs per class.
+    #[serde(default = "shipped::runs_per_class")]
     pub runs_per_class: usize,
     /// Fraction of each class's runs held out from training for the quality gate.
+    #[serde(default = "shipped::held_out_fraction")]
     pub held_out_fraction: f64,
     /// Operating ranges.
+    #[serde(default = "shipped::operating")]
     pub operating: OperatingRanges,
     /// Run-to-run variation.
+    #[serde(default = "shipped::variation")]
     pub variation: VariationConfig,
     /// Recorded length of each run, s (cut into windows).
+    #[serde(default = "shipped::record_s")]
     pub record_s: f64,
     /// Start-up transient simulated and discarded before each record, s.
+    #[serde(default = "shipped::transient_s")]
     pub transient_s: f64,
     /// Window length, s (the paper: 0.05).
+    #[serde(default = "shipped::window_s")]
     pub window_s: f64,
     /// Output sample rate, Hz.
+    #[serde(default = "shipped::sample_rate_hz")]
     pub sample_rate_hz: f64,
     /// Lowest internal rate of the integrator, Hz (see `SimulationConfig::min_internal_rate_hz`).
+    #[serde(default = "shipped::min_internal_rate_hz")]
     pub min_internal_rate_hz: f64,
     /// Physical parameter set.
+    #[serde(default = "shipped::params")]
     pub params: ParamPreset,
     /// The sensors, i.e. the request channels of the input contract.
+    #[serde(default = "shipped::sensors")]
     pub sensors: Vec<SensorSpec>,
     /// Feature extraction.
+    #[serde(default = "shipped::features")]
     pub features: FeatureConfig,
     /// SVMs and hyperparameter grid.
+    #[serde(default = "shipped::svm")]
     pub svm: SvmConfig,
     /// Forward feature selection.
+    #[serde(default = "shipped::selection")]
     pub selection: SelectionConfig,
     /// Crack-depth regressor.
+    #[serde(default = "shipped::depth")]
     pub depth: DepthConfig,
     /// Class pairs whose binary confusion matrices the reports show.
+    #[serde(default = "shipped::report_pairs")]
     pub report_pairs: Vec<[String; 2]>,
     /// Learn from labelled recordings instead of simulating (`None`, the default: simulate).
     /// With a source, the classes come from the manifest's labels and the simulation fields
     /// (`classes`, `runs_per_class`, `operating`, `variation`, `record_s`, `transient_s`,
     /// `window_s`, `sample_rate_hz`, `min_internal_rate_hz`, `params`, `sensors`,
     /// `report_pairs`) are ignored; see [`RecordingsSource`] and `docs/learning.md`.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub recordings: Option<RecordingsSource>,
 }
 
+/// The shipped recipe, the text of `models/default.toml`: the one source of the defaults.
+pub const DEFAULT_RECIPE_TOML: &str = include_str!("../../models/default.toml");
+
 impl Default for TrainingConfig {
+    /// The shipped recipe, `models/default.toml` (parsed once): what `train` without a
+    /// configuration, every omitted field and a retrain of a new model name start from.
     fn default() -> Self {
-        let classes = [0.0, 0.7, 1.3, 2.2, 3.1, 3.7]
-            .into_iter()
-            .map(ClassSpec::with_depth)
-            .collect();
-        Self {
-            name: "gearbox-diag-default".to_owned(),
-            seed: 2026,
-            classes,
-            runs_per_class: 30,
-            held_out_fraction: 0.2,
-            operating: OperatingRanges::default(),
-            variation: VariationConfig::default(),
-            record_s: 0.3,
-            transient_s: 0.2,
-            window_s: 0.05,
-            sample_rate_hz: 20_000.0,
-            min_internal_rate_hz: 120_000.0,
-            params: ParamPreset::Table1,
-            sensors: vec![
-                SensorSpec {
-                    name: "pinion_y".to_owned(),
-                    signal: Channel::PinionYAcceleration,
-                },
-                SensorSpec {
-                    name: "gear_y".to_owned(),
-                    signal: Channel::GearYAcceleration,
-                },
-            ],
-            features: FeatureConfig::default(),
-            svm: SvmConfig::default(),
-            selection: SelectionConfig::default(),
-            depth: DepthConfig::default(),
-            report_pairs: vec![
-                ["healthy".to_owned(), "crack_1.3mm".to_owned()],
-                ["healthy".to_owned(), "crack_3.1mm".to_owned()],
-            ],
-            recordings: None,
-        }
+        static SHIPPED: std::sync::OnceLock<TrainingConfig> = std::sync::OnceLock::new();
+        SHIPPED
+            .get_or_init(|| {
+                TrainingConfig::from_toml(DEFAULT_RECIPE_TOML)
+                    .expect("models/default.toml is a valid training configuration")
+            })
+            .clone()
     }
 }
+
+/// The shipped recordings recipe, the text of `models/spectraquest.toml`.
+pub const RECORDINGS_RECIPE_TOML: &str = include_str!("../../models/spectraquest.toml");
+
+impl TrainingConfig {
+    /// The recipe a first model trained from recordings starts from: the learning settings of
+    /// the shipped recordings model (`models/spectraquest.toml`) with default recording
+    /// settings (its channels and held-out groups belong to its own data) and no manifest yet.
+    pub fn recordings_default() -> Self {
+        let mut config = TrainingConfig::from_toml(RECORDINGS_RECIPE_TOML)
+            .expect("models/spectraquest.toml is a valid training configuration");
+        let shipped = config.recordings.take().unwrap_or_default();
+        config.name = TrainingConfig::default().name;
+        config.recordings = Some(RecordingsSource {
+            manifest: PathBuf::new(),
+            window_samples: shipped.window_samples,
+            healthy_label: shipped.healthy_label,
+            ..RecordingsSource::default()
+        });
+        config
+    }
+}
+
+/// Defines, for each listed field, a function giving that field of the shipped recipe: the
+/// per-field serde defaults. They are called only for a field a text leaves out, so parsing
+/// `models/default.toml` itself (which writes every one of them out) never recurses.
+macro_rules! shipped_fields {
+    ($($field:ident: $ty:ty),* $(,)?) => {
+        /// The fields of the shipped recipe, one function each (serde defaults).
+        mod shipped {
+            use super::*;
+            $(
+                pub(super) fn $field() -> $ty {
+                    TrainingConfig::default().$field
+                }
+            )*
+        }
+    };
+}
+
+shipped_fields!(
+    name: String,
+    seed: u64,
+    classes: Vec<ClassSpec>,
+    runs_per_class: usize,
+    held_out_fraction: f64,
+    operating: OperatingRanges,
+    variation: VariationConfig,
+    record_s: f64,
+    transient_s: f64,
+    window_s: f64,
+    sample_rate_hz: f64,
+    min_internal_rate_hz: f64,
+    params: ParamPreset,
+    sensors: Vec<SensorSpec>,
+    features: FeatureConfig,
+    svm: SvmConfig,
+    selection: SelectionConfig,
+    depth: DepthConfig,
+    report_pairs: Vec<[String; 2]>
+);
 
 /// Upper bound on simulated runs in one training, so a request cannot ask for days of work.
 pub const MAX_TOTAL_RUNS: usize = 20_000;
@@ -901,12 +958,29 @@ mod tests {
     }
 
     #[test]
+    fn the_default_is_the_shipped_recipe_and_writes_out_every_field() {
+        let shipped = TrainingConfig::from_toml(DEFAULT_RECIPE_TOML).unwrap();
+        assert_eq!(TrainingConfig::default(), shipped);
+        assert_eq!(shipped.record_s, 1.0);
+        assert!(shipped.features.synchronous_average);
+        // A field left out of the file would make its own default recurse into the file.
+        let table: toml::Table = toml::from_str(DEFAULT_RECIPE_TOML).unwrap();
+        let written = serde_json::to_value(&shipped).unwrap();
+        for key in written.as_object().unwrap().keys() {
+            assert!(
+                table.contains_key(key),
+                "models/default.toml must set `{key}`"
+            );
+        }
+    }
+
+    #[test]
     fn impossible_values_are_rejected() {
         let mut c = TrainingConfig::default();
         c.operating.speed_hz = [35.0, 25.0];
         assert!(c.validate().is_err());
         let c = TrainingConfig {
-            window_s: 0.5,
+            window_s: 1.5,
             ..TrainingConfig::default()
         };
         assert!(c.validate().is_err());

@@ -82,8 +82,10 @@ pub enum RetrainError {
     Dataset(DatasetError),
 }
 
-/// Parses a retrain body: a training configuration (every field optional) plus `model` (the
-/// target name, `default` if absent) and `dataset` (an uploaded dataset id to train on).
+/// Parses a retrain body: `model` (the target name, `default` if absent), `dataset` (an
+/// uploaded dataset id to train on) and a patch over the recipe of the model the job would
+/// replace ([`base_recipe`]): objects merge field by field, any other value replaces, `null`
+/// resets a field to the shipped default. An empty body retrains that recipe as it is.
 fn retrain_request(
     state: &AppState,
     mut object: Map<String, Value>,
@@ -95,8 +97,11 @@ fn retrain_request(
     };
     let dataset = take_string(&mut object, "dataset")?;
     let named = object.contains_key("name");
+    let base = base_recipe(state, &model, dataset.is_some());
+    let mut recipe = serde_json::to_value(base).map_err(RetrainError::Config)?;
+    merge_patch(&mut recipe, Value::Object(object));
     let mut config: TrainingConfig =
-        serde_json::from_value(Value::Object(object)).map_err(RetrainError::Config)?;
+        serde_json::from_value(recipe).map_err(RetrainError::Config)?;
     if !named && !model.is_default() {
         config.name = model.to_string();
     }
@@ -114,6 +119,53 @@ fn retrain_request(
         dataset,
         config: training_config(config, manifest),
     })
+}
+
+/// The recipe a retrain of `model` starts from: the one the active version of that name was
+/// trained with (its model file carries it), else the shipped recipe: the default one, or for
+/// a dataset the shipped recordings model's ([`TrainingConfig::recordings_default`]). An active
+/// model of the other kind (simulated against a dataset, or the reverse) gives only its name.
+fn base_recipe(state: &AppState, model: &ModelName, from_dataset: bool) -> TrainingConfig {
+    let shipped = if from_dataset {
+        TrainingConfig::recordings_default()
+    } else {
+        TrainingConfig::default()
+    };
+    match state.model(model) {
+        Ok(active) => {
+            let recipe = &active.model.payload().training.config;
+            if recipe.recordings.is_some() == from_dataset {
+                recipe.clone()
+            } else {
+                TrainingConfig {
+                    name: recipe.name.clone(),
+                    ..shipped
+                }
+            }
+        }
+        Err(_) => shipped,
+    }
+}
+
+/// Lays `patch` over `target` (JSON merge patch, RFC 7396): objects merge key by key, `null`
+/// removes a key (the field then takes its default), anything else replaces.
+fn merge_patch(target: &mut Value, patch: Value) {
+    let Value::Object(patch) = patch else {
+        *target = patch;
+        return;
+    };
+    if !target.is_object() {
+        *target = Value::Object(Map::new());
+    }
+    if let Value::Object(into) = target {
+        for (key, value) in patch {
+            if value.is_null() {
+                into.remove(&key);
+            } else {
+                merge_patch(into.entry(key).or_insert(Value::Null), value);
+            }
+        }
+    }
 }
 
 /// `recordings.manifest` is refused: a client must never name a server path; only a dataset
@@ -247,4 +299,26 @@ async fn activate(
         "model": name,
         "active": ModelSummary::of(&active.model, active.source),
     })))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_patch_merges_objects_replaces_the_rest_and_null_removes() {
+        let mut recipe =
+            json!({"seed": 1, "svm": {"folds": 10, "c_grid": [1.0, 10.0]}, "record_s": 1.0});
+        merge_patch(
+            &mut recipe,
+            json!({"svm": {"c_grid": [5.0]}, "record_s": null, "depth": {"enabled": false}}),
+        );
+        assert_eq!(
+            recipe,
+            json!({"seed": 1, "svm": {"folds": 10, "c_grid": [5.0]}, "depth": {"enabled": false}})
+        );
+        // A removed field takes the shipped recipe's value.
+        let config: TrainingConfig = serde_json::from_value(json!({"seed": 3})).unwrap();
+        assert_eq!(config.record_s, TrainingConfig::default().record_s);
+    }
 }

@@ -145,6 +145,8 @@ pub struct JobStatus {
     pub elapsed_s: f64,
     /// The quality gate the model must pass to be activated.
     pub quality_gate: f64,
+    /// The effective training configuration: the request laid over the recipe it replaces.
+    pub config: TrainingConfig,
     /// The new model's version, once saved.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub model_version: Option<String>,
@@ -260,6 +262,7 @@ impl JobRunner {
                 finished_at: None,
                 elapsed_s: 0.0,
                 quality_gate: self.quality_gate,
+                config: config.clone(),
                 model_version: None,
                 held_out_accuracy: None,
                 activated: false,

@@ -5,12 +5,14 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use axum::http::Method;
+use gearbox_diag::learn::TrainingConfig;
 use gearbox_diag::service::ServeConfig;
 use reqwest::header::CONTENT_TYPE;
 use serde_json::json;
 
 use crate::support::{
-    assert_still_serving, config, tiny_training, Server, BROKEN_CSV, HEALTHY_CSV, MANIFEST, TOKEN,
+    assert_still_serving, config, tiny_training, Reply, Server, BROKEN_CSV, HEALTHY_CSV, MANIFEST,
+    TOKEN,
 };
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -478,5 +480,58 @@ async fn retrain_by_name_and_from_a_dataset_touches_only_its_name() {
         .admin(Method::DELETE, "/admin/datasets/{id}", &path, None)
         .await;
     assert_eq!(deleted.status, 200, "{}", deleted.body);
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_empty_body_and_the_readme_example_retrain_the_active_recipe_and_serve() {
+    let server = Server::start(ServeConfig {
+        quality_gate: 0.9,
+        ..config("recipe")
+    })
+    .await;
+    let finish = |reply: Reply| {
+        assert_eq!(reply.status, 202, "{}", reply.body);
+        reply.body["id"].as_str().unwrap().to_string()
+    };
+    // A first tiny model for `default`: the patch over the shipped recipe keeps what it leaves
+    // out (the synchronous average, the gear indicators) and the job shows the result.
+    let id = finish(server.retrain(&tiny_training(41)).await);
+    let first = server.wait_for_job(&id, Duration::from_secs(120)).await;
+    assert_eq!(first["state"], "succeeded", "{first}");
+    let shipped = serde_json::to_value(TrainingConfig::default()).unwrap();
+    assert_eq!(first["config"]["record_s"], 0.1);
+    assert_eq!(first["config"]["features"], shipped["features"]);
+    assert_eq!(first["config"]["operating"], shipped["operating"]);
+    assert_eq!(
+        server.get("/model").await.body["training"]["config"],
+        first["config"]
+    );
+
+    // An empty body retrains exactly the active recipe.
+    let empty = server
+        .admin(Method::POST, "/admin/retrain", "/admin/retrain", None)
+        .await;
+    let again = server
+        .wait_for_job(&finish(empty), Duration::from_secs(120))
+        .await;
+    assert_eq!(again["state"], "succeeded", "{again}");
+    assert_eq!(again["config"], first["config"]);
+
+    // The README's example changes the seed and the runs, nothing else.
+    let readme = server
+        .retrain(&json!({"seed": 7, "runs_per_class": 20}))
+        .await;
+    let done = server
+        .wait_for_job(&finish(readme), Duration::from_secs(120))
+        .await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    let mut expected = first["config"].clone();
+    expected["seed"] = json!(7);
+    expected["runs_per_class"] = json!(20);
+    assert_eq!(done["config"], expected);
+    assert_eq!(server.active_version().await, done["model_version"]);
+    let window = server.window(3.1, 5).await;
+    assert_still_serving(&server, &window).await;
     server.shutdown().await;
 }
