@@ -504,7 +504,7 @@ async fn an_empty_body_and_the_readme_example_retrain_the_active_recipe_and_serv
     assert_eq!(first["config"]["features"], shipped["features"]);
     assert_eq!(first["config"]["operating"], shipped["operating"]);
     assert_eq!(
-        server.get("/model").await.body["training"]["config"],
+        server.get("/model").await.body["metadata"]["training"]["config"],
         first["config"]
     );
 
