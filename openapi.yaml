@@ -696,25 +696,68 @@ components:
             metrics: {type: object}
     JobStatus:
       type: object
-      required: [id, model, state, stage_progress, cancel_requested, submitted_at, elapsed_s, quality_gate, config, activated]
+      required: [id, model, state, stage_progress, cancel_requested, submitted_at, elapsed_s, quality_gate, gate_margin, config, activated]
       properties:
         id: {type: string, format: uuid}
         model: {type: string, description: The model name the job trains for.}
         dataset: {type: string, description: The dataset it trains on (absent for simulated runs).}
         state: {type: string, enum: [running, succeeded, rejected, failed, cancelled]}
-        stage: {type: string, enum: [reading, simulating, features, grid_search, selection, evaluating, done]}
+        stage: {type: string, enum: [reading, simulating, features, grid_search, selection, evaluating, gating, done]}
         stage_progress: {type: number, minimum: 0, maximum: 1}
         cancel_requested: {type: boolean}
         submitted_at: {type: string}
         finished_at: {type: string}
         elapsed_s: {type: number, minimum: 0}
-        quality_gate: {type: number}
+        quality_gate: {type: number, description: 'The gate''s floor: record accuracy on the fresh gate runs.'}
+        gate_margin: {type: number, description: How much worse than the active model the new one may be.}
         config: {type: object, description: 'The effective training configuration: the request laid over the recipe of the model it replaces (the active version of that name, else models/default.toml).'}
         model_version: {type: string}
         held_out_accuracy: {type: number}
+        gate: {$ref: '#/components/schemas/GateReport'}
         activated: {type: boolean}
         report: {type: object, description: The training report of the learn module.}
         error: {type: string, description: Why the job failed or was not activated.}
+    GateReport:
+      type: object
+      description: Champion against challenger on the same fresh runs (simulated models), or the floor on held-out windows (recordings models).
+      required: [policy, runs, challenger, passed, failed]
+      properties:
+        policy:
+          type: object
+          required: [floor, margin]
+          properties:
+            floor: {type: number}
+            margin: {type: number}
+        runs: {type: integer, minimum: 0, description: Fresh runs; each is scored clean and at every SNR of the recipe.}
+        challenger: {$ref: '#/components/schemas/GateScore'}
+        champion: {$ref: '#/components/schemas/GateScore'}
+        passed: {type: boolean}
+        failed:
+          type: array
+          description: Every condition that failed, in words.
+          items: {type: string}
+        note: {type: string}
+    GateScore:
+      type: object
+      required: [version, overall, by_class, by_snr, refused]
+      properties:
+        version: {type: string}
+        overall: {$ref: '#/components/schemas/GateTally'}
+        by_class:
+          type: array
+          items: {$ref: '#/components/schemas/GateTally'}
+        by_snr:
+          type: array
+          items: {$ref: '#/components/schemas/GateTally'}
+        refused: {type: integer, minimum: 0, description: Records the model's input contract refused (counted as wrong).}
+    GateTally:
+      type: object
+      required: [name, records, correct, accuracy]
+      properties:
+        name: {type: string}
+        records: {type: integer, minimum: 0}
+        correct: {type: integer, minimum: 0}
+        accuracy: {type: number, minimum: 0, maximum: 1}
     VersionEntry:
       type: object
       required: [version, size_bytes, active]

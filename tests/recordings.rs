@@ -290,3 +290,16 @@ fn the_shipped_spectraquest_model_loads_with_an_unknown_rate() {
         .for_each(|c| c.samples.truncate(4 * 2048));
     assert_eq!(model.diagnose(&request).unwrap().class, "broken_tooth");
 }
+
+#[test]
+fn a_recipe_that_yields_no_features_is_refused_not_a_panic() {
+    // Indicators need a rate and a shaft speed, which these recordings do not have.
+    let mut config = small_config();
+    config.features.sets =
+        gearbox_diag::features::FeatureSets::only(gearbox_diag::features::FeatureSet::Indicator);
+    let cancel = AtomicBool::new(false);
+    let manifest = manifest_of(&["load_0", "load_90"]);
+    let err = train_on_manifest(&config, &manifest, &|_| {}, &cancel).unwrap_err();
+    assert!(matches!(err, LearnError::Config(_)), "{err}");
+    assert!(err.to_string().contains("no features"), "{err}");
+}

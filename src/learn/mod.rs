@@ -22,6 +22,8 @@
 //! - [`metrics`]: confusion matrices, accuracies, depth errors, as a model file stores them;
 //!   [`score`]: a model scored on dataset rows with the rules it serves with.
 //! - [`train`](mod@train): the whole pipeline behind [`train()`], with progress and cancellation.
+//! - [`gate`]: champion against challenger on the same fresh runs, before a retrain replaces
+//!   the active model.
 //! - [`model_file`]: the versioned, checksummed bytes of a model and the consistency checks of
 //!   its payload; [`probe`]: the feature fingerprint; [`model`]: the runtime [`DiagnosisModel`]
 //!   and inference on one window.
@@ -37,6 +39,7 @@ pub mod dataset;
 pub mod diagnosis;
 pub mod evaluate;
 pub mod folds;
+pub mod gate;
 pub mod grid;
 pub mod metrics;
 pub mod model;
@@ -119,6 +122,8 @@ pub enum Stage {
     Selection,
     /// Fitting the final models, calibrating them and scoring the held-out runs.
     Evaluating,
+    /// Scoring the new model and the active one on fresh runs (a retrain's gate).
+    Gating,
     /// Finished.
     Done,
 }
@@ -133,6 +138,7 @@ impl Stage {
             Stage::GridSearch => "grid_search",
             Stage::Selection => "selection",
             Stage::Evaluating => "evaluating",
+            Stage::Gating => "gating",
             Stage::Done => "done",
         }
     }

@@ -23,6 +23,8 @@ use rayon::prelude::*;
 
 use super::config::TrainingConfig;
 use super::dataset::{assemble, window_features, Dataset, RunSpec};
+use super::diagnosis::contract::{quantity_name, si_unit, InputContract};
+use super::diagnosis::request::{ChannelRecord, DiagnoseRequest};
 use super::LearnError;
 use crate::dynamics::daq::add_white_noise;
 use crate::dynamics::{GearboxSpec, OperatingPoint, SimulationConfig};
@@ -221,6 +223,36 @@ pub fn simulate_runs(
             Ok(record)
         })
         .collect()
+}
+
+/// One record as the `POST /diagnose` request a plant would send to a model with `contract`:
+/// the sensors the contract reads (it refuses others), in SI units, at the run's shaft speed.
+pub fn record_request(
+    config: &TrainingConfig,
+    run: &RunSpec,
+    record: &Record,
+    contract: &InputContract,
+) -> DiagnoseRequest {
+    let channels = config
+        .sensors
+        .iter()
+        .zip(&record.samples)
+        .filter(|(s, _)| contract.channels.iter().any(|c| c.name == s.name))
+        .map(|(s, samples)| {
+            let quantity = s.quantity().unwrap_or_default();
+            ChannelRecord {
+                name: s.name.clone(),
+                quantity: quantity_name(quantity).to_owned(),
+                unit: si_unit(quantity).to_owned(),
+                samples: samples.clone(),
+            }
+        })
+        .collect();
+    DiagnoseRequest {
+        sample_rate_hz: Some(config.sample_rate_hz),
+        shaft_speed_hz: Some(run.operating_point.input_speed_hz),
+        channels,
+    }
 }
 
 /// Names of the sensors, in order.

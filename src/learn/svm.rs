@@ -274,6 +274,15 @@ impl Platt {
                 break;
             }
         }
+        if a > 0.0 {
+            // Out of fold, the classifier ranked worse than chance (tiny or unlearnable data):
+            // a rising sigmoid would turn the final model's confident answers into confident
+            // wrong ones. The decision value then carries no usable information: the prior.
+            return Platt {
+                a: 0.0,
+                b: ((prior0 + 1.0) / (prior1 + 1.0)).ln(),
+            };
+        }
         Platt { a, b }
     }
 }
@@ -507,6 +516,14 @@ mod tests {
         let p = Platt::fit(&f, &y);
         assert!(p.a < 0.0);
         assert!(p.probability(3.0) > 0.9 && p.probability(-3.0) < 0.1);
+        // Decisions ranked the wrong way round out of fold never invert the final model: the
+        // sigmoid is flat at the (smoothed) prior.
+        let inverted: Vec<bool> = y.iter().map(|&p| !p).collect();
+        let flat = Platt::fit(&f, &inverted);
+        assert_eq!(flat.a, 0.0);
+        let prior = (inverted.iter().filter(|&&p| p).count() as f64 + 1.0) / 102.0;
+        assert!((flat.probability(5.0) - prior).abs() < 1e-12, "{flat:?}");
+        assert_eq!(flat.probability(5.0), flat.probability(-5.0));
         // Pairwise probabilities made from a distribution give that distribution back.
         let truth = [0.6, 0.3, 0.1];
         let k = truth.len();

@@ -189,6 +189,13 @@ pub fn fit_model(
 ) -> Result<TrainOutcome, LearnError> {
     let report = |stage: Stage| move |fraction: f64| progress(Progress { stage, fraction });
     let classes = config.classes.len();
+    if dataset.x.ncols() == 0 {
+        return Err(LearnError::Config(
+            "the recipe yields no features: every feature set is off, or only the gear \
+             indicators are on and the data has no sample rate or shaft speed to compute them"
+                .into(),
+        ));
+    }
     let problem = ClassifierProblem::of(dataset, config.svm.windows_per_run);
     for c in 0..classes {
         if !problem.labels.contains(&c) {

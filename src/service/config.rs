@@ -11,6 +11,8 @@ use std::time::Duration;
 
 use clap::{CommandFactory, FromArgMatches, Parser, ValueEnum};
 
+use crate::learn::gate::GatePolicy;
+
 /// Log line format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum LogFormat {
@@ -62,9 +64,14 @@ pub struct ServeConfig {
     /// Bearer token of the admin API; the admin routes are off when it is unset or empty.
     #[arg(long, env = "GEARBOX_ADMIN_TOKEN", hide_env_values = true)]
     pub admin_token: Option<String>,
-    /// A retrained model is activated only if its held-out accuracy is at least this.
+    /// A retrained model is activated only if its record accuracy on the gate's fresh runs is
+    /// at least this (the floor, also for a first model of a name).
     #[arg(long, env = "GEARBOX_QUALITY_GATE", default_value_t = 0.9)]
     pub quality_gate: f64,
+    /// ... and if it is not worse than the active model on the same runs by more than this,
+    /// overall and in any SNR band (0.02: two points).
+    #[arg(long, env = "GEARBOX_GATE_MARGIN", default_value_t = 0.02)]
+    pub gate_margin: f64,
     /// Threads a retrain job may use (it runs beside the diagnosis workers).
     #[arg(long, env = "GEARBOX_TRAIN_THREADS", default_value_t = 1)]
     pub train_threads: usize,
@@ -111,8 +118,8 @@ pub struct Limits {
     pub queue: usize,
     /// Longest simulated record.
     pub simulate_max_duration_s: f64,
-    /// Quality gate on held-out accuracy.
-    pub quality_gate: f64,
+    /// The retrain gate: floor and margin against the active model.
+    pub gate: GatePolicy,
     /// Threads of a retrain job.
     pub train_threads: usize,
     /// How long /ready says 503 before the listener closes.
@@ -146,6 +153,12 @@ impl ServeConfig {
                 self.quality_gate
             ));
         }
+        if !(0.0..=1.0).contains(&self.gate_margin) {
+            return Err(format!(
+                "--gate-margin {}: expected an accuracy difference from 0 to 1",
+                self.gate_margin
+            ));
+        }
         if !(self.simulate_max_duration_s.is_finite()
             && self.simulate_max_duration_s > 0.0
             && self.simulate_max_duration_s <= 60.0)
@@ -172,7 +185,10 @@ impl ServeConfig {
             workers,
             queue: self.queue,
             simulate_max_duration_s: self.simulate_max_duration_s,
-            quality_gate: self.quality_gate,
+            gate: GatePolicy {
+                floor: self.quality_gate,
+                margin: self.gate_margin,
+            },
             train_threads: at_least_one("train-threads", self.train_threads)?,
             drain_delay: seconds("drain-delay-s", self.drain_delay_s, true)?,
             shutdown_timeout: seconds("shutdown-timeout-s", self.shutdown_timeout_s, false)?,

@@ -9,8 +9,9 @@
 //!
 //! A job trains for one model name (its target, `default` unless the request names another) on
 //! either simulated runs or an uploaded dataset. The end of a job, in order: the model is written
-//! as a new version file (atomically) in the target's registry; its held-out accuracy is compared
-//! with the gate; only if it passes does the target's `active` pointer move and its in-memory
+//! as a new version file (atomically) in the target's registry; the gate ([`crate::learn::gate`])
+//! scores it and the target's active model on the same fresh runs (champion against
+//! challenger); only if it passes does the target's `active` pointer move and its in-memory
 //! model swap. A failed or cancelled job stops before the first step; other names are never
 //! touched.
 
@@ -24,7 +25,8 @@ use serde::Serialize;
 
 use super::models::ModelName;
 use super::AppState;
-use crate::learn::{LearnError, Progress, Stage, TrainOutcome, TrainingConfig};
+use crate::learn::gate::{GatePolicy, GateReport, GateRuns};
+use crate::learn::{DiagnosisModel, LearnError, Progress, Stage, TrainOutcome, TrainingConfig};
 
 /// A checked retrain request.
 #[derive(Debug, Clone)]
@@ -143,8 +145,10 @@ pub struct JobStatus {
     pub finished_at: Option<String>,
     /// Seconds since submission (to the end, once finished).
     pub elapsed_s: f64,
-    /// The quality gate the model must pass to be activated.
+    /// The floor of the gate: the record accuracy the model needs to be activated.
     pub quality_gate: f64,
+    /// How much worse than the active model the new one may be and still be activated.
+    pub gate_margin: f64,
     /// The effective training configuration: the request laid over the recipe it replaces.
     pub config: TrainingConfig,
     /// The new model's version, once saved.
@@ -153,6 +157,9 @@ pub struct JobStatus {
     /// Its held-out accuracy, once trained.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub held_out_accuracy: Option<f64>,
+    /// The gate: both models' scores on the same fresh runs and what failed, once gated.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gate: Option<GateReport>,
     /// True if the job activated its model.
     pub activated: bool,
     /// The training report, once trained.
@@ -186,7 +193,7 @@ impl Job {
 pub struct JobRunner {
     jobs: Mutex<VecDeque<Job>>,
     train_threads: usize,
-    quality_gate: f64,
+    gate: GatePolicy,
 }
 
 fn now_rfc3339() -> String {
@@ -196,12 +203,12 @@ fn now_rfc3339() -> String {
 }
 
 impl JobRunner {
-    /// An empty table; jobs train on `train_threads` threads and must reach `quality_gate`.
-    pub fn new(train_threads: usize, quality_gate: f64) -> Self {
+    /// An empty table; jobs train on `train_threads` threads and must pass `gate`.
+    pub fn new(train_threads: usize, gate: GatePolicy) -> Self {
         Self {
             jobs: Mutex::new(VecDeque::new()),
             train_threads,
-            quality_gate,
+            gate,
         }
     }
 
@@ -261,10 +268,12 @@ impl JobRunner {
                 submitted_at: now_rfc3339(),
                 finished_at: None,
                 elapsed_s: 0.0,
-                quality_gate: self.quality_gate,
+                quality_gate: self.gate.floor,
+                gate_margin: self.gate.margin,
                 config: config.clone(),
                 model_version: None,
                 held_out_accuracy: None,
+                gate: None,
                 activated: false,
                 report: None,
                 error: None,
@@ -368,7 +377,11 @@ fn run_job(
             .thread_name(|i| format!("retrain-{i}"))
             .build()
         {
-            Ok(pool) => pool.install(|| crate::learn::train(config, &progress, cancel)),
+            Ok(pool) => pool.install(|| {
+                let outcome = crate::learn::train(config, &progress, cancel)?;
+                let gate = gate(state, model, config, &outcome.model, &progress, cancel)?;
+                Ok((outcome, gate))
+            }),
             Err(e) => Err(LearnError::Data(format!(
                 "cannot start the training pool: {e}"
             ))),
@@ -377,7 +390,7 @@ fn run_job(
     let final_state = match trained {
         // A cancel wins over whatever training returned after it.
         _ if cancel.load(Ordering::Relaxed) => stop(jobs, id, JobState::Cancelled, None),
-        Ok(Ok(outcome)) => finish_trained(state, id, model, outcome),
+        Ok(Ok((outcome, gate))) => finish_trained(state, id, model, outcome, gate),
         Ok(Err(LearnError::Cancelled)) => stop(jobs, id, JobState::Cancelled, None),
         Ok(Err(e)) => stop(jobs, id, JobState::Failed, Some(e.to_string())),
         Err(_) => {
@@ -395,6 +408,39 @@ fn run_job(
     tracing::info!(job = %id, state = final_state.name(), "retrain job finished");
 }
 
+/// Scores the trained model (and the target's active one, if any) on fresh runs of its recipe.
+fn gate(
+    state: &Arc<AppState>,
+    target: &ModelName,
+    config: &TrainingConfig,
+    challenger: &DiagnosisModel,
+    progress: &(dyn Fn(Progress) + Sync),
+    cancel: &AtomicBool,
+) -> Result<GateReport, LearnError> {
+    let policy = state.jobs.gate;
+    if config.recordings.is_some() {
+        return Ok(policy.judge_held_out(challenger.version(), challenger.held_out_accuracy()));
+    }
+    let step = |fraction: f64| {
+        progress(Progress {
+            stage: Stage::Gating,
+            fraction,
+        })
+    };
+    step(0.0);
+    // As many runs per class as the recipe holds out, and at least four.
+    let runs_per_class = config.held_out_runs_per_class().max(4);
+    let runs = GateRuns::simulate(config, runs_per_class, &|f| step(0.8 * f), cancel)?;
+    let new = runs.score(challenger, cancel)?;
+    step(0.9);
+    let old = match state.model(target) {
+        Ok(active) => Some(runs.score(&active.model, cancel)?),
+        Err(_) => None,
+    };
+    step(1.0);
+    Ok(policy.judge(runs.len(), new, old))
+}
+
 /// Ends a job that produced no model.
 fn stop(jobs: &JobRunner, id: &str, state: JobState, error: Option<String>) -> JobState {
     jobs.update(id, |job| {
@@ -410,15 +456,19 @@ fn finish_trained(
     id: &str,
     target: &ModelName,
     outcome: TrainOutcome,
+    gate: GateReport,
 ) -> JobState {
     let jobs = &state.jobs;
     let TrainOutcome { model, report } = outcome;
     let accuracy = model.held_out_accuracy();
     let version = model.version().to_string();
     let report = serde_json::to_value(&report).ok();
+    let passed = gate.passed;
+    let failed = gate.failed.join("; ");
     jobs.update(id, |job| {
         job.status.held_out_accuracy = Some(accuracy);
         job.status.report = report;
+        job.status.gate = Some(gate);
         job.status.stage = Some(Stage::Done);
         job.status.stage_progress = 1.0;
     });
@@ -431,15 +481,13 @@ fn finish_trained(
         return JobState::Failed;
     }
     jobs.update(id, |job| job.status.model_version = Some(version.clone()));
-    let gate = jobs.quality_gate;
-    // A NaN accuracy fails the gate too.
-    if accuracy.is_nan() || accuracy < gate {
+    if !passed {
         jobs.update(id, |job| {
             job.status.state = JobState::Rejected;
             job.status.error = Some(format!(
-                "held-out accuracy {accuracy:.4} is below the quality gate {gate}; the model is \
-                 saved as version {version} of `{target}` but not activated (POST \
-                 /admin/models/{version}/activate?model={target} to use it anyway)"
+                "the gate refused it ({failed}); the model is saved as version {version} of \
+                 `{target}` but not activated (POST /admin/models/{version}/activate?model={target} \
+                 to use it anyway)"
             ));
         });
         return JobState::Rejected;

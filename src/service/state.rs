@@ -91,7 +91,7 @@ impl AppState {
             compute: WorkerPool::new("diagnose", limits.workers, limits.queue),
             simulation: WorkerPool::new("simulate", (limits.workers / 2).max(1), 16),
             in_flight: InFlight::new(limits.max_in_flight),
-            jobs: JobRunner::new(limits.train_threads, limits.quality_gate),
+            jobs: JobRunner::new(limits.train_threads, limits.gate),
             limits,
             models: ArcSwap::from_pointee(models),
             store,

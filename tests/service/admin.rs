@@ -219,8 +219,18 @@ async fn retrain_activates_rolls_back_and_a_failing_job_leaves_the_model_alone()
     let done = strict.wait_for_job(&id, Duration::from_secs(120)).await;
     assert_eq!(done["state"], "rejected", "{done}");
     assert_eq!(done["activated"], false);
-    assert!(done["error"].as_str().unwrap().contains("quality gate"));
-    assert!(done["held_out_accuracy"].as_f64().unwrap() < 1.0);
+    let error = done["error"].as_str().unwrap();
+    assert!(
+        error.contains("gate refused") && error.contains("floor"),
+        "{error}"
+    );
+    assert_eq!(done["gate"]["passed"], false);
+    assert!(
+        done["gate"]["challenger"]["overall"]["accuracy"]
+            .as_f64()
+            .unwrap()
+            < 1.0
+    );
     assert_eq!(strict.active_version().await, before);
     let metrics = strict.get("/metrics").await;
     assert!(metrics
@@ -499,6 +509,8 @@ async fn retrain_by_name_and_from_a_dataset_touches_only_its_name() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_empty_body_and_the_readme_example_retrain_the_active_recipe_and_serve() {
+    // The first champion is the bundled full-size default, which a tiny recipe need not match:
+    // the margin is tested in `a_challenger_worse_than_the_champion_is_refused_with_both_scores`.
     let server = Server::start(ServeConfig {
         quality_gate: 0.9,
         ..config("recipe")
@@ -547,5 +559,82 @@ async fn an_empty_body_and_the_readme_example_retrain_the_active_recipe_and_serv
     assert_eq!(server.active_version().await, done["model_version"]);
     let window = server.window(3.1, 5).await;
     assert_still_serving(&server, &window).await;
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_challenger_worse_than_the_champion_is_refused_with_both_scores() {
+    let server = Server::start(ServeConfig {
+        quality_gate: 0.4,
+        gate_margin: 0.02,
+        ..config("champion")
+    })
+    .await;
+    let finish = |reply: Reply| {
+        assert_eq!(reply.status, 202, "{}", reply.body);
+        reply.body["id"].as_str().unwrap().to_string()
+    };
+    // A first model of a new name meets only the floor.
+    let mut good = tiny_training(51);
+    good["model"] = json!("plant-g");
+    let first = server
+        .wait_for_job(
+            &finish(server.retrain(&good).await),
+            Duration::from_secs(120),
+        )
+        .await;
+    assert_eq!(first["state"], "succeeded", "{first}");
+    assert!(first["gate"].get("champion").is_none(), "{first}");
+    let champion_accuracy = first["gate"]["challenger"]["overall"]["accuracy"]
+        .as_f64()
+        .unwrap();
+    // Well above the 0.5 of a model that answers one class for all (below).
+    assert!(champion_accuracy > 0.6, "{first}");
+
+    // The same recipe again scores the same on the same fresh runs and passes.
+    let again = server
+        .wait_for_job(
+            &finish(server.retrain(&good).await),
+            Duration::from_secs(120),
+        )
+        .await;
+    assert_eq!(again["state"], "succeeded", "{again}");
+    let gate = &again["gate"];
+    assert_eq!(
+        gate["champion"]["overall"], gate["challenger"]["overall"],
+        "{gate}"
+    );
+
+    // A challenger that cannot separate the classes (an RBF kernel so narrow that every new
+    // window is far from all support vectors: one answer for all) is refused against the
+    // champion, though it clears the floor.
+    let mut bad = good.clone();
+    bad["svm"]["gamma_scale_grid"] = json!([1e4]);
+    let done = server
+        .wait_for_job(
+            &finish(server.retrain(&bad).await),
+            Duration::from_secs(120),
+        )
+        .await;
+    assert_eq!(done["state"], "rejected", "{done}");
+    let gate = &done["gate"];
+    assert_eq!(
+        gate["champion"]["version"], again["model_version"],
+        "{gate}"
+    );
+    let failed: Vec<&str> = gate["failed"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f.as_str().unwrap())
+        .collect();
+    assert!(
+        failed.iter().any(|f| f.starts_with("champion: all")),
+        "{gate}"
+    );
+    assert_eq!(
+        server.get("/model?model=plant-g").await.body["version"],
+        again["model_version"]
+    );
     server.shutdown().await;
 }

@@ -60,7 +60,10 @@ pub fn config(name: &str) -> ServeConfig {
     ServeConfig {
         model_dir: model_dir(name),
         admin_token: Some(TOKEN.to_string()),
+        // Tests retrain tiny models over the bundled default: no floor, any margin, unless a
+        // test of the gate sets them.
         quality_gate: 0.0,
+        gate_margin: 1.0,
         ..ServeConfig::default()
     }
 }

@@ -784,29 +784,10 @@ fn measure_speed(
     runs: &[RunSpec],
     records: &[Record],
 ) -> Result<SpeedReport, LearnError> {
-    use crate::learn::diagnosis::contract::quantity_name;
-    use crate::learn::diagnosis::request::{ChannelRecord, DiagnoseRequest};
     let contract = model.input_contract();
     let (mut windows, mut feature_us, mut predict_us) = (0usize, 0u64, 0u64);
     for (run, record) in runs.iter().zip(records) {
-        let channels = config
-            .sensors
-            .iter()
-            .zip(&record.samples)
-            .filter(|(s, _)| contract.channels.iter().any(|c| c.name == s.name))
-            .map(|(s, samples)| ChannelRecord {
-                name: s.name.clone(),
-                quantity: quantity_name(s.quantity().unwrap_or_default()).to_owned(),
-                unit: crate::learn::diagnosis::contract::si_unit(s.quantity().unwrap_or_default())
-                    .to_owned(),
-                samples: samples.clone(),
-            })
-            .collect();
-        let request = DiagnoseRequest {
-            sample_rate_hz: Some(config.sample_rate_hz),
-            shaft_speed_hz: Some(run.operating_point.input_speed_hz),
-            channels,
-        };
+        let request = crate::learn::scenario::record_request(config, run, record, contract);
         let response = model
             .diagnose(&request)
             .map_err(|e| LearnError::Data(format!("diagnosis of a test record failed: {e}")))?;
