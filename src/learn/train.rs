@@ -19,6 +19,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
+use ndarray::{Array2, ArrayView2};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
@@ -187,8 +188,73 @@ pub fn fit_model(
     t_start: Instant,
     mut timings: StageTimings,
 ) -> Result<TrainOutcome, LearnError> {
-    let report = |stage: Stage| move |fraction: f64| progress(Progress { stage, fraction });
-    let classes = config.classes.len();
+    let problem = classifier_problem(config, dataset)?;
+    let x = pick(
+        dataset.x.view(),
+        &problem.rows,
+        &(0..dataset.x.ncols()).collect::<Vec<_>>(),
+    );
+    let t = Instant::now();
+    let search = first_grid(config, &problem, x, progress, cancel)?;
+    timings.grid_search_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let selection = select_features(config, dataset, &problem, &search, progress, cancel)?;
+    timings.selection_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let (grid_selected, chosen) = second_grid(config, &search, &selection, progress, cancel)?;
+    timings.grid_search_s += t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let fitted = fit_final(
+        config, &problem, &search, &selection, chosen, progress, cancel,
+    )?;
+    let (depth, depth_choice) =
+        fit_depth(config, dataset, &fitted.scaler, &fitted.selected, cancel)?;
+    progress(Progress {
+        stage: Stage::Evaluating,
+        fraction: 0.8,
+    });
+    let model = assemble_model(config, dataset, &problem, fitted, depth)?;
+    timings.evaluating_s = t.elapsed().as_secs_f64();
+    timings.total_s = t_start.elapsed().as_secs_f64();
+    progress(Progress {
+        stage: Stage::Done,
+        fraction: 1.0,
+    });
+    let report = TrainingReport {
+        model: super::ModelRef {
+            name: model.name().to_owned(),
+            version: model.version().to_owned(),
+        },
+        timings,
+        threads: rayon::current_num_threads(),
+        runs: dataset.runs.len(),
+        windows: dataset.len(),
+        classifier_windows: problem.rows.len(),
+        features_total: dataset.feature_names.len(),
+        candidates: names_of(dataset, &search.candidates),
+        grid_candidates: search.grid,
+        grid_selected,
+        chosen,
+        selected: model.payload().selected_features.clone(),
+        depth_choice,
+        metrics: model.payload().metrics.clone(),
+    };
+    Ok(TrainOutcome { model, report })
+}
+
+fn names_of(dataset: &Dataset, columns: &[usize]) -> Vec<String> {
+    columns
+        .iter()
+        .map(|&c| dataset.feature_names[c].clone())
+        .collect()
+}
+
+/// The classifier's problem, refused when it cannot be learnt: no feature, or a class
+/// without a training window.
+fn classifier_problem(
+    config: &TrainingConfig,
+    dataset: &Dataset,
+) -> Result<ClassifierProblem, LearnError> {
     if dataset.x.ncols() == 0 {
         return Err(LearnError::Config(
             "the recipe yields no features: every feature set is off, or only the gear \
@@ -197,26 +263,35 @@ pub fn fit_model(
         ));
     }
     let problem = ClassifierProblem::of(dataset, config.svm.windows_per_run);
-    for c in 0..classes {
-        if !problem.labels.contains(&c) {
-            return Err(LearnError::Data(format!(
-                "class `{}` has no training window",
-                config.classes[c].name
-            )));
-        }
+    if let Some(class) = (0..config.classes.len()).find(|c| !problem.labels.contains(c)) {
+        return Err(LearnError::Data(format!(
+            "class `{}` has no training window",
+            config.classes[class].name
+        )));
     }
-    let x = pick(
-        dataset.x.view(),
-        &problem.rows,
-        &(0..dataset.x.ncols()).collect::<Vec<_>>(),
-    );
+    Ok(problem)
+}
 
-    // Stage 3: candidates by Fisher score, grid on them.
-    let t = Instant::now();
-    progress(Progress {
-        stage: Stage::GridSearch,
-        fraction: 0.0,
-    });
+/// Stage 3's result: the problem's feature matrix, the candidates, the group folds and the
+/// first grid.
+struct FirstGrid {
+    x: Array2<f64>,
+    candidates: Vec<usize>,
+    cv: StandardisedFolds,
+    grid: Vec<GridPoint>,
+    best: GridPoint,
+}
+
+/// Stage 3: candidates by Fisher score, then the C x gamma grid on them by group k-fold.
+fn first_grid(
+    config: &TrainingConfig,
+    problem: &ClassifierProblem,
+    x: Array2<f64>,
+    progress: &(dyn Fn(Progress) + Sync),
+    cancel: &AtomicBool,
+) -> Result<FirstGrid, LearnError> {
+    let classes = config.classes.len();
+    stage_start(progress, Stage::GridSearch);
     let all_rows: Vec<usize> = (0..x.nrows()).collect();
     let scores = fisher_scores(x.view(), &all_rows, &problem.labels, classes);
     let mut candidates = ranked(&scores);
@@ -230,124 +305,198 @@ pub fn fit_model(
         config.seed,
     );
     let cv = StandardisedFolds::new(x.view(), &problem.labels, classes, cv_splits);
-    let (grid_candidates, first_best) = grid_search(
+    let (grid, best) = grid_search(
         &cv,
         &candidates,
         &config.svm.c_grid,
         &config.svm.gamma_scale_grid,
         config.svm.tolerance,
-        &report(Stage::GridSearch),
+        &reporter(progress, Stage::GridSearch),
         cancel,
     )?;
-    timings.grid_search_s = t.elapsed().as_secs_f64();
+    Ok(FirstGrid {
+        x,
+        candidates,
+        cv,
+        grid,
+        best,
+    })
+}
 
-    // Stage 4: forward selection, then the grid again on the selected features.
-    let t = Instant::now();
-    progress(Progress {
-        stage: Stage::Selection,
-        fraction: 0.0,
-    });
-    let (selected, selection_path) = if config.selection.enabled {
-        let sel_splits = group_k_fold(
-            &problem.groups,
-            &problem.labels,
-            config.selection.folds,
-            config.seed ^ 0x5e1e_c710,
-        );
-        let sel_folds = StandardisedFolds::new(x.view(), &problem.labels, classes, sel_splits);
-        let outcome = forward_select(
-            &sel_folds,
-            &candidates,
-            first_best.c,
-            &config.svm.gamma_scale_grid,
-            config.svm.tolerance,
-            config.selection.max_features,
-            config.selection.patience,
-            config.selection.min_gain,
-            &report(Stage::Selection),
-            cancel,
-        )?;
-        let path = outcome
-            .path
-            .iter()
-            .map(|&(c, a)| (dataset.feature_names[c].clone(), a))
-            .collect();
-        (outcome.selected, path)
-    } else {
-        (candidates.clone(), Vec::new())
-    };
-    timings.selection_s = t.elapsed().as_secs_f64();
-    let t = Instant::now();
-    let (grid_selected, chosen) = if config.selection.enabled {
-        progress(Progress {
-            stage: Stage::GridSearch,
-            fraction: 0.0,
+/// Stage 4's result: the selected columns and the path of accuracies that chose them.
+struct Selection {
+    selected: Vec<usize>,
+    path: Vec<(String, f64)>,
+}
+
+/// Stage 4: greedy forward selection on its own folds (all candidates when it is off).
+fn select_features(
+    config: &TrainingConfig,
+    dataset: &Dataset,
+    problem: &ClassifierProblem,
+    search: &FirstGrid,
+    progress: &(dyn Fn(Progress) + Sync),
+    cancel: &AtomicBool,
+) -> Result<Selection, LearnError> {
+    stage_start(progress, Stage::Selection);
+    if !config.selection.enabled {
+        return Ok(Selection {
+            selected: search.candidates.clone(),
+            path: Vec::new(),
         });
-        grid_search(
-            &cv,
-            &selected,
-            &config.svm.c_grid,
-            &config.svm.gamma_scale_grid,
-            config.svm.tolerance,
-            &report(Stage::GridSearch),
-            cancel,
-        )?
-    } else {
-        (Vec::new(), first_best)
-    };
-    timings.grid_search_s += t.elapsed().as_secs_f64();
+    }
+    let splits = group_k_fold(
+        &problem.groups,
+        &problem.labels,
+        config.selection.folds,
+        config.seed ^ 0x5e1e_c710,
+    );
+    let folds = StandardisedFolds::new(
+        search.x.view(),
+        &problem.labels,
+        config.classes.len(),
+        splits,
+    );
+    let outcome = forward_select(
+        &folds,
+        &search.candidates,
+        search.best.c,
+        &config.svm.gamma_scale_grid,
+        config.svm.tolerance,
+        config.selection.max_features,
+        config.selection.patience,
+        config.selection.min_gain,
+        &reporter(progress, Stage::Selection),
+        cancel,
+    )?;
+    let path = outcome
+        .path
+        .iter()
+        .map(|&(c, a)| (dataset.feature_names[c].clone(), a))
+        .collect();
+    Ok(Selection {
+        selected: outcome.selected,
+        path,
+    })
+}
 
-    // Stage 5: calibration on out-of-fold decision values, final fits, held-out scores.
-    let t = Instant::now();
-    progress(Progress {
-        stage: Stage::Evaluating,
-        fraction: 0.0,
-    });
+/// The grid again on the selected features (the first grid's best when selection is off).
+fn second_grid(
+    config: &TrainingConfig,
+    search: &FirstGrid,
+    selection: &Selection,
+    progress: &(dyn Fn(Progress) + Sync),
+    cancel: &AtomicBool,
+) -> Result<(Vec<GridPoint>, GridPoint), LearnError> {
+    if !config.selection.enabled {
+        return Ok((Vec::new(), search.best));
+    }
+    stage_start(progress, Stage::GridSearch);
+    grid_search(
+        &search.cv,
+        &selection.selected,
+        &config.svm.c_grid,
+        &config.svm.gamma_scale_grid,
+        config.svm.tolerance,
+        &reporter(progress, Stage::GridSearch),
+        cancel,
+    )
+}
+
+/// Stage 5's fitted parts, before they become a payload.
+struct Fitted {
+    hyper: SvmHyper,
+    chosen: GridPoint,
+    cv_accuracy: f64,
+    selected: Vec<usize>,
+    path: Vec<(String, f64)>,
+    scaler: Standardiser,
+    classifier: OvoClassifier,
+    /// The standardised selected columns of the problem rows (for the training range).
+    z: Array2<f64>,
+}
+
+/// Stage 5: Platt sigmoids from out-of-fold decision values, the final classifier on every
+/// training window (the depth regressor follows, in [`fit_depth`]).
+fn fit_final(
+    config: &TrainingConfig,
+    problem: &ClassifierProblem,
+    search: &FirstGrid,
+    selection: &Selection,
+    chosen: GridPoint,
+    progress: &(dyn Fn(Progress) + Sync),
+    cancel: &AtomicBool,
+) -> Result<Fitted, LearnError> {
+    let step = |fraction: f64| {
+        progress(Progress {
+            stage: Stage::Evaluating,
+            fraction,
+        })
+    };
+    step(0.0);
+    let classes = config.classes.len();
+    let selected = selection.selected.clone();
     let hyper = SvmHyper {
         c: chosen.c,
         gamma: chosen.gamma_scale / selected.len() as f64,
         tolerance: config.svm.tolerance,
     };
-    let (platts, cv_accuracy) = calibrate(&cv, &selected, &hyper, classes, cancel)?;
-    progress(Progress {
-        stage: Stage::Evaluating,
-        fraction: 0.4,
-    });
-    let scaler_all = Standardiser::fit(x.view());
+    let (platts, cv_accuracy) = calibrate(&search.cv, &selected, &hyper, classes, cancel)?;
+    step(0.4);
+    let x = search.x.view();
+    let all_rows: Vec<usize> = (0..x.nrows()).collect();
+    let scaler_all = Standardiser::fit(x);
     let scaler = scaler_all.select(&selected);
-    let z = scaler_all.transform_rows(x.view(), &all_rows, &selected);
+    let z = scaler_all.transform_rows(x, &all_rows, &selected);
     let mut classifier = OvoClassifier::fit(z.view(), &problem.labels, classes, &hyper)?;
     for (pair, platt) in classifier.pairs.iter_mut().zip(platts) {
         pair.platt = platt;
     }
     check_cancel(cancel)?;
-    progress(Progress {
-        stage: Stage::Evaluating,
-        fraction: 0.6,
-    });
-    let (depth, depth_choice) = fit_depth(config, dataset, &scaler, &selected, cancel)?;
-    progress(Progress {
-        stage: Stage::Evaluating,
-        fraction: 0.8,
-    });
+    step(0.6);
+    Ok(Fitted {
+        hyper,
+        chosen,
+        cv_accuracy,
+        selected,
+        path: selection.path.clone(),
+        scaler,
+        classifier,
+        z,
+    })
+}
 
-    let selected_names: Vec<String> = selected
-        .iter()
-        .map(|&c| dataset.feature_names[c].clone())
-        .collect();
-    let uses_indicators = selected
+/// The payload around the fitted parts, scored on the held-out runs as it will be served,
+/// versioned and checked.
+fn assemble_model(
+    config: &TrainingConfig,
+    dataset: &Dataset,
+    problem: &ClassifierProblem,
+    fitted: Fitted,
+    depth: DepthModel,
+) -> Result<DiagnosisModel, LearnError> {
+    let selected_names = names_of(dataset, &fitted.selected);
+    let uses_indicators = fitted
+        .selected
         .iter()
         .any(|&c| dataset.feature_sets[c] == FeatureSet::Indicator);
     let input_contract = match &dataset.recorded {
         Some(recorded) => recorded.contract(&selected_names, uses_indicators),
         None => simulated_contract(config, &selected_names, uses_indicators),
     };
-    let placeholder_metrics = ModelMetrics {
-        held_out: super::metrics::SetMetrics::empty(&config.classes),
-        cv_accuracy,
-        selection_path: selection_path.clone(),
-    };
     let created = time::OffsetDateTime::now_utc();
+    let training_range = fitted
+        .z
+        .columns()
+        .into_iter()
+        .map(|column| {
+            column
+                .iter()
+                .fold([f64::INFINITY, f64::NEG_INFINITY], |[a, b], &v| {
+                    [a.min(v), b.max(v)]
+                })
+        })
+        .collect();
     let mut payload = ModelPayload {
         name: config.name.clone(),
         version: String::new(),
@@ -357,34 +506,25 @@ pub fn fit_model(
         classes: config.classes.clone(),
         input_contract,
         feature_config: config.features.clone(),
-        selected_features: selected_names.clone(),
-        scaler,
-        classifier,
+        selected_features: selected_names,
+        scaler: fitted.scaler,
+        classifier: fitted.classifier,
         depth,
         training: TrainingSummary {
             config: config.clone(),
-            hyper,
-            gamma_scale: chosen.gamma_scale,
-            train_runs: {
-                let mut g = problem.groups.clone();
-                g.sort_unstable();
-                g.dedup();
-                g.len()
-            },
+            hyper: fitted.hyper,
+            gamma_scale: fitted.chosen.gamma_scale,
+            train_runs: distinct(&problem.groups),
             train_windows: problem.rows.len(),
             support_vectors: 0,
         },
-        metrics: placeholder_metrics,
+        metrics: ModelMetrics {
+            held_out: super::metrics::SetMetrics::empty(&config.classes),
+            cv_accuracy: fitted.cv_accuracy,
+            selection_path: fitted.path,
+        },
         feature_fingerprint: Vec::new(),
-        training_range: (0..selected.len())
-            .map(|j| {
-                z.column(j)
-                    .iter()
-                    .fold([f64::INFINITY, f64::NEG_INFINITY], |[a, b], &v| {
-                        [a.min(v), b.max(v)]
-                    })
-            })
-            .collect(),
+        training_range,
     };
     payload.training.support_vectors = payload.classifier.support_vector_count();
     // Score the held-out runs with the model as it will be served.
@@ -394,38 +534,26 @@ pub fn fit_model(
     let held_rows = dataset.rows_where(|r, _| r.held_out);
     payload.metrics.held_out = score_rows(&model, dataset, &held_rows);
     payload.version = version_of(&payload, created);
-    let model = DiagnosisModel::from_payload(payload)
-        .map_err(|e| LearnError::Data(format!("the fitted model is inconsistent: {e}")))?;
-    timings.evaluating_s = t.elapsed().as_secs_f64();
-    timings.total_s = t_start.elapsed().as_secs_f64();
+    DiagnosisModel::from_payload(payload)
+        .map_err(|e| LearnError::Data(format!("the fitted model is inconsistent: {e}")))
+}
+
+fn distinct(groups: &[usize]) -> usize {
+    let mut g = groups.to_vec();
+    g.sort_unstable();
+    g.dedup();
+    g.len()
+}
+
+fn stage_start(progress: &(dyn Fn(Progress) + Sync), stage: Stage) {
     progress(Progress {
-        stage: Stage::Done,
-        fraction: 1.0,
+        stage,
+        fraction: 0.0,
     });
-    let metrics = model.payload().metrics.clone();
-    let report = TrainingReport {
-        model: super::ModelRef {
-            name: model.name().to_owned(),
-            version: model.version().to_owned(),
-        },
-        timings,
-        threads: rayon::current_num_threads(),
-        runs: dataset.runs.len(),
-        windows: dataset.len(),
-        classifier_windows: problem.rows.len(),
-        features_total: dataset.feature_names.len(),
-        candidates: candidates
-            .iter()
-            .map(|&c| dataset.feature_names[c].clone())
-            .collect(),
-        grid_candidates,
-        grid_selected,
-        chosen,
-        selected: selected_names,
-        depth_choice,
-        metrics,
-    };
-    Ok(TrainOutcome { model, report })
+}
+
+fn reporter(progress: &(dyn Fn(Progress) + Sync), stage: Stage) -> impl Fn(f64) + Sync + '_ {
+    move |fraction: f64| progress(Progress { stage, fraction })
 }
 
 /// Loads the source's manifest and trains on it (what [`super::train()`] does with a source).
@@ -563,7 +691,6 @@ fn fit_depth(
     selected: &[usize],
     cancel: &AtomicBool,
 ) -> Result<(DepthModel, Option<DepthChoice>), LearnError> {
-    use rayon::prelude::*;
     if !config.depth.enabled {
         return Ok((DepthModel::ClassWeighted, None));
     }
@@ -572,12 +699,46 @@ fn fit_depth(
     let x = pick(dataset.x.view(), &rows, selected);
     let y: Vec<f64> = rows.iter().map(|&r| dataset.depth_mm(r)).collect();
     let groups: Vec<usize> = rows.iter().map(|&r| dataset.group(r)).collect();
-    // Stratify the folds by depth band so every fold spans the depth range.
+    let choice = choose_depth_point(config, x.view(), &y, &groups, cancel)?;
+    let mut z = x;
+    for mut row in z.rows_mut() {
+        scaler.apply(row.as_slice_mut().expect("rows of a standard-layout array"));
+    }
+    let (min_mm, max_mm) = y
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    let h = SvmHyper {
+        c: choice.c,
+        gamma: choice.gamma_scale / selected.len() as f64,
+        tolerance: config.svm.tolerance,
+    };
+    let expansion = fit_regression(z.view(), &y, config.depth.epsilon_mm, &h)?;
+    Ok((
+        DepthModel::Svr {
+            expansion,
+            min_mm,
+            max_mm,
+        },
+        Some(choice),
+    ))
+}
+
+/// The (C, gamma scale) of the depth grid with the least group cross-validated mean absolute
+/// error per window; the folds are stratified by depth band so each spans the depth range.
+fn choose_depth_point(
+    config: &TrainingConfig,
+    x: ArrayView2<'_, f64>,
+    y: &[f64],
+    groups: &[usize],
+    cancel: &AtomicBool,
+) -> Result<DepthChoice, LearnError> {
+    use rayon::prelude::*;
     let bands: Vec<usize> = y.iter().map(|d| (d * 2.0) as usize).collect();
-    let splits = group_k_fold(&groups, &bands, config.svm.folds, config.seed ^ 0xde97);
-    let folds = StandardisedFolds::new(x.view(), &bands, 1, splits);
-    let d = selected.len() as f64;
-    let eps = config.depth.epsilon_mm;
+    let splits = group_k_fold(groups, &bands, config.svm.folds, config.seed ^ 0xde97);
+    let folds = StandardisedFolds::new(x, &bands, 1, splits);
+    let d = x.ncols() as f64;
     let points: Vec<(f64, f64)> = config
         .depth
         .c_grid
@@ -587,7 +748,7 @@ fn fit_depth(
     let tasks: Vec<(usize, usize)> = (0..points.len())
         .flat_map(|p| (0..folds.folds.len()).map(move |f| (p, f)))
         .collect();
-    let all: Vec<usize> = (0..selected.len()).collect();
+    let all: Vec<usize> = (0..x.ncols()).collect();
     let errors: Vec<(f64, usize)> = tasks
         .par_iter()
         .map(|&(p, f)| {
@@ -601,7 +762,7 @@ fn fit_depth(
             let fold = &folds.folds[f];
             let train_x = pick(fold.z.view(), &fold.split.train, &all);
             let train_y: Vec<f64> = fold.split.train.iter().map(|&r| y[r]).collect();
-            let e = fit_regression(train_x.view(), &train_y, eps, &h)?;
+            let e = fit_regression(train_x.view(), &train_y, config.depth.epsilon_mm, &h)?;
             let err: f64 = fold
                 .split
                 .test
@@ -622,33 +783,11 @@ fn fit_depth(
         .min_by(|a, b| a.1.total_cmp(&b.1))
         .ok_or_else(|| LearnError::Config("empty depth grid".into()))?;
     let (c, g) = points[best];
-    let mut z = x.clone();
-    for mut row in z.rows_mut() {
-        scaler.apply(row.as_slice_mut().expect("rows of a standard-layout array"));
-    }
-    let (min_mm, max_mm) = y
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-            (a.min(v), b.max(v))
-        });
-    let h = SvmHyper {
+    Ok(DepthChoice {
         c,
-        gamma: g / d,
-        tolerance: config.svm.tolerance,
-    };
-    let expansion = fit_regression(z.view(), &y, eps, &h)?;
-    Ok((
-        DepthModel::Svr {
-            expansion,
-            min_mm,
-            max_mm,
-        },
-        Some(DepthChoice {
-            c,
-            gamma_scale: g,
-            cv_mae_mm: mae,
-        }),
-    ))
+        gamma_scale: g,
+        cv_mae_mm: mae,
+    })
 }
 
 /// `<UTC time>-<first 8 hex of the payload's SHA-256>` (the payload includes the nanosecond
