@@ -92,6 +92,7 @@ fn small_training(c: &mut Criterion) {
     config.selection.max_features = 4;
     config.depth.extra_runs = 6;
     let cancel = AtomicBool::new(false);
+    let config = config.check().unwrap();
     let outcome = train(&config, &|_| {}, &cancel).unwrap();
     let t = outcome.report.timings;
     eprintln!(

@@ -137,7 +137,7 @@ fn tiny() -> TrainingConfig {
 fn every_gate_record_is_scored_in_every_band_and_scores_repeat() {
     let config = tiny();
     let cancel = AtomicBool::new(false);
-    let model = gearbox_diag::learn::train(&config, &|_| {}, &cancel)
+    let model = gearbox_diag::learn::train(&config.clone().check().unwrap(), &|_| {}, &cancel)
         .unwrap()
         .model;
     let runs = GateRuns::simulate(&config, 2, &|_| {}, &cancel).unwrap();

@@ -39,9 +39,13 @@ fn tiny_config() -> TrainingConfig {
 }
 
 fn tiny_model() -> DiagnosisModel {
-    train(&tiny_config(), &|_| {}, &AtomicBool::new(false))
-        .expect("tiny training runs")
-        .model
+    train(
+        &tiny_config().check().unwrap(),
+        &|_| {},
+        &AtomicBool::new(false),
+    )
+    .expect("tiny training runs")
+    .model
 }
 
 fn request(model: &DiagnosisModel, config: &TrainingConfig, run: &RunSpec) -> DiagnoseRequest {
@@ -246,7 +250,7 @@ fn the_same_seed_gives_the_same_dataset_bit_for_bit_on_any_thread_count() {
 
 #[test]
 fn a_tiny_training_run_separates_healthy_from_a_deep_crack() {
-    let config = tiny_config();
+    let config = tiny_config().check().unwrap();
     let stages = std::sync::Mutex::new(Vec::new());
     let outcome = train(
         &config,
@@ -270,7 +274,7 @@ fn a_tiny_training_run_separates_healthy_from_a_deep_crack() {
         model.payload().metrics
     );
     // Fresh runs from another seed, diagnosed through the service's code path.
-    let mut fresh = config.clone();
+    let mut fresh = config.clone().into_inner();
     fresh.seed = 99;
     fresh.record_s = 0.15;
     for run in plan_runs(&fresh).iter().step_by(2) {
@@ -381,7 +385,7 @@ fn diagnose_refuses_bad_records_with_what_the_model_needs() {
 #[test]
 fn cancelling_stops_training() {
     let cancel = AtomicBool::new(true);
-    let e = train(&tiny_config(), &|_| {}, &cancel).unwrap_err();
+    let e = train(&tiny_config().check().unwrap(), &|_| {}, &cancel).unwrap_err();
     assert_eq!(e, LearnError::Cancelled);
 }
 

@@ -199,7 +199,7 @@ fn bad_recordings_fail_training_with_file_and_line() {
         config.recordings.as_mut().unwrap().manifest = manifest;
         config.recordings.as_mut().unwrap().channels.clear();
         config.recordings.as_mut().unwrap().window_samples = 64;
-        train(config, &|_| {}, &cancel).unwrap_err()
+        train(&config.clone().check().unwrap(), &|_| {}, &cancel).unwrap_err()
     };
     let err = train_with(&mut config, "ragged.csv");
     assert!(matches!(
@@ -231,7 +231,7 @@ fn bad_recordings_fail_training_with_file_and_line() {
     )
     .unwrap();
     config.recordings.as_mut().unwrap().manifest = manifest;
-    let err = train(&config, &|_| {}, &cancel).unwrap_err();
+    let err = train(&config.clone().check().unwrap(), &|_| {}, &cancel).unwrap_err();
     assert!(
         err.to_string()
             .ends_with("nolabel.toml:7: recording 2 (good.csv) has no label"),
@@ -247,7 +247,7 @@ fn bad_recordings_fail_training_with_file_and_line() {
     .unwrap();
     config.recordings.as_mut().unwrap().manifest = manifest;
     config.recordings.as_mut().unwrap().channels = vec!["a9".into()];
-    let err = train(&config, &|_| {}, &cancel).unwrap_err();
+    let err = train(&config.clone().check().unwrap(), &|_| {}, &cancel).unwrap_err();
     assert!(err.to_string().contains("no channel `a9`"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -258,10 +258,10 @@ fn recordings_source_parses_with_defaults_and_rejects_unknown_fields() {
     let s = c.recordings.as_ref().unwrap();
     assert_eq!(s.window_samples, 2048);
     assert_eq!(s.healthy_label, "healthy");
-    c.validate().unwrap();
+    c.clone().check().unwrap();
     assert!(TrainingConfig::from_toml("[recordings]\nmanifest = \"m\"\nwindow = 3\n").is_err());
     let c = TrainingConfig::from_toml("[recordings]\nwindow_samples = 8\n").unwrap();
-    assert!(c.validate().is_err());
+    assert!(c.check().is_err());
     let mut s = RecordingsSource {
         manifest: "m.toml".into(),
         ..RecordingsSource::default()

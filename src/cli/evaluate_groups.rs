@@ -31,7 +31,7 @@ pub(crate) fn config_for(path: &Path) -> Result<(TrainingConfig, Manifest), Stri
                     path.display()
                 ));
             }
-            config
+            config.into_inner()
         }
     };
     let source = config.recordings.as_ref().expect("set above");

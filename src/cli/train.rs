@@ -7,7 +7,7 @@ use std::sync::Mutex;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::learn::{train, Progress, Stage, TrainingConfig};
+use crate::learn::{train, CheckedConfig, Progress, Stage, TrainingConfig};
 use crate::model_io::ModelFileIo;
 
 /// Arguments of `train`.
@@ -29,7 +29,7 @@ pub struct TrainArgs {
 }
 
 /// Reads a TOML training configuration, or the defaults without a path.
-pub(crate) fn read_config(path: Option<&PathBuf>) -> Result<TrainingConfig, String> {
+pub(crate) fn read_config(path: Option<&PathBuf>) -> Result<CheckedConfig, String> {
     let config = match path {
         Some(p) => {
             let text = std::fs::read_to_string(p)
@@ -44,8 +44,7 @@ pub(crate) fn read_config(path: Option<&PathBuf>) -> Result<TrainingConfig, Stri
         }
         None => TrainingConfig::default(),
     };
-    config.validate().map_err(|e| e.to_string())?;
-    Ok(config)
+    config.check().map_err(|e| e.to_string())
 }
 
 /// A progress callback that drives one indicatif bar per stage (or nothing when quiet).

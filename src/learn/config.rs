@@ -378,6 +378,27 @@ pub const MAX_TOTAL_RUNS: usize = 20_000;
 /// Upper bound on windows fitted by one SVM problem (the kernel matrix is n x n doubles).
 pub const MAX_SVM_WINDOWS: usize = 8_000;
 
+/// A [`TrainingConfig`] whose every value passed [`TrainingConfig::check`]: what training
+/// takes, so nobody validates twice and nothing trains on an unchecked recipe.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(transparent)]
+pub struct CheckedConfig(TrainingConfig);
+
+impl std::ops::Deref for CheckedConfig {
+    type Target = TrainingConfig;
+
+    fn deref(&self) -> &TrainingConfig {
+        &self.0
+    }
+}
+
+impl CheckedConfig {
+    /// The configuration, to change it (and check it again).
+    pub fn into_inner(self) -> TrainingConfig {
+        self.0
+    }
+}
+
 impl TrainingConfig {
     /// Parses a TOML configuration (every field defaulted, unknown fields rejected).
     pub fn from_toml(text: &str) -> Result<Self, LearnError> {
@@ -408,9 +429,16 @@ impl TrainingConfig {
             .min(self.runs_per_class.saturating_sub(2))
     }
 
-    /// Rejects impossible or unsafe values with a message naming the field: the checks below,
-    /// in this order, the first failure reported.
-    pub fn validate(&self) -> Result<(), LearnError> {
+    /// Checks every value once (the checks below, in this order, the first failure reported
+    /// with a message naming the field) and returns the configuration as [`CheckedConfig`],
+    /// the only form training takes.
+    pub fn check(self) -> Result<CheckedConfig, LearnError> {
+        self.validate()?;
+        Ok(CheckedConfig(self))
+    }
+
+    /// The checks of [`TrainingConfig::check`].
+    pub(crate) fn validate(&self) -> Result<(), LearnError> {
         if self.name.trim().is_empty() || self.name.len() > 100 {
             return Err(LearnError::Config(
                 "`name`: must be 1 to 100 characters".to_owned(),

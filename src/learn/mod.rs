@@ -55,8 +55,8 @@ pub mod svm;
 pub mod train;
 
 pub use config::{
-    ClassSpec, DepthConfig, OperatingRanges, RecordingsSource, SelectionConfig, SensorSpec,
-    SvmConfig, TrainingConfig, VariationConfig,
+    CheckedConfig, ClassSpec, DepthConfig, OperatingRanges, RecordingsSource, SelectionConfig,
+    SensorSpec, SvmConfig, TrainingConfig, VariationConfig,
 };
 pub use dataset::{Dataset, RunSpec};
 pub use diagnosis::{

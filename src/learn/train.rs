@@ -23,7 +23,7 @@ use ndarray::{Array2, ArrayView2};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use super::config::{RecordingsSource, TrainingConfig};
+use super::config::{CheckedConfig, RecordingsSource, TrainingConfig};
 use super::dataset::Dataset;
 use super::diagnosis::contract::{si_unit, ContractChannel, InputContract};
 use super::folds::group_k_fold;
@@ -150,13 +150,17 @@ fn check_cancel(cancel: &AtomicBool) -> Result<(), LearnError> {
 
 /// Trains a model from a configuration (see the module docs for the stages).
 pub fn train(
-    config: &TrainingConfig,
+    config: &CheckedConfig,
     progress: &(dyn Fn(Progress) + Sync),
     cancel: &AtomicBool,
 ) -> Result<TrainOutcome, LearnError> {
-    config.validate()?;
     if let Some(source) = &config.recordings {
-        return train_from_source(config, source, progress, cancel);
+        progress(Progress {
+            stage: Stage::Reading,
+            fraction: 0.0,
+        });
+        let manifest = Manifest::load(&source.manifest)?;
+        return fit_manifest(config, source, &manifest, progress, cancel);
     }
     let t_start = Instant::now();
     let mut timings = StageTimings::default();
@@ -556,21 +560,6 @@ fn reporter(progress: &(dyn Fn(Progress) + Sync), stage: Stage) -> impl Fn(f64) 
     move |fraction: f64| progress(Progress { stage, fraction })
 }
 
-/// Loads the source's manifest and trains on it (what [`super::train()`] does with a source).
-pub(crate) fn train_from_source(
-    config: &TrainingConfig,
-    source: &RecordingsSource,
-    progress: &(dyn Fn(Progress) + Sync),
-    cancel: &AtomicBool,
-) -> Result<TrainOutcome, LearnError> {
-    progress(Progress {
-        stage: Stage::Reading,
-        fraction: 0.0,
-    });
-    let manifest = Manifest::load(&source.manifest)?;
-    train_on_manifest(config, &manifest, progress, cancel)
-}
-
 /// Trains on an already parsed manifest (its `base_dir` locates the CSV files), with the
 /// settings of `config.recordings` (the defaults if it has none; its `manifest` path is then
 /// not used). This is [`super::train()`] for a manifest that is not a file, e.g. an upload.
@@ -580,14 +569,24 @@ pub fn train_on_manifest(
     progress: &(dyn Fn(Progress) + Sync),
     cancel: &AtomicBool,
 ) -> Result<TrainOutcome, LearnError> {
-    let t_start = Instant::now();
     let mut config = config.clone();
     let mut source = config.recordings.clone().unwrap_or_default();
     if source.manifest.as_os_str().is_empty() {
         source.manifest = manifest.base_dir.join("manifest");
     }
     config.recordings = Some(source.clone());
-    config.validate()?;
+    fit_manifest(&config.check()?, &source, manifest, progress, cancel)
+}
+
+/// Reads the manifest's recordings, cuts them into a dataset and fits the model.
+fn fit_manifest(
+    config: &CheckedConfig,
+    source: &RecordingsSource,
+    manifest: &Manifest,
+    progress: &(dyn Fn(Progress) + Sync),
+    cancel: &AtomicBool,
+) -> Result<TrainOutcome, LearnError> {
+    let t_start = Instant::now();
     let recordings = read_recordings(manifest, progress, cancel)?;
     let mut timings = StageTimings {
         simulating_s: t_start.elapsed().as_secs_f64(),
@@ -595,8 +594,8 @@ pub fn train_on_manifest(
     };
     let t = Instant::now();
     let (effective, dataset) = recorded_dataset(
-        &config,
-        &source,
+        config,
+        source,
         manifest,
         &recordings,
         &|f| {

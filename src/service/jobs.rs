@@ -26,7 +26,9 @@ use serde::Serialize;
 use super::models::ModelName;
 use super::AppState;
 use crate::learn::gate::{GatePolicy, GateReport, GateRuns};
-use crate::learn::{DiagnosisModel, LearnError, Progress, Stage, TrainOutcome, TrainingConfig};
+use crate::learn::{
+    CheckedConfig, DiagnosisModel, LearnError, Progress, Stage, TrainOutcome, TrainingConfig,
+};
 
 /// A checked retrain request.
 #[derive(Debug, Clone)]
@@ -244,7 +246,7 @@ impl JobRunner {
             dataset,
             config,
         } = request;
-        config.validate()?;
+        let config = config.check()?;
         if state.is_draining() {
             return Err(JobError::ShuttingDown);
         }
@@ -270,7 +272,7 @@ impl JobRunner {
                 elapsed_s: 0.0,
                 quality_gate: self.gate.floor,
                 gate_margin: self.gate.margin,
-                config: config.clone(),
+                config: TrainingConfig::clone(&config),
                 model_version: None,
                 held_out_accuracy: None,
                 gate: None,
@@ -360,7 +362,7 @@ fn run_job(
     state: &Arc<AppState>,
     id: &str,
     model: &ModelName,
-    config: &TrainingConfig,
+    config: &CheckedConfig,
     cancel: &AtomicBool,
     threads: usize,
 ) {
