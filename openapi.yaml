@@ -208,6 +208,7 @@ paths:
               schema: {$ref: '#/components/schemas/JobStatus'}
         '400': {$ref: '#/components/responses/BadRequest'}
         '401': {$ref: '#/components/responses/Unauthorized'}
+        '429': {$ref: '#/components/responses/TooManyAuthFailures'}
         '404': {$ref: '#/components/responses/NotFound'}
         '409': {$ref: '#/components/responses/Conflict'}
         '413': {$ref: '#/components/responses/TooLarge'}
@@ -233,6 +234,7 @@ paths:
                     type: array
                     items: {$ref: '#/components/schemas/JobStatus'}
         '401': {$ref: '#/components/responses/Unauthorized'}
+        '429': {$ref: '#/components/responses/TooManyAuthFailures'}
         '404': {$ref: '#/components/responses/NotFound'}
         '503': {$ref: '#/components/responses/Unavailable'}
   /admin/jobs/{id}:
@@ -250,6 +252,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/JobStatus'}
         '401': {$ref: '#/components/responses/Unauthorized'}
+        '429': {$ref: '#/components/responses/TooManyAuthFailures'}
         '404': {$ref: '#/components/responses/NotFound'}
         '503': {$ref: '#/components/responses/Unavailable'}
     delete:
@@ -264,6 +267,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/JobStatus'}
         '401': {$ref: '#/components/responses/Unauthorized'}
+        '429': {$ref: '#/components/responses/TooManyAuthFailures'}
         '404': {$ref: '#/components/responses/NotFound'}
         '409': {$ref: '#/components/responses/Conflict'}
         '503': {$ref: '#/components/responses/Unavailable'}
@@ -285,6 +289,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/ModelList'}
         '401': {$ref: '#/components/responses/Unauthorized'}
+        '429': {$ref: '#/components/responses/TooManyAuthFailures'}
         '404': {$ref: '#/components/responses/NotFound'}
         '503': {$ref: '#/components/responses/Unavailable'}
   /admin/models/{version}/activate:
@@ -316,6 +321,7 @@ paths:
                   active: {$ref: '#/components/schemas/ActiveModelRef'}
         '400': {$ref: '#/components/responses/BadRequest'}
         '401': {$ref: '#/components/responses/Unauthorized'}
+        '429': {$ref: '#/components/responses/TooManyAuthFailures'}
         '404': {$ref: '#/components/responses/NotFound'}
         '409': {$ref: '#/components/responses/Conflict'}
         '503': {$ref: '#/components/responses/Unavailable'}
@@ -338,6 +344,7 @@ paths:
                     type: array
                     items: {$ref: '#/components/schemas/DatasetSummary'}
         '401': {$ref: '#/components/responses/Unauthorized'}
+        '429': {$ref: '#/components/responses/TooManyAuthFailures'}
         '404': {$ref: '#/components/responses/NotFound'}
         '503': {$ref: '#/components/responses/Unavailable'}
     post:
@@ -394,6 +401,7 @@ paths:
               schema: {$ref: '#/components/schemas/DatasetSummary'}
         '400': {$ref: '#/components/responses/BadRequest'}
         '401': {$ref: '#/components/responses/Unauthorized'}
+        '429': {$ref: '#/components/responses/TooManyAuthFailures'}
         '404': {$ref: '#/components/responses/NotFound'}
         '413': {$ref: '#/components/responses/TooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
@@ -414,6 +422,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/DatasetSummary'}
         '401': {$ref: '#/components/responses/Unauthorized'}
+        '429': {$ref: '#/components/responses/TooManyAuthFailures'}
         '404': {$ref: '#/components/responses/NotFound'}
         '503': {$ref: '#/components/responses/Unavailable'}
     delete:
@@ -428,6 +437,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/DatasetSummary'}
         '401': {$ref: '#/components/responses/Unauthorized'}
+        '429': {$ref: '#/components/responses/TooManyAuthFailures'}
         '404': {$ref: '#/components/responses/NotFound'}
         '409': {$ref: '#/components/responses/Conflict'}
         '503': {$ref: '#/components/responses/Unavailable'}
@@ -457,6 +467,14 @@ components:
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
+    TooManyAuthFailures:
+      description: 'Too many wrong admin tokens from this address within a minute (`too-many-auth-failures`, 10 per minute); retry after `Retry-After` seconds.'
+      headers:
+        Retry-After:
+          schema: {type: integer}
+      content:
+        application/problem+json:
+          schema: {$ref: '#/components/schemas/Problem'}
     NotFound:
       description: Unknown job, version or dataset, or the admin API is off (no token configured).
       content:
@@ -468,7 +486,7 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     Conflict:
-      description: A job is running already, the job has finished, the version file is corrupt, or a job trains on the dataset.
+      description: A job is running already, the job has finished, the version file is corrupt or holds another version than its name, or a job trains on the dataset.
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
@@ -483,7 +501,7 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     Unprocessable:
-      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take); the detail says what is needed.
+      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound or spikes that dominate a record); the detail says what is needed.
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}

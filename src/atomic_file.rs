@@ -3,15 +3,16 @@
 //! Model files, registry pointers and dataset manifests are all written the same way: a temporary
 //! file beside the target (same directory, so the rename cannot cross file systems), fsync, rename
 //! over the target, fsync of the directory (the rename is durable only once the directory entry
-//! is). A crash between the steps leaves at most a temporary file, named with [`TEMP_MARKER`]
-//! so a later sweep can tell it apart. This is the one place in the crate that does it.
+//! is). A crash between the steps leaves at most a temporary file, which [`sweep_stale_temps`]
+//! removes at the next start. This is the one place in the crate that does it.
 
 use std::fs;
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
-/// Every temporary file this module makes has a name that starts with `.` and contains this.
+/// Every temporary file this module makes has a name that starts with `.` and contains this, so
+/// a sweep can recognise them and nothing else.
 pub const TEMP_MARKER: &str = ".tmp-";
 
 /// Writes `bytes` to `path` atomically and durably (temp file, fsync, rename, directory fsync).
@@ -34,6 +35,32 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
 /// Makes `dir`'s entries durable (after a rename into or out of it).
 pub fn sync_dir(dir: &Path) -> io::Result<()> {
     fs::File::open(dir)?.sync_all()
+}
+
+/// Removes the temporary files a killed writer left directly in `dir` (names made by this
+/// module), and returns how many it removed. A missing directory holds none.
+pub fn sweep_stale_temps(dir: &Path) -> io::Result<usize> {
+    let entries = match fs::read_dir(dir) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(0),
+        Err(e) => return Err(e),
+    };
+    let mut removed = 0;
+    for entry in entries {
+        let entry = entry?;
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if is_temp_name(&name) && entry.file_type()?.is_file() {
+            fs::remove_file(entry.path())?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
+}
+
+/// Whether `name` is one of this module's temporary file names.
+pub fn is_temp_name(name: &str) -> bool {
+    name.starts_with('.') && name.contains(TEMP_MARKER)
 }
 
 fn write_then_rename(temp: &Path, path: &Path, dir: &Path, bytes: &[u8]) -> io::Result<()> {
@@ -105,5 +132,17 @@ mod tests {
         let err = write_atomic(&missing, b"x").unwrap_err();
         assert_eq!(err.kind(), io::ErrorKind::NotFound);
         assert!(err.to_string().contains("no-such-dir"), "{err}");
+    }
+
+    #[test]
+    fn sweep_removes_only_temps() {
+        let dir = scratch("sweep");
+        fs::write(dir.join(temp_name("model.bin")), b"half").unwrap();
+        fs::write(dir.join("model.bin"), b"whole").unwrap();
+        fs::write(dir.join(".hidden"), b"keep").unwrap();
+        assert_eq!(sweep_stale_temps(&dir).unwrap(), 1);
+        assert_eq!(sweep_stale_temps(&dir).unwrap(), 0);
+        assert!(dir.join("model.bin").exists() && dir.join(".hidden").exists());
+        assert_eq!(sweep_stale_temps(&dir.join("absent")).unwrap(), 0);
     }
 }

@@ -86,6 +86,12 @@ pub enum AppError {
     /// An admin call without a bearer token, or with a wrong one.
     #[error("{0}")]
     Unauthorized(&'static str),
+    /// Too many wrong admin tokens from this peer lately.
+    #[error("too many wrong admin tokens from this address; retry after {retry_after_s} s")]
+    TooManyAuthFailures {
+        /// Seconds until the next try is counted.
+        retry_after_s: u64,
+    },
     /// The admin API is off because no token is configured.
     #[error("the admin API is off: start the server with GEARBOX_ADMIN_TOKEN set to enable it")]
     AdminDisabled,
@@ -147,6 +153,8 @@ pub enum Kind {
     NotReady,
     /// 401 `unauthorized`.
     Unauthorized,
+    /// 429 `too-many-auth-failures`.
+    TooManyAuthFailures,
     /// 404 `admin-disabled`.
     AdminDisabled,
     /// 404 `not-found`.
@@ -157,6 +165,8 @@ pub enum Kind {
     InvalidParameter,
     /// 422 `invalid-recording`.
     InvalidRecording,
+    /// 422 `implausible-record`: values no sensor reports, or spikes that dominate a record.
+    ImplausibleRecord,
     /// 409 `conflict`.
     Conflict,
     /// 500 `internal`: logged in full, sent as a generic message.
@@ -171,11 +181,12 @@ impl Kind {
             | Kind::InvalidJson
             | Kind::InvalidMultipart
             | Kind::InvalidParameter => StatusCode::BAD_REQUEST,
-            Kind::InvalidShape | Kind::Unprocessable | Kind::InvalidRecording => {
-                StatusCode::UNPROCESSABLE_ENTITY
-            }
+            Kind::InvalidShape
+            | Kind::Unprocessable
+            | Kind::InvalidRecording
+            | Kind::ImplausibleRecord => StatusCode::UNPROCESSABLE_ENTITY,
             Kind::BodyTooLarge => StatusCode::PAYLOAD_TOO_LARGE,
-            Kind::Overloaded => StatusCode::TOO_MANY_REQUESTS,
+            Kind::Overloaded | Kind::TooManyAuthFailures => StatusCode::TOO_MANY_REQUESTS,
             Kind::NotReady | Kind::AtCapacity => StatusCode::SERVICE_UNAVAILABLE,
             Kind::Unauthorized => StatusCode::UNAUTHORIZED,
             Kind::AdminDisabled | Kind::NotFound | Kind::UnknownModel => StatusCode::NOT_FOUND,
@@ -197,11 +208,13 @@ impl Kind {
             Kind::AtCapacity => "at-capacity",
             Kind::NotReady => "not-ready",
             Kind::Unauthorized => "unauthorized",
+            Kind::TooManyAuthFailures => "too-many-auth-failures",
             Kind::AdminDisabled => "admin-disabled",
             Kind::NotFound => "not-found",
             Kind::UnknownModel => "unknown-model",
             Kind::InvalidParameter => "invalid-parameter",
             Kind::InvalidRecording => "invalid-recording",
+            Kind::ImplausibleRecord => "implausible-record",
             Kind::Conflict => "conflict",
             Kind::Internal => "internal",
         }
@@ -234,10 +247,12 @@ impl AppError {
             AppError::AtCapacity { .. } => Kind::AtCapacity,
             AppError::NotReady(_) => Kind::NotReady,
             AppError::Unauthorized(_) => Kind::Unauthorized,
+            AppError::TooManyAuthFailures { .. } => Kind::TooManyAuthFailures,
             AppError::AdminDisabled => Kind::AdminDisabled,
             AppError::BadModelName(_) => Kind::InvalidParameter,
             AppError::UnknownModel(_) => Kind::UnknownModel,
-            AppError::Diagnose(_) | AppError::Simulate(_) => Kind::Unprocessable,
+            AppError::Diagnose(e) => diagnose_kind(e),
+            AppError::Simulate(_) => Kind::Unprocessable,
             AppError::Retrain(e) => retrain_kind(e),
             AppError::Job(e) => job_kind(e),
             AppError::Registry(e) => registry_kind(e),
@@ -245,6 +260,18 @@ impl AppError {
             AppError::Upload(e) => upload_kind(e),
             AppError::Worker(_) => Kind::Internal,
         }
+    }
+}
+
+/// Values no sensor reports are `implausible-record`; every other refusal of a record is
+/// `unprocessable-input`.
+fn diagnose_kind(e: &DiagnoseError) -> Kind {
+    match e {
+        DiagnoseError::ImplausibleValue { .. }
+        | DiagnoseError::ImplausibleRecord { .. }
+        | DiagnoseError::NonFiniteFeatures { .. } => Kind::ImplausibleRecord,
+        DiagnoseError::InRecord { source, .. } => diagnose_kind(source),
+        _ => Kind::Unprocessable,
     }
 }
 
@@ -277,7 +304,9 @@ fn job_kind(e: &JobError) -> Kind {
 fn registry_kind(e: &RegistryError) -> Kind {
     match e {
         RegistryError::BadVersion(_) | RegistryError::UnknownVersion { .. } => Kind::NotFound,
-        RegistryError::Corrupt { .. } => Kind::Conflict,
+        RegistryError::Corrupt { .. }
+        | RegistryError::VersionMismatch { .. }
+        | RegistryError::CorruptBundled { .. } => Kind::Conflict,
         RegistryError::Io { .. } => Kind::Internal,
     }
 }
@@ -330,6 +359,11 @@ impl IntoResponse for AppError {
             request_id: None,
         };
         let mut response = status.into_response();
+        if let AppError::TooManyAuthFailures { retry_after_s } = &self {
+            response
+                .headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from(*retry_after_s));
+        }
         match kind {
             Kind::Overloaded | Kind::AtCapacity | Kind::NotReady => {
                 response

@@ -15,8 +15,9 @@
 //!
 //! What serves a name when its registry has no `active` pointer: for `default` the model compiled
 //! into the binary; for a bundled name its file at the top of the model directory, read at
-//! startup, or without one the copy compiled into the binary (a corrupt bundled file is a
-//! warning and the name is simply not served).
+//! startup, or without one the copy compiled into the binary. A bundled file that is there but
+//! does not load (a checksum mismatch, a truncation) stops startup with its path and the reason,
+//! as a corrupt active version does: served without it, the name would silently be missing.
 //! The repository's `models/` is the default model directory, so `cargo run --release -- serve`
 //! on a fresh clone serves the bundled models committed there.
 
@@ -26,7 +27,7 @@ use std::sync::Arc;
 
 use serde::Serialize;
 
-use super::registry::{ModelRegistry, RegistryError, MODEL_EXTENSION};
+use super::registry::{ModelRegistry, RegistryError, MODEL_EXTENSION, VERSIONS_DIR};
 use crate::learn::DiagnosisModel;
 use crate::model_io::ModelFileIo;
 
@@ -229,47 +230,73 @@ impl ModelStore {
     }
 
     /// What serves `name` without a pointer: the embedded default for `default`, the bundled
-    /// file for a bundled name (a warning, and `None`, if it is missing or corrupt).
+    /// file for a bundled name (a warning, and `None`, if it is corrupt).
     pub fn fallback(&self, name: &ModelName) -> Option<(DiagnosisModel, ModelSource)> {
-        self.load_fallback(name, true)
+        self.load_fallback(name).unwrap_or_else(|e| {
+            tracing::warn!(model = %name, error = %e, "bundled model not served");
+            None
+        })
     }
 
     /// [`Self::fallback`] without the warnings (for listings).
     pub fn fallback_quiet(&self, name: &ModelName) -> Option<(DiagnosisModel, ModelSource)> {
-        self.load_fallback(name, false)
+        self.load_fallback(name).ok().flatten()
     }
 
-    fn load_fallback(&self, name: &ModelName, warn: bool) -> Option<(DiagnosisModel, ModelSource)> {
+    /// The fallback of `name`, or why a bundled file that is there does not load.
+    fn load_fallback(
+        &self,
+        name: &ModelName,
+    ) -> Result<Option<(DiagnosisModel, ModelSource)>, RegistryError> {
         if name.is_default() {
-            return Some((crate::learn::default_model(), ModelSource::Embedded));
+            return Ok(Some((crate::learn::default_model(), ModelSource::Embedded)));
         }
-        let path = self.bundled_path(name)?;
+        let Some(path) = self.bundled_path(name) else {
+            return Ok(None);
+        };
         if !path.exists() {
             // Not in this model directory (a container's volume, say): the copy compiled in.
-            return match embedded_bundled(name.as_str())? {
-                Ok(model) => Some((model.clone(), ModelSource::Embedded)),
-                Err(e) => {
-                    if warn {
-                        tracing::warn!(model = %name, error = %e, "embedded bundled model cannot be loaded; not served");
-                    }
-                    None
+            return match embedded_bundled(name.as_str()) {
+                None => Ok(None),
+                Some(Ok(model)) => Ok(Some((model.clone(), ModelSource::Embedded))),
+                Some(Err(e)) => {
+                    tracing::warn!(model = %name, error = %e, "embedded bundled model cannot be loaded; not served");
+                    Ok(None)
                 }
             };
         }
         match DiagnosisModel::load(&path) {
-            Ok(model) => Some((model, ModelSource::Bundled)),
-            Err(e) => {
-                if warn {
-                    tracing::warn!(
-                        model = %name,
-                        path = %path.display(),
-                        error = %e,
-                        "bundled model cannot be loaded; not served"
-                    );
+            Ok(model) => Ok(Some((model, ModelSource::Bundled))),
+            Err(source) => Err(RegistryError::CorruptBundled {
+                path: path.display().to_string(),
+                source,
+            }),
+        }
+    }
+
+    /// Removes the temporary files a writer killed mid-write left in the registries (the
+    /// model directory, `versions/`, `named/*/` and their `versions/`); returns how many.
+    /// A directory that cannot be swept is a warning: serving does not depend on it.
+    pub fn sweep_stale_temps(&self) -> usize {
+        let mut dirs = vec![self.dir.clone()];
+        if let Ok(entries) = std::fs::read_dir(self.dir.join(NAMED_DIR)) {
+            dirs.extend(entries.flatten().map(|e| e.path()).filter(|p| p.is_dir()));
+        }
+        let mut removed = 0;
+        for dir in dirs {
+            for d in [dir.join(VERSIONS_DIR), dir] {
+                match crate::atomic_file::sweep_stale_temps(&d) {
+                    Ok(n) => removed += n,
+                    Err(e) => {
+                        tracing::warn!(dir = %d.display(), error = %e, "cannot sweep stale temporary files")
+                    }
                 }
-                None
             }
         }
+        if removed > 0 {
+            tracing::info!(removed, dir = %self.dir.display(), "removed stale temporary files left by an interrupted write");
+        }
+        removed
     }
 
     /// Every name with a registry or a bundled model: `default` first, then the others sorted.
@@ -300,13 +327,14 @@ impl ModelStore {
     /// The models to serve at startup: each name's active version, or its fallback.
     ///
     /// A pointer that names a missing or corrupt file is an error for every name (see
-    /// `AppState::new`); a name with neither pointer nor fallback is not served.
+    /// `AppState::new`), and so is a bundled file that is there but does not load (its
+    /// checksum, say); a name with neither pointer nor fallback is not served.
     pub fn load_all(&self) -> Result<ModelTable, RegistryError> {
         let mut table = ModelTable::new();
         for name in self.names() {
             let served = match self.registry(&name).load_active()? {
                 Some(model) => Some((model, ModelSource::Registry)),
-                None => self.fallback(&name),
+                None => self.load_fallback(&name)?,
             };
             if let Some((model, source)) = served {
                 let (file_name, version) = (model.name(), model.version());

@@ -28,7 +28,7 @@ pub const MODEL_EXTENSION: &str = "model";
 const ACTIVE_FILE: &str = "active";
 
 /// Folder of the version files.
-const VERSIONS_DIR: &str = "versions";
+pub const VERSIONS_DIR: &str = "versions";
 
 /// Why a registry operation failed.
 #[derive(Debug, thiserror::Error)]
@@ -36,13 +36,37 @@ pub enum RegistryError {
     /// A version name that cannot be a file name.
     #[error("`{0}` is not a model version (letters, digits, `.`, `_` and `-`, at most 128)")]
     BadVersion(String),
-    /// No file for this version.
-    #[error("no model version `{version}` in {dir}")]
+    /// No file for this version (the message names no server path: it goes to clients).
+    #[error("no model version `{version}` in this model's registry (GET /admin/models lists the versions)")]
     UnknownVersion {
         /// The version asked for.
         version: String,
-        /// The model directory.
-        dir: String,
+    },
+    /// A version file holds another version than its name says (a file copied over another).
+    #[error(
+        "model file {path} holds version `{inside}`, not `{version}`: it was copied or \
+             renamed over another version's file; restore `{version}` or save the model under \
+             its own name"
+    )]
+    VersionMismatch {
+        /// The file.
+        path: String,
+        /// The version its name says.
+        version: String,
+        /// The version inside it.
+        inside: String,
+    },
+    /// A bundled model file that is present but does not load: served silently without it, a
+    /// plant would get answers from whatever else the name falls back to, so startup stops.
+    #[error(
+        "bundled model file {path} cannot be loaded: {source}; replace it with a good copy, \
+             or remove it to serve the copy compiled into the binary"
+    )]
+    CorruptBundled {
+        /// The file.
+        path: String,
+        /// What is wrong with it.
+        source: ModelFileError,
     },
     /// The file exists but is not a valid model.
     #[error("model file {path} cannot be loaded: {source}")]
@@ -167,13 +191,22 @@ impl ModelRegistry {
         if !path.exists() {
             return Err(RegistryError::UnknownVersion {
                 version: version.to_string(),
-                dir: self.dir.display().to_string(),
             });
         }
-        DiagnosisModel::load(&path).map_err(|source| RegistryError::Corrupt {
+        let model = DiagnosisModel::load(&path).map_err(|source| RegistryError::Corrupt {
             path: path.display().to_string(),
             source,
-        })
+        })?;
+        // The file name is what the pointer and the API say; the version inside is what
+        // /diagnose reports. They must agree, or answers carry a version nobody activated.
+        if model.version() != version {
+            return Err(RegistryError::VersionMismatch {
+                path: path.display().to_string(),
+                version: version.to_string(),
+                inside: model.version().to_string(),
+            });
+        }
+        Ok(model)
     }
 
     /// True if a file for `version` exists.
@@ -231,6 +264,14 @@ impl ModelRegistry {
                 .and_then(|m| m.modified().ok())
                 .map(time::OffsetDateTime::from);
             let (name, held_out_accuracy, error) = match DiagnosisModel::load(&path) {
+                Ok(model) if model.version() != version => (
+                    Some(model.name().to_string()),
+                    None,
+                    Some(format!(
+                        "the file holds version `{}`, not `{version}`",
+                        model.version()
+                    )),
+                ),
                 Ok(model) => (
                     Some(model.name().to_string()),
                     Some(model.held_out_accuracy()),

@@ -193,7 +193,15 @@ async fn simulate_post(
     let request = if bytes.iter().all(u8::is_ascii_whitespace) {
         SimulateRequest::default()
     } else {
-        body::parse_json(&headers, &bytes)?
+        // serde reads a struct from a JSON array too (fields by position): `[]` would be a
+        // default simulation. Only an object is a request.
+        let value: serde_json::Value = body::parse_json(&headers, &bytes)?;
+        if !value.is_object() {
+            return Err(AppError::InvalidShape(serde::de::Error::custom(
+                "the body must be a JSON object of simulation parameters (or empty)",
+            )));
+        }
+        serde_json::from_value(value).map_err(AppError::from_json)?
     };
     run(state, request).await
 }

@@ -12,7 +12,7 @@ use std::sync::{Arc, Mutex};
 use arc_swap::ArcSwap;
 
 use super::admission::{InFlight, WorkerPool};
-use super::auth::AdminToken;
+use super::auth::{AdminToken, AuthFailures};
 use super::config::{Limits, ServeConfig};
 use super::datasets::DatasetStore;
 use super::jobs::JobRunner;
@@ -49,6 +49,8 @@ pub struct AppState {
     pub stiffness: StiffnessCache,
     /// The admin token, if the admin API is on.
     pub admin_token: Option<AdminToken>,
+    /// Recent wrong admin tokens, by peer.
+    pub auth_failures: AuthFailures,
     draining: AtomicBool,
     /// Serialises pointer writes and swaps, so the pointer on disk and the model in memory
     /// always name the same version (and two activations cannot lose each other's table).
@@ -84,6 +86,8 @@ impl AppState {
             startup::check_model_dir_writable(&config.model_dir)?;
         }
         let store = ModelStore::new(&config.model_dir);
+        // Before loading: a temporary file is never a version, but it wastes the disk.
+        store.sweep_stale_temps();
         let models = store.load_all()?;
         let datasets = DatasetStore::new(&config.model_dir);
         datasets.remove_stale_uploads();
@@ -99,6 +103,7 @@ impl AppState {
             metrics: Metrics::default(),
             stiffness: StiffnessCache::default(),
             admin_token: config.admin_token().map(AdminToken::new),
+            auth_failures: AuthFailures::default(),
             draining: AtomicBool::new(false),
             activation: Mutex::new(()),
         }))
@@ -180,7 +185,6 @@ impl AppState {
                 _ => {
                     return Err(RegistryError::UnknownVersion {
                         version: version.to_string(),
-                        dir: registry.dir().display().to_string(),
                     })
                 }
             }

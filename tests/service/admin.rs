@@ -288,8 +288,13 @@ async fn named_models_are_served_by_name_and_listed() {
     // A plant's registry in the named layout, and a bundled model file.
     let plant = config.model_dir.join("named").join("plant-7");
     std::fs::create_dir_all(plant.join("versions")).unwrap();
-    std::fs::write(plant.join("versions").join("p1.model"), bytes).unwrap();
-    std::fs::write(plant.join("active"), "p1\n").unwrap();
+    // Saved under its own version: a file named for another version is refused (disk.rs).
+    let p1 = gearbox_diag::learn::DiagnosisModel::from_bytes(bytes)
+        .unwrap()
+        .version()
+        .to_string();
+    std::fs::write(plant.join("versions").join(format!("{p1}.model")), bytes).unwrap();
+    std::fs::write(plant.join("active"), format!("{p1}\n")).unwrap();
     std::fs::write(config.model_dir.join("spectraquest.model"), bytes).unwrap();
     let server = Server::start(config).await;
     let embedded = server.active_version().await;
@@ -357,7 +362,7 @@ async fn named_models_are_served_by_name_and_listed() {
     assert_eq!(names, ["default", "plant-7", "spectraquest"]);
     let plant_entry = &list.body["models"][1];
     assert_eq!(plant_entry["active"]["version"], embedded);
-    assert_eq!(plant_entry["versions"][0]["version"], "p1");
+    assert_eq!(plant_entry["versions"][0]["version"], p1.as_str());
     assert_eq!(plant_entry["versions"][0]["active"], true);
     assert_eq!(list.body["models"][2]["fallback"]["source"], "bundled");
 
@@ -390,12 +395,11 @@ async fn named_models_are_served_by_name_and_listed() {
     assert_eq!(r.status, 400, "{}", r.body);
     server.shutdown().await;
 
-    // A corrupt bundled model is a warning: the server starts without that name.
-    let config = self::config("named-corrupt");
-    std::fs::write(config.model_dir.join("spectraquest.model"), b"garbage").unwrap();
-    let server = Server::start(config).await;
-    assert_eq!(server.get("/model?model=spectraquest").await.status, 404);
-    assert_eq!(server.get("/model").await.status, 200);
+    // A corrupt bundled model stops startup (tests/service/disk.rs); without the file the
+    // copy compiled into the binary serves the name.
+    let server = Server::start(self::config("named-embedded")).await;
+    let embedded = server.get("/model?model=spectraquest").await;
+    assert_eq!(embedded.body["source"], "embedded", "{}", embedded.body);
     server.shutdown().await;
 }
 

@@ -7,11 +7,15 @@
 //! - `diagnose`: bad input to /diagnose and /simulate;
 //! - `admin`: the token, retraining, jobs, the registry, activation, named models, hot swap;
 //! - `datasets`: uploads of labelled recordings and a model trained on them;
-//! - `lifecycle`: startup, readiness, shutdown and drain, admission (503 at the caps).
+//! - `disk`: the model directory at startup: corrupt bundled files, copied versions, stale temps;
+//! - `lifecycle`: startup, readiness, shutdown and drain, admission (503 at the caps);
+//! - `plausible`: values no sensor reports, glitch spikes, a seeded sweep of odd records.
 
 mod admin;
 mod contract;
 mod datasets;
 mod diagnose;
+mod disk;
 mod lifecycle;
+mod plausible;
 mod support;

@@ -3,8 +3,9 @@
 //! In the data flow request -> windows -> features -> model this is the first step: a
 //! [`DiagnoseRequest`] is checked once, here, against the [`InputContract`] the model was trained
 //! with, and turned into a [`PreparedRecord`]: the contract's channels in the contract's order and
-//! units, at the contract's sample rate, equally long, finite, at least one window. Everything
-//! after it trusts those properties.
+//! units, at the contract's sample rate, equally long, finite, within the physical bounds of
+//! their quantities and not dominated by spikes ([`super::plausibility`]), at least one window.
+//! Everything after it trusts those properties.
 //!
 //! What is accepted beyond an exact match, and why it is sound:
 //! - units: `m/s^2` (also spelled `m/s2`, `m s^-2`, `m/s²`) and `g` (standard gravity,
@@ -25,7 +26,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::request::{DiagnoseError, DiagnoseRequest};
+use super::plausibility;
+use super::request::{ChannelRecord, DiagnoseError, DiagnoseRequest};
 use crate::dynamics::daq::kaiser_lowpass;
 use crate::features::phase_space::Quantity;
 
@@ -149,20 +151,64 @@ impl InputContract {
     /// Checks a request and converts it to the contract's channels, units and rate;
     /// `pinion_teeth` is the tooth count of the pinion the model was trained on (its feature
     /// configuration's), which puts the mesh frequency at that many times the shaft speed.
+    ///
+    /// The stages: the record's shape (every channel, used or not), the sample rate, the shaft
+    /// speed, each contract channel found, converted and checked for plausibility
+    /// ([`super::plausibility`]), then the whole windows.
     pub fn prepare(
         &self,
         request: &DiagnoseRequest,
         pinion_teeth: u32,
     ) -> Result<PreparedRecord, DiagnoseError> {
         let mut warnings = Vec::new();
-        if request.channels.is_empty() {
+        self.check_shape(request)?;
+        let decimation = self.decimation_for(request.sample_rate_hz)?;
+        if decimation > 1 {
+            warnings.push(format!(
+                "decimated from {} Hz to the model's {} Hz",
+                request.sample_rate_hz.unwrap_or(0.0),
+                self.sample_rate_hz.unwrap_or(0.0)
+            ));
+        }
+        if let (None, Some(rate)) = (self.sample_rate_hz, request.sample_rate_hz) {
+            warnings.push(format!(
+                "sample rate {rate} Hz ignored: the model works in per-sample units"
+            ));
+        }
+        let shaft_speed_hz = self.check_shaft_speed(request, pinion_teeth, &mut warnings)?;
+        let mut channels = Vec::with_capacity(self.channels.len());
+        for want in &self.channels {
+            let (got, factor) = self.find_channel(request, want)?;
+            check_plausible(got, want, factor, &mut warnings)?;
+            channels.push(convert(&got.samples, factor, decimation));
+        }
+        for extra in request
+            .channels
+            .iter()
+            .filter(|c| !self.channels.iter().any(|w| w.name == c.name))
+        {
+            warnings.push(format!(
+                "channel `{}` is not used by this model",
+                extra.name
+            ));
+        }
+        let windows = self.whole_windows(request, &channels, decimation, &mut warnings)?;
+        Ok(PreparedRecord {
+            channels,
+            windows,
+            shaft_speed_hz,
+            warnings,
+        })
+    }
+
+    /// Lengths and finiteness of every channel, named or not, so a malformed request is refused
+    /// whatever the model uses.
+    fn check_shape(&self, request: &DiagnoseRequest) -> Result<(), DiagnoseError> {
+        let Some(first) = request.channels.first() else {
             return Err(DiagnoseError::NoChannels {
                 needed: self.describe(),
             });
-        }
-        // Lengths and finiteness of every channel, named or not, so a malformed request is
-        // refused whatever the model uses.
-        let first = &request.channels[0];
+        };
         for (i, ch) in request.channels.iter().enumerate() {
             if request.channels[..i].iter().any(|o| o.name == ch.name) {
                 return Err(DiagnoseError::DuplicateChannel(ch.name.clone()));
@@ -189,115 +235,105 @@ impl InputContract {
                 });
             }
         }
-        let decimation = self.decimation_for(request.sample_rate_hz)?;
-        if decimation > 1 {
-            warnings.push(format!(
-                "decimated from {} Hz to the model's {} Hz",
-                request.sample_rate_hz.unwrap_or(0.0),
-                self.sample_rate_hz.unwrap_or(0.0)
-            ));
-        }
-        let shaft_speed_hz = match request.shaft_speed_hz {
-            Some(f) if !(f.is_finite() && (0.1..=1000.0).contains(&f)) => {
-                return Err(DiagnoseError::BadShaftSpeed {
-                    shaft_speed_hz: f,
-                    pinion_teeth,
-                })
-            }
-            Some(f) => Some(f),
+        Ok(())
+    }
+
+    /// The request's shaft speed, checked against the plausible range, the contract and the
+    /// Nyquist limit of the mesh frequency; a speed outside training is a warning.
+    fn check_shaft_speed(
+        &self,
+        request: &DiagnoseRequest,
+        pinion_teeth: u32,
+        warnings: &mut Vec<String>,
+    ) -> Result<Option<f64>, DiagnoseError> {
+        let bad = |shaft_speed_hz| DiagnoseError::BadShaftSpeed {
+            shaft_speed_hz,
+            pinion_teeth,
+        };
+        let f = match request.shaft_speed_hz {
+            Some(f) if !(f.is_finite() && (0.1..=1000.0).contains(&f)) => return Err(bad(f)),
+            Some(f) => f,
             None if self.requires_shaft_speed => {
                 return Err(DiagnoseError::MissingShaftSpeed {
                     needed: self.describe(),
                 })
             }
-            None => None,
+            None => return Ok(None),
         };
-        if let (None, Some(rate)) = (self.sample_rate_hz, request.sample_rate_hz) {
+        let [lo, hi] = self.trained_speed_hz;
+        // [0, 0]: trained without known shaft speeds, nothing to compare with.
+        if hi > 0.0 && (f < lo || f > hi) {
             warnings.push(format!(
-                "sample rate {rate} Hz ignored: the model works in per-sample units"
+                "shaft speed {f} Hz is outside the training range [{lo}, {hi}] Hz"
             ));
         }
-        if let Some(f) = shaft_speed_hz {
-            let [lo, hi] = self.trained_speed_hz;
-            // [0, 0]: trained without known shaft speeds, nothing to compare with.
-            if hi > 0.0 && (f < lo || f > hi) {
-                warnings.push(format!(
-                    "shaft speed {f} Hz is outside the training range [{lo}, {hi}] Hz"
-                ));
-            }
-            if let (true, Some(rate)) = (self.requires_shaft_speed, self.sample_rate_hz) {
-                if f64::from(pinion_teeth) * f >= rate / 2.0 {
-                    return Err(DiagnoseError::BadShaftSpeed {
-                        shaft_speed_hz: f,
-                        pinion_teeth,
-                    });
-                }
+        if let (true, Some(rate)) = (self.requires_shaft_speed, self.sample_rate_hz) {
+            if f64::from(pinion_teeth) * f >= rate / 2.0 {
+                return Err(bad(f));
             }
         }
-        let mut channels = Vec::with_capacity(self.channels.len());
-        for want in &self.channels {
-            // A record may carry several quantities of one location (displacement, velocity and
-            // acceleration of `pinion_y`): prefer the one the model needs.
-            let got = request
-                .channels
-                .iter()
-                .find(|c| c.name == want.name && parse_quantity(&c.quantity) == Some(want.quantity))
-                .or_else(|| request.channels.iter().find(|c| c.name == want.name))
-                .ok_or_else(|| DiagnoseError::MissingChannel {
-                    channel: want.name.clone(),
-                    needed: self.describe(),
-                })?;
-            let quantity = parse_quantity(&got.quantity);
-            if quantity != Some(want.quantity) {
-                return Err(DiagnoseError::WrongQuantity {
-                    channel: got.name.clone(),
-                    got: got.quantity.clone(),
-                    expected: quantity_name(want.quantity).to_owned(),
-                });
-            }
-            // A model trained in a non-SI unit (an uncalibrated sensor's `raw`, say) takes
-            // exactly that unit: no factor to SI is known.
-            let units: &[(&str, f64)] = if want.unit == si_unit(want.quantity) {
-                accepted_units(want.quantity)
-            } else {
-                &[(want.unit.as_str(), 1.0)]
-            };
-            let factor = units
-                .iter()
-                .find(|(u, _)| *u == got.unit.trim())
-                .map(|&(_, f)| f)
-                .ok_or_else(|| DiagnoseError::WrongUnit {
-                    channel: got.name.clone(),
-                    got: got.unit.clone(),
-                    expected: want.unit.clone(),
-                    accepted: units.iter().map(|(u, _)| (*u).to_owned()).collect(),
-                })?;
-            let mut samples = if decimation > 1 {
-                decimate(&got.samples, decimation)
-            } else {
-                got.samples.clone()
-            };
-            if factor != 1.0 {
-                samples.iter_mut().for_each(|s| *s *= factor);
-            }
-            channels.push(samples);
-        }
-        for extra in request
+        Ok(Some(f))
+    }
+
+    /// The request's channel for `want`, with the factor from its unit to the contract's.
+    fn find_channel<'r>(
+        &self,
+        request: &'r DiagnoseRequest,
+        want: &ContractChannel,
+    ) -> Result<(&'r ChannelRecord, f64), DiagnoseError> {
+        // A record may carry several quantities of one location (displacement, velocity and
+        // acceleration of `pinion_y`): prefer the one the model needs.
+        let got = request
             .channels
             .iter()
-            .filter(|c| !self.channels.iter().any(|w| w.name == c.name))
-        {
-            warnings.push(format!(
-                "channel `{}` is not used by this model",
-                extra.name
-            ));
+            .find(|c| c.name == want.name && parse_quantity(&c.quantity) == Some(want.quantity))
+            .or_else(|| request.channels.iter().find(|c| c.name == want.name))
+            .ok_or_else(|| DiagnoseError::MissingChannel {
+                channel: want.name.clone(),
+                needed: self.describe(),
+            })?;
+        let quantity = parse_quantity(&got.quantity);
+        if quantity != Some(want.quantity) {
+            return Err(DiagnoseError::WrongQuantity {
+                channel: got.name.clone(),
+                got: got.quantity.clone(),
+                expected: quantity_name(want.quantity).to_owned(),
+            });
         }
+        // A model trained in a non-SI unit (an uncalibrated sensor's `raw`, say) takes
+        // exactly that unit: no factor to SI is known.
+        let units: &[(&str, f64)] = if want.unit == si_unit(want.quantity) {
+            accepted_units(want.quantity)
+        } else {
+            &[(want.unit.as_str(), 1.0)]
+        };
+        let factor = units
+            .iter()
+            .find(|(u, _)| *u == got.unit.trim())
+            .map(|&(_, f)| f)
+            .ok_or_else(|| DiagnoseError::WrongUnit {
+                channel: got.name.clone(),
+                got: got.unit.clone(),
+                expected: want.unit.clone(),
+                accepted: units.iter().map(|(u, _)| (*u).to_owned()).collect(),
+            })?;
+        Ok((got, factor))
+    }
+
+    /// How many whole windows the converted channels hold (at least one); the tail is a warning.
+    fn whole_windows(
+        &self,
+        request: &DiagnoseRequest,
+        channels: &[Vec<f64>],
+        decimation: usize,
+        warnings: &mut Vec<String>,
+    ) -> Result<usize, DiagnoseError> {
         let len = channels.first().map_or(0, Vec::len);
         let windows = len / self.window_samples;
         if windows == 0 {
             return Err(DiagnoseError::TooShort {
                 channel: self.channels[0].name.clone(),
-                samples: first.samples.len(),
+                samples: request.channels[0].samples.len(),
                 needed: self.window_samples * decimation,
                 needed_s: self.window_s,
             });
@@ -308,12 +344,7 @@ impl InputContract {
                 "the last {tail} samples (less than one window) were not used"
             ));
         }
-        Ok(PreparedRecord {
-            channels,
-            windows,
-            shaft_speed_hz,
-            warnings,
-        })
+        Ok(windows)
     }
 
     /// The integer decimation that brings the request's rate to the model's, or why none does.
@@ -344,6 +375,69 @@ impl InputContract {
         }
         Ok(k as usize)
     }
+}
+
+/// Refuses a channel with a sample beyond its quantity's physical bound, or whose spikes would
+/// dominate its features; warns of spikes that do not (see [`super::plausibility`]). `factor`
+/// converts the request's unit to the contract's.
+fn check_plausible(
+    got: &ChannelRecord,
+    want: &ContractChannel,
+    factor: f64,
+    warnings: &mut Vec<String>,
+) -> Result<(), DiagnoseError> {
+    let bound_si = if want.unit == si_unit(want.quantity) {
+        plausibility::max_abs_si(want.quantity)
+    } else {
+        plausibility::MAX_RAW_COUNTS
+    };
+    let bound = bound_si / factor;
+    if let Some((index, value)) = plausibility::first_beyond(&got.samples, bound) {
+        return Err(DiagnoseError::ImplausibleValue {
+            channel: got.name.clone(),
+            index,
+            value,
+            unit: got.unit.trim().to_owned(),
+            bound,
+            quantity: quantity_name(want.quantity).to_owned(),
+        });
+    }
+    let Some(spikes) = plausibility::find_spikes(&got.samples) else {
+        return Ok(());
+    };
+    if spikes.dominate() {
+        return Err(DiagnoseError::ImplausibleRecord {
+            channel: got.name.clone(),
+            count: spikes.count,
+            first_index: spikes.first_index,
+            sigmas: plausibility::OUTLIER_SIGMAS,
+            peak_sigmas: spikes.peak_sigmas,
+            energy_percent: 100.0 * spikes.energy_fraction,
+        });
+    }
+    warnings.push(format!(
+        "channel `{}`: {} sample(s), the first at index {}, lie beyond {} robust standard \
+         deviations (a sensor glitch?); they carry {:.1}% of its energy and bias the features",
+        got.name,
+        spikes.count,
+        spikes.first_index,
+        plausibility::OUTLIER_SIGMAS,
+        100.0 * spikes.energy_fraction
+    ));
+    Ok(())
+}
+
+/// A channel at the contract's rate and in its unit.
+fn convert(samples: &[f64], factor: f64, decimation: usize) -> Vec<f64> {
+    let mut out = if decimation > 1 {
+        decimate(samples, decimation)
+    } else {
+        samples.to_vec()
+    };
+    if factor != 1.0 {
+        out.iter_mut().for_each(|s| *s *= factor);
+    }
+    out
 }
 
 /// Low-pass filters (zero phase, reflected ends) and keeps every `factor`-th sample.

@@ -69,17 +69,25 @@ impl DiagnosisModel {
                     .zip(&record.channels)
                     .map(|(name, s)| (name.as_str(), &s[w * n..(w + 1) * n]))
                     .collect();
+                // prepare() checked lengths, names, finiteness and bounds; the synchronous
+                // average may still not be representable, which is the record's fault.
                 let window = Window::new(&slices, rate, 1)
-                    .expect("prepare() checked lengths, names and finiteness");
-                features.push(self.selected_features_in_record(
+                    .map_err(|_| DiagnoseError::NonFiniteFeatures { window: w })?;
+                let f = self.selected_features_in_record(
                     &window,
                     record.shaft_speed_hz,
                     &noise,
                     scratch,
                     out,
-                ));
+                );
+                // A NaN feature would make every kernel value NaN and the verdict arbitrary.
+                if !f.iter().all(|v| v.is_finite()) {
+                    return Err(DiagnoseError::NonFiniteFeatures { window: w });
+                }
+                features.push(f);
             }
-        });
+            Ok(())
+        })?;
         let t1 = Instant::now();
         let predictions: Vec<WindowPrediction> =
             features.iter().map(|f| self.predict_features(f)).collect();

@@ -4,6 +4,8 @@
 //! - [`contract`]: the model's [`InputContract`], checked once against a request, which comes
 //!   out as a [`PreparedRecord`](contract::PreparedRecord) (channels in order, units converted,
 //!   resampled, at least one window);
+//! - [`plausibility`]: the physical bound of each quantity and the spike detector the contract
+//!   checks every used channel with;
 //! - [`diagnose`](mod@diagnose): `impl DiagnosisModel { diagnose_body, diagnose }`, the windows of a
 //!   record through the model ([`crate::learn::model`]);
 //! - [`rules`]: the verdict rule and the combination of windows, which training and evaluation
@@ -14,6 +16,7 @@
 
 pub mod contract;
 pub mod diagnose;
+pub mod plausibility;
 pub mod request;
 pub mod response;
 pub mod rules;

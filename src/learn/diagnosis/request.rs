@@ -204,6 +204,54 @@ pub enum DiagnoseError {
         /// Index of the first bad sample.
         index: usize,
     },
+    /// A sample lies beyond the physical bound of its quantity (a glitch or a wrong unit).
+    #[error("channel `{channel}`: sample {index} is {value:e} {unit}, beyond the physical bound of \
+             \u{b1}{bound:.4e} {unit} for {quantity} (a sensor glitch or a wrong unit; see docs/api.md)")]
+    ImplausibleValue {
+        /// The channel.
+        channel: String,
+        /// Index of the first sample beyond the bound.
+        index: usize,
+        /// Its value, in the request's unit.
+        value: f64,
+        /// The request's unit.
+        unit: String,
+        /// The bound in that unit.
+        bound: f64,
+        /// The channel's quantity.
+        quantity: String,
+    },
+    /// Isolated spikes carry so much of a channel's energy that the features would be theirs.
+    #[error(
+        "channel `{channel}`: {count} sample(s), the first at index {first_index}, lie \
+             beyond {sigmas} robust standard deviations of the record (up to {peak_sigmas:.0}) and \
+             carry {energy_percent:.0}% of its energy: a glitched sensor, not gear vibration; \
+             remove the spikes or check the sensor"
+    )]
+    ImplausibleRecord {
+        /// The channel.
+        channel: String,
+        /// How many samples are spikes.
+        count: usize,
+        /// Index of the first spike.
+        first_index: usize,
+        /// The spike threshold, robust sigmas.
+        sigmas: f64,
+        /// The largest spike, robust sigmas.
+        peak_sigmas: f64,
+        /// Share of the channel's energy in the spikes, percent.
+        energy_percent: f64,
+    },
+    /// The features of a window are not finite numbers (a record the bounds let through but the
+    /// feature extractor cannot represent).
+    #[error(
+        "window {window}: the features of this record are not finite numbers; its values \
+             are implausible for the model"
+    )]
+    NonFiniteFeatures {
+        /// Index of the window.
+        window: usize,
+    },
     /// A channel is longer than accepted.
     #[error("channel `{channel}` has {samples} samples; at most {max} are accepted per channel")]
     TooManySamples {

@@ -1,0 +1,194 @@
+//! Hostile values in a record: samples no sensor reports, a glitch spike inside the bounds, and
+//! a seeded sweep of odd but finite records. Each gets a 422 naming the channel and index, a
+//! warning, or a verdict whose numbers are numbers; never a 500 or a null.
+
+use serde_json::{json, Value};
+
+use crate::support::{assert_still_serving, config, Server};
+
+/// One simulated record of `duration_s` in the /diagnose shape.
+async fn record(server: &Server, crack_depth_mm: f64, duration_s: f64, seed: u64) -> Value {
+    let r = server
+        .post_json(
+            "/simulate",
+            "/simulate",
+            &json!({"crack_depth_mm": crack_depth_mm, "seed": seed, "snr_db": 30,
+                    "duration_s": duration_s}),
+        )
+        .await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    r.body
+}
+
+fn set_samples(record: &mut Value, f: impl Fn(usize, f64) -> f64) {
+    for c in record["channels"].as_array_mut().unwrap() {
+        let samples: Vec<f64> = c["samples"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .enumerate()
+            .map(|(i, v)| f(i, v.as_f64().unwrap()))
+            .collect();
+        c["samples"] = json!(samples);
+    }
+}
+
+/// The warnings of a 200 answer (the field is left out when there are none).
+fn warnings(body: &Value) -> Vec<String> {
+    body["warnings"]
+        .as_array()
+        .map(|w| w.iter().map(|s| s.as_str().unwrap().to_string()).collect())
+        .unwrap_or_default()
+}
+
+/// Panics unless a 200 answer has finite numbers where the schema promises numbers.
+fn assert_numbers(body: &Value) {
+    let depth = &body["crack_depth_mm"];
+    assert!(depth.as_f64().is_some_and(f64::is_finite), "{body}");
+    for (class, p) in body["probabilities"].as_object().unwrap() {
+        let p = p.as_f64().unwrap_or(f64::NAN);
+        assert!((0.0..=1.0).contains(&p), "{class}: {body}");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn samples_beyond_the_physical_bound_are_a_422_naming_channel_and_index() {
+    let server = Server::start(config("plausible-bound")).await;
+    let window = server.window(0.0, 3).await;
+    let mut huge = window.clone();
+    set_samples(&mut huge, |_, _| 1e308);
+    let r = server.post_json("/diagnose", "/diagnose", &huge).await;
+    r.assert_problem(422, "sample 0 is 1e308 m/s^2");
+    assert_eq!(
+        r.problem_type(),
+        "urn:gearbox-diag:problem:implausible-record"
+    );
+
+    let mut one = record(&server, 0.0, 1.0, 4).await;
+    let name = one["channels"][0]["name"].as_str().unwrap().to_string();
+    one["channels"][0]["samples"][9000] = json!(1e160);
+    let r = server.post_json("/diagnose", "/diagnose", &one).await;
+    r.assert_problem(422, &format!("channel `{name}`: sample 9000 is 1e160"));
+
+    // In g the bound is the same acceleration, so 1e5 g (about 1e6 m/s^2) is refused too.
+    let mut in_g = window.clone();
+    for c in in_g["channels"].as_array_mut().unwrap() {
+        c["unit"] = json!("g");
+    }
+    in_g["channels"][0]["samples"][5] = json!(2e5);
+    let r = server.post_json("/diagnose", "/diagnose", &in_g).await;
+    r.assert_problem(422, "sample 5 is 2e5 g");
+
+    let batch = json!({"records": [window.clone(), huge]});
+    let r = server.post_json("/diagnose", "/diagnose", &batch).await;
+    r.assert_problem(422, "record 1");
+    assert_eq!(
+        r.problem_type(),
+        "urn:gearbox-diag:problem:implausible-record"
+    );
+    assert_still_serving(&server, &window).await;
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_spike_inside_the_bound_warns_or_is_refused_but_never_reads_as_a_crack() {
+    let server = Server::start(config("plausible-spike")).await;
+    let healthy = record(&server, 0.0, 1.0, 5).await;
+    let r = server.post_json("/diagnose", "/diagnose", &healthy).await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    let spike_free = warnings(&r.body)
+        .iter()
+        .all(|w| !w.contains("robust standard deviations"));
+    assert!(spike_free, "a clean record warns of spikes: {}", r.body);
+
+    // A glitch of 1e5 m/s^2 (well inside the bound) in a record of a few m/s^2.
+    let mut glitch = healthy.clone();
+    glitch["channels"][0]["samples"][12_345] = json!(1e5);
+    let r = server.post_json("/diagnose", "/diagnose", &glitch).await;
+    r.assert_problem(422, "index 12345");
+    assert_eq!(
+        r.problem_type(),
+        "urn:gearbox-diag:problem:implausible-record"
+    );
+
+    // A smaller spike that carries little energy: served, with a warning naming it.
+    let mut small = healthy.clone();
+    let rms = {
+        let s = small["channels"][0]["samples"].as_array().unwrap();
+        (s.iter().map(|v| v.as_f64().unwrap().powi(2)).sum::<f64>() / s.len() as f64).sqrt()
+    };
+    small["channels"][0]["samples"][100] = json!(30.0 * rms);
+    let r = server.post_json("/diagnose", "/diagnose", &small).await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    assert_numbers(&r.body);
+    let warned = warnings(&r.body)
+        .iter()
+        .any(|w| w.contains("the first at index 100") && w.contains("robust standard deviations"));
+    assert!(warned, "{}", r.body);
+
+    // The deepest simulated crack is vibration, not a glitch: no spike warning.
+    let cracked = record(&server, 3.8, 1.0, 6).await;
+    let r = server.post_json("/diagnose", "/diagnose", &cracked).await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    assert_numbers(&r.body);
+    let spike_free = warnings(&r.body)
+        .iter()
+        .all(|w| !w.contains("robust standard deviations"));
+    assert!(spike_free, "a cracked record warns of spikes: {}", r.body);
+    server.shutdown().await;
+}
+
+/// A seeded sweep of finite records: random magnitudes from 1e-300 to 1e308, constants,
+/// single spikes, alternating extremes. None may get a 5xx or a null number.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn no_finite_record_reaches_a_500_or_a_null_number() {
+    let server = Server::start(config("plausible-sweep")).await;
+    let window = server.window(2.0, 7).await;
+    let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
+    let mut next = move || {
+        // xorshift64*: a fixed sequence, so a failure reproduces.
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        (state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (mut served, mut refused) = (0, 0);
+    for case in 0..60 {
+        let exponent = -300.0 + next() * 608.0;
+        let scale = 10f64.powf(exponent);
+        let shape = case % 4;
+        let spike_at = (next() * 900.0) as usize;
+        let mut body = window.clone();
+        set_samples(&mut body, |i, v| match shape {
+            0 => v * scale,
+            1 => scale,
+            2 if i == spike_at => scale,
+            2 => v,
+            _ => {
+                if i % 2 == 0 {
+                    scale
+                } else {
+                    -scale
+                }
+            }
+        });
+        let r = server.post_json("/diagnose", "/diagnose", &body).await;
+        match r.status {
+            200 => {
+                assert_numbers(&r.body);
+                served += 1;
+            }
+            422 => refused += 1,
+            s => panic!(
+                "case {case} (shape {shape}, scale {scale:e}): {s} {}",
+                r.body
+            ),
+        }
+    }
+    assert!(
+        served > 0 && refused > 0,
+        "{served} served, {refused} refused"
+    );
+    assert_still_serving(&server, &window).await;
+    server.shutdown().await;
+}
