@@ -284,6 +284,9 @@ async fn simulate_refuses_what_it_cannot_simulate_with_a_precise_4xx() {
         (json!({"snr_db": 1e9}), "snr"),
         // Found by schemathesis: a huge phase used to hang the integrator past the timeout.
         (json!({"crack_phase_rad": -5.7e16}), "crack_phase_rad"),
+        // serde would read a struct from an array by position; only an object is a request.
+        (json!([]), "json object"),
+        (json!([30.0, 48.8]), "json object"),
     ] {
         let r = server.post_json("/simulate", "/simulate", &body).await;
         assert_eq!(r.status, 422, "{body}: {}", r.body);

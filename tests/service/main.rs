@@ -5,6 +5,7 @@
 //! what the server sends. One file per concern, the harness in `support`:
 //! - `contract`: routes and operations against the spec, every endpoint once, the checker;
 //! - `diagnose`: bad input to /diagnose and /simulate;
+//! - `auth`: the admin token's scheme and the rate limit on wrong tokens;
 //! - `admin`: the token, retraining, jobs, the registry, activation, named models, hot swap;
 //! - `datasets`: uploads of labelled recordings and a model trained on them;
 //! - `disk`: the model directory at startup: corrupt bundled files, copied versions, stale temps;
@@ -12,6 +13,7 @@
 //! - `plausible`: values no sensor reports, glitch spikes, a seeded sweep of odd records.
 
 mod admin;
+mod auth;
 mod contract;
 mod datasets;
 mod diagnose;
