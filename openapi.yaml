@@ -322,6 +322,7 @@ paths:
         '400': {$ref: '#/components/responses/BadRequest'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '429': {$ref: '#/components/responses/TooManyAuthFailures'}
+        '507': {$ref: '#/components/responses/InsufficientStorage'}
         '404': {$ref: '#/components/responses/NotFound'}
         '409': {$ref: '#/components/responses/Conflict'}
         '503': {$ref: '#/components/responses/Unavailable'}
@@ -402,6 +403,7 @@ paths:
         '400': {$ref: '#/components/responses/BadRequest'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '429': {$ref: '#/components/responses/TooManyAuthFailures'}
+        '507': {$ref: '#/components/responses/InsufficientStorage'}
         '404': {$ref: '#/components/responses/NotFound'}
         '413': {$ref: '#/components/responses/TooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
@@ -438,6 +440,7 @@ paths:
               schema: {$ref: '#/components/schemas/DatasetSummary'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '429': {$ref: '#/components/responses/TooManyAuthFailures'}
+        '507': {$ref: '#/components/responses/InsufficientStorage'}
         '404': {$ref: '#/components/responses/NotFound'}
         '409': {$ref: '#/components/responses/Conflict'}
         '503': {$ref: '#/components/responses/Unavailable'}
@@ -472,6 +475,11 @@ components:
       headers:
         Retry-After:
           schema: {type: integer}
+      content:
+        application/problem+json:
+          schema: {$ref: '#/components/schemas/Problem'}
+    InsufficientStorage:
+      description: The model directory's disk or quota is full (`insufficient-storage`); the detail is the OS error. Nothing was changed.
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
@@ -514,7 +522,7 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     Unavailable:
-      description: Draining for shutdown, at the in-flight cap, or over the request timeout.
+      description: Draining for shutdown, at the in-flight cap, over the request timeout, or the model directory refused a read or write (`storage-unavailable`, read-only, permission denied, I/O error; the detail is the OS error).
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}

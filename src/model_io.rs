@@ -25,6 +25,7 @@ fn io_error(path: &Path, e: &std::io::Error) -> ModelFileError {
     ModelFileError::Io {
         path: path.display().to_string(),
         message: e.to_string(),
+        kind: e.kind(),
     }
 }
 

@@ -50,6 +50,8 @@ pub enum ModelFileError {
         path: String,
         /// The OS error.
         message: String,
+        /// Its kind, so the service can tell a full disk from a read-only one.
+        kind: std::io::ErrorKind,
     },
     /// The first line is not a model-file header.
     #[error("not a gearbox-diag model file: {0}")]

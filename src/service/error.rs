@@ -23,7 +23,7 @@ use super::models::{BadModelName, UnknownModel};
 use super::registry::RegistryError;
 use super::simulate::SimulateError;
 use super::upload::UploadError;
-use crate::learn::DiagnoseError;
+use crate::learn::{DiagnoseError, ModelFileError};
 
 /// Media type of every error body.
 pub const PROBLEM_JSON: &str = "application/problem+json";
@@ -169,6 +169,10 @@ pub enum Kind {
     ImplausibleRecord,
     /// 409 `conflict`.
     Conflict,
+    /// 507 `insufficient-storage`: the disk or the quota is full.
+    InsufficientStorage,
+    /// 503 `storage-unavailable`: the disk refused otherwise (read-only, permission, I/O).
+    StorageUnavailable,
     /// 500 `internal`: logged in full, sent as a generic message.
     Internal,
 }
@@ -191,6 +195,8 @@ impl Kind {
             Kind::Unauthorized => StatusCode::UNAUTHORIZED,
             Kind::AdminDisabled | Kind::NotFound | Kind::UnknownModel => StatusCode::NOT_FOUND,
             Kind::Conflict => StatusCode::CONFLICT,
+            Kind::InsufficientStorage => StatusCode::INSUFFICIENT_STORAGE,
+            Kind::StorageUnavailable => StatusCode::SERVICE_UNAVAILABLE,
             Kind::Internal => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -216,6 +222,8 @@ impl Kind {
             Kind::InvalidRecording => "invalid-recording",
             Kind::ImplausibleRecord => "implausible-record",
             Kind::Conflict => "conflict",
+            Kind::InsufficientStorage => "insufficient-storage",
+            Kind::StorageUnavailable => "storage-unavailable",
             Kind::Internal => "internal",
         }
     }
@@ -285,7 +293,7 @@ fn retrain_kind(e: &RetrainError) -> Kind {
         | RetrainError::BadModelName(_) => Kind::Unprocessable,
         // Only an id the store does not know is the client's; a disk failure is ours.
         RetrainError::Dataset(inner) => match dataset_kind(inner) {
-            Kind::Internal => Kind::Internal,
+            k @ (Kind::InsufficientStorage | Kind::StorageUnavailable) => k,
             _ => Kind::Unprocessable,
         },
     }
@@ -304,14 +312,24 @@ fn job_kind(e: &JobError) -> Kind {
 fn registry_kind(e: &RegistryError) -> Kind {
     match e {
         RegistryError::BadVersion(_) | RegistryError::UnknownVersion { .. } => Kind::NotFound,
+        // A file that could not be read is the disk's fault, not the file's.
+        RegistryError::Corrupt {
+            source: ModelFileError::Io { kind, .. },
+            ..
+        }
+        | RegistryError::Write {
+            source: ModelFileError::Io { kind, .. },
+            ..
+        } => storage_kind(*kind),
         RegistryError::Corrupt { .. }
         | RegistryError::VersionMismatch { .. }
         | RegistryError::CorruptBundled { .. } => Kind::Conflict,
-        RegistryError::Io { .. } => Kind::Internal,
+        RegistryError::Write { .. } => Kind::Internal,
+        RegistryError::Io { source, .. } => storage_kind(source.kind()),
     }
 }
 
-/// The client's input is a 422, an unknown id a 404, the disk a 500.
+/// The client's input is a 422, an unknown id a 404, the disk a 507 or 503.
 fn dataset_kind(e: &DatasetError) -> Kind {
     match e {
         DatasetError::Recording(_) => Kind::InvalidRecording,
@@ -321,7 +339,20 @@ fn dataset_kind(e: &DatasetError) -> Kind {
         | DatasetError::NotUploaded { .. }
         | DatasetError::NotListed(_) => Kind::Unprocessable,
         DatasetError::Unknown(_) => Kind::NotFound,
-        DatasetError::Io { .. } => Kind::Internal,
+        DatasetError::Io { source, .. } => storage_kind(source.kind()),
+    }
+}
+
+/// A file system error as a status: a full disk or quota is 507 (the operator must free
+/// space), anything else the disk refuses (read-only, permission denied, an I/O error) is 503.
+/// Neither is a bug, so the detail is the OS error, not the generic internal message.
+pub fn storage_kind(kind: std::io::ErrorKind) -> Kind {
+    use std::io::ErrorKind;
+    match kind {
+        ErrorKind::StorageFull | ErrorKind::QuotaExceeded | ErrorKind::FileTooLarge => {
+            Kind::InsufficientStorage
+        }
+        _ => Kind::StorageUnavailable,
     }
 }
 
@@ -497,5 +528,61 @@ fn generic_problem(
         detail,
         instance: None,
         request_id: None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::{Error, ErrorKind};
+
+    fn status_of(e: AppError) -> (StatusCode, String) {
+        let kind = e.kind();
+        (kind.status(), format!("{}: {e}", kind.slug()))
+    }
+
+    #[test]
+    fn a_full_disk_is_507_and_other_disk_refusals_are_503_with_the_os_error() {
+        for (kind, status) in [
+            (ErrorKind::StorageFull, StatusCode::INSUFFICIENT_STORAGE),
+            (ErrorKind::QuotaExceeded, StatusCode::INSUFFICIENT_STORAGE),
+            (
+                ErrorKind::ReadOnlyFilesystem,
+                StatusCode::SERVICE_UNAVAILABLE,
+            ),
+            (ErrorKind::PermissionDenied, StatusCode::SERVICE_UNAVAILABLE),
+            (ErrorKind::Other, StatusCode::SERVICE_UNAVAILABLE),
+        ] {
+            let registry = AppError::Registry(RegistryError::Io {
+                action: "cannot write",
+                path: "models/active".into(),
+                source: Error::new(kind, "the disk says no"),
+            });
+            let (got, detail) = status_of(registry);
+            assert_eq!(got, status, "{kind:?}: {detail}");
+            assert!(detail.contains("the disk says no"), "{detail}");
+            let dataset = AppError::Dataset(DatasetError::Io {
+                action: "cannot create",
+                path: "models/datasets/x".into(),
+                source: Error::new(kind, "the disk says no"),
+            });
+            assert_eq!(status_of(dataset).0, status, "{kind:?}");
+        }
+        // A model file that could not be written says so, and is the disk's status.
+        let write = AppError::Registry(RegistryError::Write {
+            path: "models/versions/v2.model".into(),
+            source: ModelFileError::Io {
+                path: "models/versions/v2.model".into(),
+                message: "No space left on device (os error 28)".into(),
+                kind: ErrorKind::StorageFull,
+            },
+        });
+        let (got, detail) = status_of(write);
+        assert_eq!(got, StatusCode::INSUFFICIENT_STORAGE);
+        assert!(
+            detail.starts_with("insufficient-storage: cannot write model file"),
+            "{detail}"
+        );
+        assert!(!detail.contains("cannot be loaded"), "{detail}");
     }
 }

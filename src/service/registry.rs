@@ -76,6 +76,14 @@ pub enum RegistryError {
         /// What is wrong with it.
         source: ModelFileError,
     },
+    /// A model file could not be written (the disk, not the model).
+    #[error("cannot write model file {path}: {source}")]
+    Write {
+        /// The file.
+        path: String,
+        /// The OS error, with its kind.
+        source: ModelFileError,
+    },
     /// A file system operation failed.
     #[error("{action} {path}: {source}")]
     Io {
@@ -219,9 +227,10 @@ impl ModelRegistry {
         let path = self.path_of(model.version())?;
         let versions = self.dir.join(VERSIONS_DIR);
         fs::create_dir_all(&versions).map_err(io_error("cannot create", &versions))?;
+        // A failed write is the disk's (full, read-only), never the model's: not `Corrupt`.
         model
             .save_atomic(&path)
-            .map_err(|source| RegistryError::Corrupt {
+            .map_err(|source| RegistryError::Write {
                 path: path.display().to_string(),
                 source,
             })?;

@@ -86,3 +86,47 @@ fn startup_sweeps_temporary_files_and_keeps_everything_else() {
     drop(state);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_directory_the_disk_refuses_is_a_503_with_the_os_error_not_a_500() {
+    let server = Server::start(config("disk-refuses")).await;
+    // A file where the named registries and the datasets folder belong: every write under
+    // them fails with ENOTDIR, as a read-only or broken volume would (root ignores modes).
+    let dir = server.state.store.dir().to_path_buf();
+    std::fs::write(dir.join("named"), b"not a folder").unwrap();
+    std::fs::write(dir.join("datasets"), b"not a folder").unwrap();
+
+    let version = server.get("/model?model=spectraquest").await.body["version"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let r = server
+        .activate(&format!(
+            "/admin/models/{version}/activate?model=spectraquest"
+        ))
+        .await;
+    r.assert_problem(503, "cannot create");
+    assert_eq!(
+        r.problem_type(),
+        "urn:gearbox-diag:problem:storage-unavailable"
+    );
+    assert!(
+        !r.body["detail"].as_str().unwrap().contains("bug"),
+        "{}",
+        r.body
+    );
+
+    let r = server
+        .upload(&[
+            ("manifest", None, crate::support::MANIFEST),
+            ("file", Some("h.csv"), crate::support::HEALTHY_CSV),
+            ("file", Some("recordings/b.csv"), crate::support::BROKEN_CSV),
+        ])
+        .await;
+    assert_eq!(r.status, 503, "{}", r.body);
+    assert_eq!(
+        r.problem_type(),
+        "urn:gearbox-diag:problem:storage-unavailable"
+    );
+    server.shutdown().await;
+}
