@@ -28,7 +28,7 @@ pub const MODEL_EXTENSION: &str = "model";
 const ACTIVE_FILE: &str = "active";
 
 /// Folder of the version files.
-const VERSIONS_DIR: &str = "versions";
+pub const VERSIONS_DIR: &str = "versions";
 
 /// Why a registry operation failed.
 #[derive(Debug, thiserror::Error)]
@@ -36,13 +36,37 @@ pub enum RegistryError {
     /// A version name that cannot be a file name.
     #[error("`{0}` is not a model version (letters, digits, `.`, `_` and `-`, at most 128)")]
     BadVersion(String),
-    /// No file for this version.
-    #[error("no model version `{version}` in {dir}")]
+    /// No file for this version (the message names no server path: it goes to clients).
+    #[error("no model version `{version}` in this model's registry (GET /admin/models lists the versions)")]
     UnknownVersion {
         /// The version asked for.
         version: String,
-        /// The model directory.
-        dir: String,
+    },
+    /// A version file holds another version than its name says (a file copied over another).
+    #[error(
+        "model file {path} holds version `{inside}`, not `{version}`: it was copied or \
+             renamed over another version's file; restore `{version}` or save the model under \
+             its own name"
+    )]
+    VersionMismatch {
+        /// The file.
+        path: String,
+        /// The version its name says.
+        version: String,
+        /// The version inside it.
+        inside: String,
+    },
+    /// A bundled model file that is present but does not load: served silently without it, a
+    /// plant would get answers from whatever else the name falls back to, so startup stops.
+    #[error(
+        "bundled model file {path} cannot be loaded: {source}; replace it with a good copy, \
+             or remove it to serve the copy compiled into the binary"
+    )]
+    CorruptBundled {
+        /// The file.
+        path: String,
+        /// What is wrong with it.
+        source: ModelFileError,
     },
     /// The file exists but is not a valid model.
     #[error("model file {path} cannot be loaded: {source}")]
@@ -50,6 +74,14 @@ pub enum RegistryError {
         /// The file.
         path: String,
         /// What is wrong with it.
+        source: ModelFileError,
+    },
+    /// A model file could not be written (the disk, not the model).
+    #[error("cannot write model file {path}: {source}")]
+    Write {
+        /// The file.
+        path: String,
+        /// The OS error, with its kind.
         source: ModelFileError,
     },
     /// A file system operation failed.
@@ -167,13 +199,22 @@ impl ModelRegistry {
         if !path.exists() {
             return Err(RegistryError::UnknownVersion {
                 version: version.to_string(),
-                dir: self.dir.display().to_string(),
             });
         }
-        DiagnosisModel::load(&path).map_err(|source| RegistryError::Corrupt {
+        let model = DiagnosisModel::load(&path).map_err(|source| RegistryError::Corrupt {
             path: path.display().to_string(),
             source,
-        })
+        })?;
+        // The file name is what the pointer and the API say; the version inside is what
+        // /diagnose reports. They must agree, or answers carry a version nobody activated.
+        if model.version() != version {
+            return Err(RegistryError::VersionMismatch {
+                path: path.display().to_string(),
+                version: version.to_string(),
+                inside: model.version().to_string(),
+            });
+        }
+        Ok(model)
     }
 
     /// True if a file for `version` exists.
@@ -186,9 +227,10 @@ impl ModelRegistry {
         let path = self.path_of(model.version())?;
         let versions = self.dir.join(VERSIONS_DIR);
         fs::create_dir_all(&versions).map_err(io_error("cannot create", &versions))?;
+        // A failed write is the disk's (full, read-only), never the model's: not `Corrupt`.
         model
             .save_atomic(&path)
-            .map_err(|source| RegistryError::Corrupt {
+            .map_err(|source| RegistryError::Write {
                 path: path.display().to_string(),
                 source,
             })?;
@@ -231,6 +273,14 @@ impl ModelRegistry {
                 .and_then(|m| m.modified().ok())
                 .map(time::OffsetDateTime::from);
             let (name, held_out_accuracy, error) = match DiagnosisModel::load(&path) {
+                Ok(model) if model.version() != version => (
+                    Some(model.name().to_string()),
+                    None,
+                    Some(format!(
+                        "the file holds version `{}`, not `{version}`",
+                        model.version()
+                    )),
+                ),
                 Ok(model) => (
                     Some(model.name().to_string()),
                     Some(model.held_out_accuracy()),
