@@ -64,6 +64,7 @@ paths:
                   - $ref: '#/components/schemas/DiagnoseBatchResponse'
         '400': {$ref: '#/components/responses/BadRequest'}
         '404': {$ref: '#/components/responses/UnknownModel'}
+        '408': {$ref: '#/components/responses/BodyTimeout'}
         '413': {$ref: '#/components/responses/TooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
         '422': {$ref: '#/components/responses/Unprocessable'}
@@ -118,6 +119,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/DiagnoseRequest'}
         '400': {$ref: '#/components/responses/BadRequest'}
+        '408': {$ref: '#/components/responses/BodyTimeout'}
         '413': {$ref: '#/components/responses/TooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
         '422': {$ref: '#/components/responses/Unprocessable'}
@@ -210,6 +212,7 @@ paths:
         '401': {$ref: '#/components/responses/Unauthorized'}
         '404': {$ref: '#/components/responses/NotFound'}
         '409': {$ref: '#/components/responses/Conflict'}
+        '408': {$ref: '#/components/responses/BodyTimeout'}
         '413': {$ref: '#/components/responses/TooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
         '422': {$ref: '#/components/responses/Unprocessable'}
@@ -395,6 +398,7 @@ paths:
         '400': {$ref: '#/components/responses/BadRequest'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '404': {$ref: '#/components/responses/NotFound'}
+        '408': {$ref: '#/components/responses/BodyTimeout'}
         '413': {$ref: '#/components/responses/TooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
         '422': {$ref: '#/components/responses/Unprocessable'}
@@ -472,6 +476,11 @@ components:
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
+    BodyTimeout:
+      description: The body stopped arriving (`--body-idle-timeout-s`) or was not complete in `--body-read-timeout-s` (`body-timeout`).
+      content:
+        application/problem+json:
+          schema: {$ref: '#/components/schemas/Problem'}
     TooLarge:
       description: The body exceeds the configured limit.
       content:
@@ -543,6 +552,7 @@ components:
       properties:
         records:
           type: array
+          description: The whole body must fit in `--body-limit-bytes` (16 MiB by default, about 20 one-second records at 20 kHz), which binds long before the count limit.
           minItems: 1
           maxItems: 1000
           items: {$ref: '#/components/schemas/DiagnoseRequest'}

@@ -320,6 +320,14 @@ fn diagnose_matches_the_dataset_path_and_batches_keep_order() {
         }
         other => panic!("{other:?}"),
     }
+    // A set cancel flag stops a batch before its next record.
+    let cancelled = model
+        .diagnose_body_until(&batch, &AtomicBool::new(true))
+        .unwrap_err();
+    assert!(
+        matches!(cancelled, DiagnoseError::Cancelled { done: 0 }),
+        "{cancelled:?}"
+    );
 }
 
 #[test]

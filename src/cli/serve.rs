@@ -10,6 +10,7 @@ use crate::service::{self, AppState, LogFormat, ServeConfig};
 /// Runs the server until SIGTERM or ctrl-c.
 pub fn run(config: ServeConfig) -> Result<(), String> {
     init_logging(config.log_format);
+    service::admission::tune_allocator();
     let state = AppState::new(&config).map_err(|e| format!("cannot start the server: {e}"))?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()

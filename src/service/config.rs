@@ -11,6 +11,8 @@ use std::time::Duration;
 
 use clap::{CommandFactory, FromArgMatches, Parser, ValueEnum};
 
+use super::connections::ConnectionLimits;
+
 /// Log line format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum LogFormat {
@@ -38,6 +40,10 @@ pub struct ServeConfig {
     /// Largest accepted request body.
     #[arg(long, env = "GEARBOX_BODY_LIMIT_BYTES", default_value_t = 16 * 1024 * 1024)]
     pub body_limit_bytes: usize,
+    /// Bytes of request bodies held in memory at once over all requests; a body waits (before it
+    /// is read) until it fits. At least --body-limit-bytes.
+    #[arg(long, env = "GEARBOX_BODY_BUFFER_BYTES", default_value_t = 128 * 1024 * 1024)]
+    pub body_buffer_bytes: usize,
     /// Largest multipart upload of recordings (POST /admin/datasets), streamed to disk.
     #[arg(long, env = "GEARBOX_UPLOAD_LIMIT_BYTES", default_value_t = 256 * 1024 * 1024)]
     pub upload_limit_bytes: usize,
@@ -50,6 +56,23 @@ pub struct ServeConfig {
     /// Requests in flight at once over all routes; more are answered 503 at once.
     #[arg(long, env = "GEARBOX_MAX_IN_FLIGHT", default_value_t = 1024)]
     pub max_in_flight: usize,
+    /// Connections served at once; more are accepted only for /health and /ready.
+    #[arg(long, env = "GEARBOX_MAX_CONNECTIONS", default_value_t = 512)]
+    pub max_connections: usize,
+    /// Connections accepted beyond --max-connections for /health and /ready only (the oldest is
+    /// closed when all are taken).
+    #[arg(long, env = "GEARBOX_RESERVED_CONNECTIONS", default_value_t = 32)]
+    pub reserved_connections: usize,
+    /// Time a client has to send a request's headers; also how long an idle keep-alive
+    /// connection stays open.
+    #[arg(long, env = "GEARBOX_HEADER_READ_TIMEOUT_S", default_value_t = 10.0)]
+    pub header_read_timeout_s: f64,
+    /// A request body that sends nothing for this long is answered 408.
+    #[arg(long, env = "GEARBOX_BODY_IDLE_TIMEOUT_S", default_value_t = 5.0)]
+    pub body_idle_timeout_s: f64,
+    /// A request body not complete after this long is answered 408.
+    #[arg(long, env = "GEARBOX_BODY_READ_TIMEOUT_S", default_value_t = 20.0)]
+    pub body_read_timeout_s: f64,
     /// Threads running diagnoses and simulations (0: one per CPU core).
     #[arg(long, env = "GEARBOX_WORKERS", default_value_t = 0)]
     pub workers: usize,
@@ -97,6 +120,8 @@ impl Default for ServeConfig {
 pub struct Limits {
     /// Largest accepted body.
     pub body_limit_bytes: usize,
+    /// Bytes of bodies buffered at once.
+    pub body_buffer_bytes: usize,
     /// Largest multipart upload.
     pub upload_limit_bytes: usize,
     /// Largest JSON upload.
@@ -105,6 +130,12 @@ pub struct Limits {
     pub request_timeout: Duration,
     /// Requests in flight over all routes.
     pub max_in_flight: usize,
+    /// Connections served at once, the reserve for probes beyond, and the header timeout.
+    pub connections: ConnectionLimits,
+    /// Longest pause within a request body.
+    pub body_idle_timeout: Duration,
+    /// Longest time to read a whole request body.
+    pub body_read_timeout: Duration,
     /// Diagnosis/simulation worker threads.
     pub workers: usize,
     /// Requests allowed to wait for a worker.
@@ -155,6 +186,12 @@ impl ServeConfig {
                 self.simulate_max_duration_s
             ));
         }
+        if self.body_buffer_bytes < self.body_limit_bytes {
+            return Err(format!(
+                "--body-buffer-bytes {}: expected at least --body-limit-bytes ({})",
+                self.body_buffer_bytes, self.body_limit_bytes
+            ));
+        }
         let workers = if self.workers == 0 {
             std::thread::available_parallelism().map_or(2, usize::from)
         } else {
@@ -162,6 +199,7 @@ impl ServeConfig {
         };
         Ok(Limits {
             body_limit_bytes: at_least_one("body-limit-bytes", self.body_limit_bytes)?,
+            body_buffer_bytes: self.body_buffer_bytes,
             upload_limit_bytes: at_least_one("upload-limit-bytes", self.upload_limit_bytes)?,
             upload_json_limit_bytes: at_least_one(
                 "upload-json-limit-bytes",
@@ -169,6 +207,17 @@ impl ServeConfig {
             )?,
             request_timeout: seconds("request-timeout-s", self.request_timeout_s, false)?,
             max_in_flight: at_least_one("max-in-flight", self.max_in_flight)?,
+            connections: ConnectionLimits {
+                max_connections: at_least_one("max-connections", self.max_connections)?,
+                reserved_connections: self.reserved_connections,
+                header_read_timeout: seconds(
+                    "header-read-timeout-s",
+                    self.header_read_timeout_s,
+                    false,
+                )?,
+            },
+            body_idle_timeout: seconds("body-idle-timeout-s", self.body_idle_timeout_s, false)?,
+            body_read_timeout: seconds("body-read-timeout-s", self.body_read_timeout_s, false)?,
             workers,
             queue: self.queue,
             simulate_max_duration_s: self.simulate_max_duration_s,

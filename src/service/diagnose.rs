@@ -1,9 +1,11 @@
 //! `POST /diagnose`: one record or a batch in, verdicts out.
 //!
-//! The handler only checks the content type and takes the model (`?model=NAME`, `default`
-//! without); parsing (a 40 kB body
-//! per 0.05 s window of two channels) and the diagnosis itself run together on a worker thread.
-//! The model is taken once, before the work starts: a swap during the request does not affect it.
+//! The handler checks the content type, takes the model (`?model=NAME`, `default` without), and
+//! then, in this order: a place in the diagnosis queue (429 at once when it is full), room for
+//! the body in the memory budget, the body itself. Parsing (a 40 kB body per 0.05 s window of two
+//! channels) and the diagnosis run together on a worker thread, which stops between the records
+//! of a batch once the request has timed out or its client has gone. The model is taken once,
+//! before the work starts: a swap during the request does not affect it.
 
 use std::sync::Arc;
 
@@ -30,12 +32,34 @@ async fn diagnose(
 ) -> Result<Json<DiagnoseReply>, AppError> {
     let active = state.requested_model(query.model.as_deref())?;
     body::require_json(&headers)?;
-    let bytes = body::read(request_body, state.limits.body_limit_bytes).await?;
-    let reply = state
-        .compute
-        .run("diagnosis workers", move || {
+    // Admitted before the body is read: a request the queue refuses never buffers its body.
+    let admission = match state.compute.admit("diagnosis workers") {
+        Ok(admission) => admission,
+        Err(refused) => {
+            // Read and drop the body (bounded) so the client sees the 429, not a broken pipe.
+            body::discard(request_body).await;
+            return Err(refused);
+        }
+    };
+    // Then it waits until its body fits in the memory budget (the body and its parse are held
+    // until the work ends), for at most half the request timeout: then it is refused with a 429
+    // the client can read (its body is read and dropped), rather than cut mid-upload.
+    let limit = state.limits.body_limit_bytes;
+    let expected = body::expected_len(&request_body, limit);
+    let wait = state.limits.request_timeout / 2;
+    let Ok(reservation) = tokio::time::timeout(wait, state.body_budget.reserve(expected)).await
+    else {
+        body::discard(request_body).await;
+        return Err(AppError::Overloaded {
+            what: "request body buffer",
+        });
+    };
+    let bytes = body::read(request_body, limit).await?;
+    let reply = admission
+        .run_cancellable(move |cancel| {
+            let _reservation = reservation;
             let request: DiagnoseBody = body::from_slice(&bytes)?;
-            Ok::<_, AppError>(active.model.diagnose_body(&request)?)
+            Ok::<_, AppError>(active.model.diagnose_body_until(&request, cancel)?)
         })
         .await??;
     let mut count = |r: &DiagnoseResponse| {

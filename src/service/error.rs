@@ -80,6 +80,13 @@ pub enum AppError {
         /// The cap (--max-in-flight).
         limit: usize,
     },
+    /// Every connection slot is taken; this connection was accepted for health probes only.
+    #[error("the server holds its maximum of open connections; this one may ask only /health or /ready (retry after a moment)")]
+    TooManyConnections,
+    /// A request body stopped arriving (`--body-idle-timeout-s`) or took too long in all
+    /// (`--body-read-timeout-s`).
+    #[error("the request body {0}")]
+    BodyTimeout(String),
     /// The server is shutting down.
     #[error("{0}")]
     NotReady(&'static str),
@@ -127,6 +134,8 @@ pub enum AppError {
 pub enum Kind {
     /// 415 `unsupported-media-type`.
     UnsupportedMediaType,
+    /// 408 `body-timeout`.
+    BodyTimeout,
     /// 400 `empty-body`.
     EmptyBody,
     /// 400 `invalid-json`.
@@ -175,6 +184,7 @@ impl Kind {
                 StatusCode::UNPROCESSABLE_ENTITY
             }
             Kind::BodyTooLarge => StatusCode::PAYLOAD_TOO_LARGE,
+            Kind::BodyTimeout => StatusCode::REQUEST_TIMEOUT,
             Kind::Overloaded => StatusCode::TOO_MANY_REQUESTS,
             Kind::NotReady | Kind::AtCapacity => StatusCode::SERVICE_UNAVAILABLE,
             Kind::Unauthorized => StatusCode::UNAUTHORIZED,
@@ -193,6 +203,7 @@ impl Kind {
             Kind::InvalidShape => "invalid-shape",
             Kind::Unprocessable => "unprocessable-input",
             Kind::BodyTooLarge => "body-too-large",
+            Kind::BodyTimeout => "body-timeout",
             Kind::Overloaded => "overloaded",
             Kind::AtCapacity => "at-capacity",
             Kind::NotReady => "not-ready",
@@ -231,7 +242,8 @@ impl AppError {
             AppError::InvalidShape(_) => Kind::InvalidShape,
             AppError::BodyTooLarge { .. } => Kind::BodyTooLarge,
             AppError::Overloaded { .. } => Kind::Overloaded,
-            AppError::AtCapacity { .. } => Kind::AtCapacity,
+            AppError::AtCapacity { .. } | AppError::TooManyConnections => Kind::AtCapacity,
+            AppError::BodyTimeout(_) => Kind::BodyTimeout,
             AppError::NotReady(_) => Kind::NotReady,
             AppError::Unauthorized(_) => Kind::Unauthorized,
             AppError::AdminDisabled => Kind::AdminDisabled,

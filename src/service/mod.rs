@@ -1,7 +1,8 @@
 //! The HTTP service: axum on tokio, on top of the library, which knows nothing of it.
 //!
-//! Requests flow: request id -> trace span -> metrics -> problem+json finaliser -> panic guard ->
-//! timeout -> in-flight cap -> route. The routes, one module each with its own `routes()` (the
+//! Connections come in through [`connections`] (a cap with a reserve for probes, the header-read
+//! timeout). Requests flow: request id -> trace span -> metrics -> problem+json finaliser -> panic
+//! guard -> timeout -> in-flight cap (probes exempt) -> body timeouts -> route. The routes, one module each with its own `routes()` (the
 //! router and the contract test against openapi.yaml are both built from [`routes`]):
 //!
 //! - [`diagnose`]: `POST /diagnose`, parsing and diagnosis on a worker thread.
@@ -24,6 +25,7 @@ pub mod admission;
 pub mod auth;
 pub mod body;
 pub mod config;
+pub mod connections;
 pub mod datasets;
 pub mod diagnose;
 pub mod error;
@@ -44,7 +46,6 @@ use std::sync::Arc;
 use axum::extract::{DefaultBodyLimit, Request};
 use axum::http::StatusCode;
 use axum::routing::MethodRouter;
-use axum::serve::ListenerExt;
 use axum::{middleware, Router};
 use tokio::net::TcpListener;
 use tower::ServiceBuilder;
@@ -110,6 +111,10 @@ pub fn app(state: Arc<AppState>) -> Router {
         .layer(middleware::from_fn_with_state(
             state.clone(),
             admission::limit_in_flight,
+        ))
+        .layer(middleware::from_fn_with_state(
+            state.clone(),
+            body::time_limits,
         ));
     routes(&state)
         .into_iter()
@@ -123,7 +128,8 @@ pub fn app(state: Arc<AppState>) -> Router {
 }
 
 /// Serves until `shutdown` resolves, then drains: /ready answers 503 for the drain delay, the
-/// listener closes, in-flight requests finish (for at most the shutdown timeout), and it returns.
+/// listener closes, in-flight requests finish, and it returns; an error if the shutdown timeout
+/// cut requests that were still running.
 pub async fn run(
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
@@ -144,12 +150,12 @@ pub async fn run(
         tokio::time::sleep(drain_delay).await;
         tracing::info!("closed the listener; finishing in-flight requests");
     };
-    // Small requests and responses: without TCP_NODELAY, Nagle and delayed ACKs add up to
-    // 40 ms to a keep-alive exchange.
-    let listener = listener.tap_io(|tcp| {
-        let _ = tcp.set_nodelay(true);
-    });
-    let server = axum::serve(listener, app(state.clone())).with_graceful_shutdown(signal);
+    let server = connections::serve(
+        listener,
+        app(state.clone()),
+        state.limits.connections,
+        signal,
+    );
     let deadline = async move {
         if drain_rx.wait_for(|started| *started).await.is_err() {
             std::future::pending::<()>().await;
@@ -157,16 +163,21 @@ pub async fn run(
         tokio::time::sleep(drain_delay + shutdown_timeout).await;
     };
     tokio::select! {
-        result = server => {
+        () = server => {
             tracing::info!("all requests finished; stopped");
-            result
+            Ok(())
         }
         () = deadline => {
-            tracing::warn!(
-                in_flight = state.in_flight.current(),
-                "shutdown timeout reached; abandoning in-flight requests"
-            );
-            Ok(())
+            let in_flight = state.in_flight.current();
+            tracing::warn!(in_flight, "shutdown timeout reached; abandoning in-flight requests");
+            // An error, so the process exits non-zero: requests were cut, the operator should know.
+            Err(std::io::Error::new(
+                std::io::ErrorKind::TimedOut,
+                format!(
+                    "the shutdown timeout ({} s) cut {in_flight} requests in flight",
+                    shutdown_timeout.as_secs_f64()
+                ),
+            ))
         }
     }
 }

@@ -189,7 +189,8 @@ async fn simulate_post(
     headers: HeaderMap,
     request_body: Body,
 ) -> Result<Json<DiagnoseRequest>, AppError> {
-    let bytes = body::read(request_body, state.limits.body_limit_bytes).await?;
+    let limit = body::PARAMETERS_LIMIT_BYTES.min(state.limits.body_limit_bytes);
+    let bytes = body::read(request_body, limit).await?;
     let request = if bytes.iter().all(u8::is_ascii_whitespace) {
         SimulateRequest::default()
     } else {

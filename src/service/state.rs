@@ -11,7 +11,7 @@ use std::sync::{Arc, Mutex};
 
 use arc_swap::ArcSwap;
 
-use super::admission::{InFlight, WorkerPool};
+use super::admission::{BodyBudget, InFlight, WorkerPool};
 use super::auth::AdminToken;
 use super::config::{Limits, ServeConfig};
 use super::datasets::DatasetStore;
@@ -45,6 +45,8 @@ pub struct AppState {
     pub simulation: WorkerPool,
     /// Requests in flight.
     pub in_flight: InFlight,
+    /// Bytes of request bodies buffered now, bounded.
+    pub body_budget: BodyBudget,
     /// Mesh stiffness tables of recent /simulate crack depths.
     pub stiffness: StiffnessCache,
     /// The admin token, if the admin API is on.
@@ -91,6 +93,7 @@ impl AppState {
             compute: WorkerPool::new("diagnose", limits.workers, limits.queue),
             simulation: WorkerPool::new("simulate", (limits.workers / 2).max(1), 16),
             in_flight: InFlight::new(limits.max_in_flight),
+            body_budget: BodyBudget::new(limits.body_buffer_bytes),
             jobs: JobRunner::new(limits.train_threads, limits.quality_gate),
             limits,
             models: ArcSwap::from_pointee(models),

@@ -1,6 +1,6 @@
 //! Startup, readiness, shutdown and admission: a bad active model stops startup with the
 //! reason, shutdown drains in-flight requests while /ready says 503, and past the in-flight cap
-//! or the request timeout the server answers 503 at once.
+//! or the request timeout the server answers 503 at once (the probes excepted).
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -135,14 +135,42 @@ async fn past_the_in_flight_cap_requests_are_answered_503_at_once() {
     };
     tokio::time::sleep(Duration::from_millis(50)).await;
     assert!(!slow.is_finished());
-    let refused = server.get("/health").await;
+    let refused = server.get("/model").await;
     assert_eq!(refused.status, 503, "{}", refused.body);
     assert_eq!(
         refused.problem_type(),
         "urn:gearbox-diag:problem:at-capacity"
     );
     assert_eq!(refused.headers["retry-after"], "1");
+    // The probes are exempt from the cap: liveness answers while the cap is reached.
+    for probe in ["/health", "/ready"] {
+        assert_eq!(server.get(probe).await.status, 200, "{probe}");
+    }
     assert_eq!(slow.await.unwrap().status, 200);
     assert_eq!(server.get("/health").await.status, 200);
     Arc::try_unwrap(server).ok().unwrap().shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_shutdown_timeout_that_cuts_requests_is_an_error() {
+    let mut server = Server::start(ServeConfig {
+        shutdown_timeout_s: 0.2,
+        ..config("shutdown-cut")
+    })
+    .await;
+    let client = server.client.clone();
+    let url = format!("{}/simulate", server.base);
+    let slow = tokio::spawn(async move {
+        client
+            .post(url)
+            .json(&json!({"duration_s": 8, "crack_depth_mm": 2.3}))
+            .send()
+            .await
+    });
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    server.stop.take().unwrap().send(()).unwrap();
+    let error = server.task.take().unwrap().await.unwrap().unwrap_err();
+    assert_eq!(error.kind(), std::io::ErrorKind::TimedOut);
+    assert!(error.to_string().contains("cut 1 requests"), "{error}");
+    slow.abort();
 }

@@ -7,9 +7,11 @@
 //! - `diagnose`: bad input to /diagnose and /simulate;
 //! - `admin`: the token, retraining, jobs, the registry, activation, named models, hot swap;
 //! - `datasets`: uploads of labelled recordings and a model trained on them;
-//! - `lifecycle`: startup, readiness, shutdown and drain, admission (503 at the caps).
+//! - `lifecycle`: startup, readiness, shutdown and drain, admission (503 at the caps);
+//! - `connections`: slow clients, the connection cap and its reserve, body timeouts.
 
 mod admin;
+mod connections;
 mod contract;
 mod datasets;
 mod diagnose;

@@ -10,6 +10,7 @@
 
 use std::cell::RefCell;
 use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use super::request::{DiagnoseBody, DiagnoseError, DiagnoseRequest, MAX_BATCH_RECORDS};
@@ -26,6 +27,16 @@ thread_local! {
 impl DiagnosisModel {
     /// Diagnoses a single record or a batch (the whole of `POST /diagnose`).
     pub fn diagnose_body(&self, body: &DiagnoseBody) -> Result<DiagnoseReply, DiagnoseError> {
+        self.diagnose_body_until(body, &AtomicBool::new(false))
+    }
+
+    /// [`Self::diagnose_body`], stopping between records once `cancel` is set (the service sets
+    /// it when the request times out or its client goes away, so abandoned work ends early).
+    pub fn diagnose_body_until(
+        &self,
+        body: &DiagnoseBody,
+        cancel: &AtomicBool,
+    ) -> Result<DiagnoseReply, DiagnoseError> {
         match body {
             DiagnoseBody::Single(r) => Ok(DiagnoseReply::Single(self.diagnose(r)?)),
             DiagnoseBody::Batch { records } => {
@@ -39,6 +50,9 @@ impl DiagnosisModel {
                     .iter()
                     .enumerate()
                     .map(|(index, r)| {
+                        if cancel.load(Ordering::Relaxed) {
+                            return Err(DiagnoseError::Cancelled { done: index });
+                        }
                         self.diagnose(r).map_err(|e| DiagnoseError::InRecord {
                             index,
                             source: Box::new(e),

@@ -222,6 +222,13 @@ pub enum DiagnoseError {
         /// Limit.
         max: usize,
     },
+    /// The caller set the cancel flag (its request timed out or was dropped) before the batch
+    /// was done; the records after `done` were not diagnosed.
+    #[error("cancelled after {done} records")]
+    Cancelled {
+        /// Records diagnosed before the flag was seen.
+        done: usize,
+    },
     /// One record of a batch failed.
     #[error("record {index}: {source}")]
     InRecord {
