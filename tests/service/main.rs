@@ -10,10 +10,12 @@
 //! - `datasets`: uploads of labelled recordings and a model trained on them;
 //! - `disk`: the model directory at startup: corrupt bundled files, copied versions, stale temps;
 //! - `lifecycle`: startup, readiness, shutdown and drain, admission (503 at the caps);
-//! - `plausible`: values no sensor reports, glitch spikes, a seeded sweep of odd records.
+//! - `plausible`: values no sensor reports, glitch spikes, a seeded sweep of odd records;
+//! - `connections`: slow clients, the connection cap and its reserve, body timeouts.
 
 mod admin;
 mod auth;
+mod connections;
 mod contract;
 mod datasets;
 mod diagnose;
