@@ -375,6 +375,12 @@ shipped_fields!(
 /// Upper bound on simulated runs in one training, so a request cannot ask for days of work.
 pub const MAX_TOTAL_RUNS: usize = 20_000;
 
+/// Upper bound on the integration steps of one training's simulations (runs x simulated
+/// seconds x internal rate): about 2.5 hours on one thread of this project's 2-core machine at
+/// the ~4.5 us per step the default recipe measures (37 million steps in about 170 s), so that a
+/// recipe that would run for days is refused up front instead of holding the one job slot.
+pub const MAX_SIMULATION_STEPS: f64 = 2e9;
+
 /// Upper bound on windows fitted by one SVM problem (the kernel matrix is n x n doubles).
 pub const MAX_SVM_WINDOWS: usize = 8_000;
 
@@ -453,6 +459,7 @@ impl TrainingConfig {
         self.check_variation()?;
         self.check_sampling()?;
         self.check_sensors()?;
+        self.check_cost()?;
         let train_runs = self.runs_per_class - self.held_out_runs_per_class();
         self.check_fitting(train_runs)?;
         self.check_svm_size(train_runs)?;
@@ -541,6 +548,33 @@ impl TrainingConfig {
                 "runs_per_class",
                 format!("{total_runs} runs in all, at most {MAX_TOTAL_RUNS}"),
             );
+        }
+        Ok(())
+    }
+
+    /// Integration steps of the simulated runs (estimated from the recipe), within
+    /// [`MAX_SIMULATION_STEPS`].
+    pub fn simulation_steps(&self) -> f64 {
+        let runs = (self.runs_per_class * self.classes.len()
+            + if self.depth.enabled {
+                self.depth.extra_runs
+            } else {
+                0
+            }) as f64;
+        let simulated_s = self.windows_per_record() as f64 * self.window_s + self.transient_s;
+        runs * simulated_s * self.min_internal_rate_hz.max(self.sample_rate_hz)
+    }
+
+    /// The whole simulation's cost, after the sampling values it depends on were checked.
+    fn check_cost(&self) -> Result<(), LearnError> {
+        let steps = self.simulation_steps();
+        if steps > MAX_SIMULATION_STEPS {
+            return Err(LearnError::Config(format!(
+                "`runs_per_class`: the runs would take about {steps:.2e} integration steps \
+                 (runs x (record_s + transient_s) x min_internal_rate_hz), at most \
+                 {MAX_SIMULATION_STEPS:.0e} (about 2.5 h on one thread); use fewer or shorter \
+                 runs or a lower min_internal_rate_hz"
+            )));
         }
         Ok(())
     }

@@ -17,17 +17,18 @@
 use std::collections::VecDeque;
 use std::convert::Infallible;
 use std::future::Future;
+use std::net::SocketAddr;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use axum::body::Body;
+use axum::extract::ConnectInfo;
 use axum::http::{Method, Request, Response};
 use axum::Router;
 use hyper::body::Incoming;
 use hyper::server::conn::http1;
 use hyper_util::rt::{TokioIo, TokioTimer};
-use hyper_util::service::TowerToHyperService;
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::{mpsc, oneshot, watch, OwnedSemaphorePermit, Semaphore};
 use tower::ServiceExt;
@@ -85,10 +86,10 @@ pub async fn serve(
     let mut last_crowded: Option<Instant> = None;
     tokio::pin!(stop);
     loop {
-        let tcp = tokio::select! {
+        let (tcp, peer) = tokio::select! {
             () = &mut stop => break,
             accepted = listener.accept() => match accepted {
-                Ok((tcp, _peer)) => tcp,
+                Ok(accepted) => accepted,
                 Err(e) => {
                     tracing::warn!(error = %e, "accept failed; pausing");
                     tokio::time::sleep(ACCEPT_BACKOFF).await;
@@ -101,6 +102,7 @@ pub async fn serve(
         let _ = tcp.set_nodelay(true);
         let task = Task {
             app: app.clone(),
+            peer,
             stop: stop_rx.clone(),
             _live: live.clone(),
         };
@@ -129,6 +131,9 @@ pub async fn serve(
 /// What every connection task holds.
 struct Task {
     app: Router,
+    /// The client's address, given to every request as `ConnectInfo` (the admin rate limit is
+    /// per peer).
+    peer: SocketAddr,
     stop: watch::Receiver<bool>,
     /// Dropped when the task ends (see `serve`).
     _live: mpsc::Sender<()>,
@@ -148,7 +153,11 @@ impl Task {
             .timer(TokioTimer::new())
             .header_read_timeout(header_read_timeout)
             .max_header_size(MAX_HEADER_BYTES);
-        let service = TowerToHyperService::new(self.app.clone());
+        let (app, peer) = (self.app.clone(), self.peer);
+        let service = hyper::service::service_fn(move |mut request: Request<Incoming>| {
+            request.extensions_mut().insert(ConnectInfo(peer));
+            app.clone().oneshot(request.map(Body::new))
+        });
         let connection = builder.serve_connection(TokioIo::new(tcp), service);
         tokio::pin!(connection);
         let mut closing = false;
@@ -178,8 +187,10 @@ impl Task {
         let app = self.app.clone();
         // Through the whole router (request id, metrics, problem body), marked, so that the
         // in-flight middleware refuses anything but a probe.
+        let peer = self.peer;
         let service = hyper::service::service_fn(move |mut request: Request<Incoming>| {
             request.extensions_mut().insert(ReserveConnection);
+            request.extensions_mut().insert(ConnectInfo(peer));
             let app = app.clone();
             async move {
                 let response: Result<Response<Body>, Infallible> =

@@ -55,6 +55,13 @@ async fn diagnose(
         });
     };
     let bytes = body::read(request_body, limit).await?;
+    // serde reads a struct from a JSON array too (fields by position): only an object is a
+    // record or a batch.
+    if bytes.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'[') {
+        return Err(AppError::InvalidShape(serde::de::Error::custom(
+            "the body must be a JSON object: one record, or {\"records\": [...]}",
+        )));
+    }
     let reply = admission
         .run_cancellable(move |cancel| {
             let _reservation = reservation;

@@ -21,8 +21,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Instant;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
+use super::job_history::JobHistory;
 use super::models::ModelName;
 use super::AppState;
 use crate::learn::gate::{GatePolicy, GateReport, GateRuns};
@@ -90,10 +91,10 @@ pub enum JobError {
 pub const FINAL_STATES: [&str; 4] = ["succeeded", "rejected", "failed", "cancelled"];
 
 /// Finished jobs kept for `GET /admin/jobs/{id}`.
-const KEPT_JOBS: usize = 50;
+const KEPT_JOBS: usize = super::job_history::KEPT;
 
 /// Where a job is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum JobState {
     /// Training.
@@ -122,7 +123,7 @@ impl JobState {
 }
 
 /// A job as `GET /admin/jobs/{id}` shows it.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct JobStatus {
     /// Job id (a UUID).
     pub id: String,
@@ -196,6 +197,8 @@ pub struct JobRunner {
     jobs: Mutex<VecDeque<Job>>,
     train_threads: usize,
     gate: GatePolicy,
+    /// Where job records survive a restart (none without a writable model directory).
+    history: Option<JobHistory>,
 }
 
 fn now_rfc3339() -> String {
@@ -205,12 +208,41 @@ fn now_rfc3339() -> String {
 }
 
 impl JobRunner {
-    /// An empty table; jobs train on `train_threads` threads and must pass `gate`.
-    pub fn new(train_threads: usize, gate: GatePolicy) -> Self {
+    /// A table holding the jobs of `history` (if any); jobs train on `train_threads` threads
+    /// and must pass `gate`.
+    pub fn new(train_threads: usize, gate: GatePolicy, history: Option<JobHistory>) -> Self {
+        let past: Vec<JobStatus> = history
+            .as_ref()
+            .map(|h| h.load(|s: &JobStatus| &s.submitted_at))
+            .unwrap_or_default();
+        let jobs = past
+            .into_iter()
+            .map(|status| Job {
+                status: interrupted(status),
+                started: Instant::now(),
+                cancel: Arc::new(AtomicBool::new(false)),
+            })
+            .collect();
         Self {
-            jobs: Mutex::new(VecDeque::new()),
+            jobs: Mutex::new(jobs),
             train_threads,
             gate,
+            history,
+        }
+    }
+
+    /// Writes the job's current status to the history.
+    fn persist(&self, id: &str) {
+        let Some(history) = &self.history else {
+            return;
+        };
+        let status = self
+            .lock()
+            .iter()
+            .find(|j| j.status.id == id)
+            .map(Job::snapshot);
+        if let Some(status) = status {
+            history.save(id, &status);
         }
     }
 
@@ -292,6 +324,9 @@ impl JobRunner {
             .spawn(move || run_job(&thread_state, &thread_id, &model, &config, &cancel, threads))
             .map_err(JobError::Thread)?;
         jobs.push_back(job);
+        if let Some(history) = &self.history {
+            history.save(&status.id, &status);
+        }
         while jobs.len() > KEPT_JOBS {
             match jobs
                 .iter()
@@ -357,6 +392,18 @@ impl JobRunner {
     }
 }
 
+/// A record a crash or a kill left `running`: nothing of it was activated (activation is a
+/// job's last step), so it reads `failed`, with that reason.
+fn interrupted(mut status: JobStatus) -> JobStatus {
+    if status.state == JobState::Running {
+        status.state = JobState::Failed;
+        status.error = Some(
+            "the server stopped while the job ran (crash or kill); nothing was activated".into(),
+        );
+    }
+    status
+}
+
 /// The job thread: trains, then saves, gates and maybe activates.
 fn run_job(
     state: &Arc<AppState>,
@@ -406,6 +453,7 @@ fn run_job(
         job.status.elapsed_s = job.started.elapsed().as_secs_f64();
         job.status.cancel_requested = job.cancel.load(Ordering::Relaxed);
     });
+    jobs.persist(id);
     state.metrics.observe_job(final_state.name());
     tracing::info!(job = %id, state = final_state.name(), "retrain job finished");
 }

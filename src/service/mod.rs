@@ -8,7 +8,7 @@
 //! - [`diagnose`]: `POST /diagnose`, parsing and diagnosis on a worker thread.
 //! - [`simulate`]: `GET|POST /simulate`, a synthetic record in the `/diagnose` request shape.
 //! - [`ops`]: `/health`, `/ready`, `/model`, `/metrics`.
-//! - [`admin`]: retrain jobs ([`jobs`]), named models ([`models`]) each with its registry of
+//! - [`admin`]: retrain jobs ([`jobs`], kept across restarts by [`job_history`]), named models ([`models`]) each with its registry of
 //!   versions ([`registry`]), and uploaded recordings ([`upload`] over [`datasets`]), behind
 //!   [`auth`].
 //!
@@ -29,6 +29,7 @@ pub mod connections;
 pub mod datasets;
 pub mod diagnose;
 pub mod error;
+pub mod job_history;
 pub mod jobs;
 pub mod metrics;
 pub mod models;

@@ -25,7 +25,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::registry::{ModelRegistry, RegistryError, MODEL_EXTENSION, VERSIONS_DIR};
 use crate::learn::DiagnosisModel;
@@ -68,9 +68,23 @@ const NAMED_DIR: &str = "named";
 pub const MAX_NAME_LEN: usize = 64;
 
 /// A checked model name: 1 to 64 letters, digits, `_` or `-`.
-#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
-#[serde(transparent)]
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(into = "String", try_from = "String")]
 pub struct ModelName(String);
+
+impl From<ModelName> for String {
+    fn from(name: ModelName) -> String {
+        name.0
+    }
+}
+
+impl TryFrom<String> for ModelName {
+    type Error = BadModelName;
+
+    fn try_from(text: String) -> Result<Self, BadModelName> {
+        Self::parse(&text)
+    }
+}
 
 /// A string that cannot be a model name.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

@@ -15,6 +15,7 @@ use super::admission::{BodyBudget, InFlight, WorkerPool};
 use super::auth::{AdminToken, AuthFailures};
 use super::config::{Limits, ServeConfig};
 use super::datasets::DatasetStore;
+use super::job_history::JobHistory;
 use super::jobs::JobRunner;
 use super::metrics::{Gauges, Metrics};
 use super::models::{ActiveModel, ModelName, ModelSource, ModelStore, ModelTable, UnknownModel};
@@ -84,7 +85,8 @@ impl AppState {
     /// or none at all) the embedded default serves, with a warning.
     pub fn new(config: &ServeConfig) -> Result<Arc<Self>, StartupError> {
         let limits = config.check().map_err(StartupError::Config)?;
-        if config.admin_token().is_some() {
+        let admin = config.admin_token().is_some();
+        if admin {
             startup::check_model_dir_writable(&config.model_dir)?;
         }
         let store = ModelStore::new(&config.model_dir);
@@ -98,7 +100,11 @@ impl AppState {
             simulation: WorkerPool::new("simulate", (limits.workers / 2).max(1), 16),
             in_flight: InFlight::new(limits.max_in_flight),
             body_budget: BodyBudget::new(limits.body_buffer_bytes),
-            jobs: JobRunner::new(limits.train_threads, limits.gate),
+            jobs: JobRunner::new(
+                limits.train_threads,
+                limits.gate,
+                admin.then(|| JobHistory::new(&config.model_dir)),
+            ),
             limits,
             models: ArcSwap::from_pointee(models),
             store,

@@ -84,6 +84,11 @@ async fn bad_admin_requests_get_a_precise_4xx_and_start_no_job() {
         ),
         (json!({"runs_per_class": -3}), "invalid"),
         (json!({"runs_per_clas": 8}), "unknown field"),
+        // A recipe that would simulate for days is refused before it starts.
+        (
+            json!({"runs_per_class": 3000, "record_s": 60, "min_internal_rate_hz": 1e6}),
+            "integration steps",
+        ),
     ] {
         server.retrain(&config).await.assert_problem(422, word);
     }
@@ -641,4 +646,53 @@ async fn a_challenger_worse_than_the_champion_is_refused_with_both_scores() {
         again["model_version"]
     );
     server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn job_records_survive_a_restart_and_a_cut_job_reads_failed() {
+    let config = config("job-history");
+    let server = Server::start(config.clone()).await;
+    let submitted = server.retrain(&tiny_training(61)).await;
+    assert_eq!(submitted.status, 202, "{}", submitted.body);
+    let id = submitted.body["id"].as_str().unwrap().to_string();
+    let done = server.wait_for_job(&id, Duration::from_secs(120)).await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    server.shutdown().await;
+    // A record a killed server left `running`, as a crash would.
+    let cut = "00000000-0000-4000-8000-000000000001";
+    let mut running = done.clone();
+    running["id"] = json!(cut);
+    running["state"] = json!("running");
+    running["submitted_at"] = json!("2026-01-01T00:00:00Z");
+    std::fs::write(
+        config.model_dir.join("jobs").join(format!("{cut}.json")),
+        serde_json::to_vec(&running).unwrap(),
+    )
+    .unwrap();
+
+    let again = Server::start(config).await;
+    let path = |id: &str| format!("/admin/jobs/{id}");
+    let r = again
+        .admin(Method::GET, "/admin/jobs/{id}", &path(&id), None)
+        .await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    assert_eq!(r.body["state"], "succeeded");
+    assert_eq!(r.body["model_version"], done["model_version"]);
+    let r = again
+        .admin(Method::GET, "/admin/jobs/{id}", &path(cut), None)
+        .await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    assert_eq!(r.body["state"], "failed");
+    assert!(
+        r.body["error"].as_str().unwrap().contains("stopped"),
+        "{}",
+        r.body
+    );
+    // A new job may start: the cut one does not hold the slot.
+    let next = again.retrain(&tiny_training(62)).await;
+    assert_eq!(next.status, 202, "{}", next.body);
+    again
+        .wait_for_job(next.body["id"].as_str().unwrap(), Duration::from_secs(120))
+        .await;
+    again.shutdown().await;
 }

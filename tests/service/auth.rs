@@ -30,6 +30,18 @@ async fn wrong_tokens_are_rate_limited_and_the_scheme_is_case_insensitive() {
         let wait: u64 = r.headers["retry-after"].to_str().unwrap().parse().unwrap();
         assert!((1..=60).contains(&wait), "{wait}");
     }
+    // Another peer (another loopback source address) is not locked out by this one's guesses.
+    let other = reqwest::Client::builder()
+        .local_address(std::net::IpAddr::from([127, 0, 0, 2]))
+        .build()
+        .unwrap();
+    let r = other
+        .get(format!("{}/admin/jobs", server.base))
+        .header("authorization", format!("Bearer {TOKEN}"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
     // The data plane does not care.
     assert_eq!(server.get("/health").await.status, 200);
     server.shutdown().await;

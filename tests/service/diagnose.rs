@@ -60,6 +60,14 @@ fn bad_diagnose_requests(window: &Value) -> Vec<Case> {
             "invalid type",
         ),
         (
+            "a JSON array (serde would read a record from it by position)",
+            Some(json_ct),
+            r#"[20000, 30, [{"name": "pinion_y", "quantity": "acceleration", "unit": "m/s^2", "samples": [0.0]}]]"#.into(),
+            422,
+            "invalid-shape",
+            "JSON object",
+        ),
+        (
             "empty channels",
             Some(json_ct),
             r#"{"sample_rate_hz": 20000, "channels": []}"#.into(),
