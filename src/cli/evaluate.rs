@@ -191,10 +191,26 @@ fn set_header(report: &EvaluationReport) -> String {
     )
 }
 
+/// The Markdown report: the setting, then one section per part of the protocol.
 fn markdown(r: &EvaluationReport, model: &DiagnosisModel, args: &EvaluateArgs) -> String {
+    let mut s = String::new();
+    intro_md(&mut s, r, model, args);
+    splits_md(&mut s, r);
+    clean_md(&mut s, r);
+    snr_md(&mut s, r);
+    outside_md(&mut s, r);
+    depth_md(&mut s, r);
+    ranking_md(&mut s, r);
+    set_fisher_md(&mut s, r);
+    set_models_md(&mut s, r);
+    speed_md(&mut s, r);
+    s
+}
+
+/// Title, command, the model and the fresh runs.
+fn intro_md(s: &mut String, r: &EvaluationReport, model: &DiagnosisModel, args: &EvaluateArgs) {
     let p = model.payload();
     let t = &p.training;
-    let mut s = String::new();
     let _ = writeln!(
         s,
         "# Evaluation of model `{}` version `{}`\n",
@@ -244,6 +260,10 @@ fn markdown(r: &EvaluationReport, model: &DiagnosisModel, args: &EvaluateArgs) -
         t.config.operating.speed_hz,
         t.config.operating.load_nm
     );
+}
+
+/// Section 1: the paper's split vs a fair split.
+fn splits_md(s: &mut String, r: &EvaluationReport) {
     let _ = writeln!(s, "## 1. The paper's split vs a fair split\n");
     let _ = writeln!(s, "{}-fold cross-validation with the model's features; C and gamma are searched again on the training grid under each protocol (as a paper tunes on its own protocol); vote of the one-vs-one SVMs.\n", r.config.folds);
     let pairs: Vec<String> = r
@@ -277,6 +297,10 @@ fn markdown(r: &EvaluationReport, model: &DiagnosisModel, args: &EvaluateArgs) -
                 .join(" | ")
         );
     }
+}
+
+/// Section 2: fresh runs, clean, with their confusion matrices.
+fn clean_md(s: &mut String, r: &EvaluationReport) {
     let _ = writeln!(s, "\n## 2. Fresh runs, clean\n");
     s.push_str(&set_header(r));
     let _ = writeln!(s, "{}\n", set_row(&r.clean));
@@ -298,6 +322,10 @@ fn markdown(r: &EvaluationReport, model: &DiagnosisModel, args: &EvaluateArgs) -
             pair_md(p)
         );
     }
+}
+
+/// Section 3: accuracy against SNR, and windows sent alone.
+fn snr_md(s: &mut String, r: &EvaluationReport) {
     let _ = writeln!(
         s,
         "## 3. Accuracy against SNR\n\n![](accuracy_vs_snr.png)\n"
@@ -318,6 +346,10 @@ fn markdown(r: &EvaluationReport, model: &DiagnosisModel, args: &EvaluateArgs) -
             let _ = writeln!(s, "{}", set_row(a));
         }
     }
+}
+
+/// Section 4: operating points outside the training ranges.
+fn outside_md(s: &mut String, r: &EvaluationReport) {
     let _ = writeln!(
         s,
         "\n## 4. Operating points outside the training ranges (clean)\n"
@@ -326,6 +358,10 @@ fn markdown(r: &EvaluationReport, model: &DiagnosisModel, args: &EvaluateArgs) -
     for o in &r.outside {
         let _ = writeln!(s, "{}", set_row(o));
     }
+}
+
+/// Section 5: crack depth errors.
+fn depth_md(s: &mut String, r: &EvaluationReport) {
     let d = &r.depth;
     let _ = writeln!(
         s,
@@ -338,6 +374,10 @@ fn markdown(r: &EvaluationReport, model: &DiagnosisModel, args: &EvaluateArgs) -
         d.served_record_mae_mm,
         pct(d.detected_fraction)
     );
+}
+
+/// Section 6: the best 20 features by Fisher score.
+fn ranking_md(s: &mut String, r: &EvaluationReport) {
     let _ = writeln!(s, "## 6. Feature sets\n\nFisher score (between-class over within-class variance, all classes, training windows), best 20:\n\n| rank | feature | set | Fisher |\n|---:|---|---|---:|");
     for (i, f) in r.ranking.iter().take(20).enumerate() {
         let _ = writeln!(
@@ -349,6 +389,10 @@ fn markdown(r: &EvaluationReport, model: &DiagnosisModel, args: &EvaluateArgs) -
             f.fisher
         );
     }
+}
+
+/// Section 6: features per set, best and median Fisher score.
+fn set_fisher_md(s: &mut String, r: &EvaluationReport) {
     let _ = writeln!(s, "\nPer set: number of features, best and median Fisher score.\n\n| set | features | best | median |\n|---|---:|---:|---:|");
     for set in [
         crate::features::FeatureSet::Pst,
@@ -374,6 +418,10 @@ fn markdown(r: &EvaluationReport, model: &DiagnosisModel, args: &EvaluateArgs) -
             v[v.len() / 2]
         );
     }
+}
+
+/// Section 6: one model per feature set.
+fn set_models_md(s: &mut String, r: &EvaluationReport) {
     if !r.set_models.is_empty() {
         let _ = writeln!(s, "\nOne model per set (forward selection, grid and fit as in training, on the same training runs), scored on the fresh runs:\n\n| set | selected | CV by run | clean all classes (window / record) | clean healthy vs cracked | 10 dB all classes | 10 dB healthy vs cracked |\n|---|---|---:|---:|---:|---:|---:|");
         for m in &r.set_models {
@@ -394,12 +442,15 @@ fn markdown(r: &EvaluationReport, model: &DiagnosisModel, args: &EvaluateArgs) -
             );
         }
     }
+}
+
+/// Section 7: diagnosis speed and the whole evaluation time.
+fn speed_md(s: &mut String, r: &EvaluationReport) {
     let _ = writeln!(
         s,
         "\n## 7. Speed\n\nThrough `DiagnosisModel::diagnose` on the clean test records ({} windows): {:.1} us per window for validation and features, {:.1} us per window for prediction. Whole evaluation: {:.0} s.",
         r.speed.windows, r.speed.feature_us_per_window, r.speed.predict_us_per_window, r.seconds
     );
-    s
 }
 
 type PlotResult = Result<(), String>;

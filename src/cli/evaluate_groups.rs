@@ -7,7 +7,7 @@ use std::sync::atomic::AtomicBool;
 
 use super::markdown::matrix_md;
 use super::train::{progress_bar, read_config};
-use crate::learn::evaluate::groups::{leave_one_group_out, GroupOutReport};
+use crate::learn::evaluate::groups::{leave_one_group_out, GroupOutReport, SetOutcome};
 use crate::learn::{RecordingsSource, TrainingConfig};
 use crate::recordings::Manifest;
 
@@ -118,6 +118,23 @@ pub(crate) fn markdown(
     let Some(first) = reports.first() else {
         return s;
     };
+    intro_md(&mut s, first, config);
+    summary_md(&mut s, reports);
+    for r in reports {
+        let _ = writeln!(
+            s,
+            "\n## {} samples per window ({} windows, {:.0} s)\n",
+            r.window_samples, r.windows, r.seconds
+        );
+        for set in &r.sets {
+            set_md(&mut s, set);
+        }
+    }
+    s
+}
+
+/// What was done, on which recordings and with which settings.
+fn intro_md(s: &mut String, first: &GroupOutReport, config: &TrainingConfig) {
     let _ = writeln!(
         s,
         "{} recordings, classes {}, groups {}. Sample rate: {}. For each group, a model is \
@@ -143,6 +160,10 @@ pub(crate) fn markdown(
             .filter(|r| !r.channels.is_empty())
             .map_or("all".to_owned(), |r| r.channels.join(", ")),
     );
+}
+
+/// One row per window length and feature set.
+fn summary_md(s: &mut String, reports: &[GroupOutReport]) {
     s.push_str("## Summary\n\n");
     s.push_str(
         "| window (samples) | feature set | features | per window (all folds) | worst group, \
@@ -164,62 +185,61 @@ pub(crate) fn markdown(
             );
         }
     }
-    for r in reports {
+}
+
+/// One feature set at one window length: the folds, the matrices, the misclassified recordings.
+fn set_md(s: &mut String, set: &SetOutcome) {
+    let _ = writeln!(s, "### {} ({} features)\n", set.set, set.features);
+    s.push_str(
+        "| test group | windows | per window | per recording (majority / combined) | \
+         CV on training groups | selected features |\n|---|---:|---:|---:|---:|---|\n",
+    );
+    for f in &set.folds {
         let _ = writeln!(
             s,
-            "\n## {} samples per window ({} windows, {:.0} s)\n",
-            r.window_samples, r.windows, r.seconds
+            "| {} | {} | {} | {} / {} | {} | {} |",
+            f.group,
+            f.windows,
+            pct(f.window_accuracy),
+            pct(f.record_majority_accuracy),
+            pct(f.record_combined_accuracy),
+            pct(f.cv_accuracy),
+            f.selected.join(", ")
         );
-        for set in &r.sets {
-            let _ = writeln!(s, "### {} ({} features)\n", set.set, set.features);
-            s.push_str(
-                "| test group | windows | per window | per recording (majority / combined) | \
-                 CV on training groups | selected features |\n|---|---:|---:|---:|---:|---|\n",
-            );
-            for f in &set.folds {
-                let _ = writeln!(
-                    s,
-                    "| {} | {} | {} | {} / {} | {} | {} |",
-                    f.group,
-                    f.windows,
-                    pct(f.window_accuracy),
-                    pct(f.record_majority_accuracy),
-                    pct(f.record_combined_accuracy),
-                    pct(f.cv_accuracy),
-                    f.selected.join(", ")
-                );
-            }
-            let _ = writeln!(
-                s,
-                "\nPer window, all folds:\n\n{}\nPer recording (combined), all folds:\n\n{}",
-                matrix_md(&set.window_confusion),
-                matrix_md(&set.record_confusion)
-            );
-            let wrong: Vec<String> = set
-                .folds
-                .iter()
-                .flat_map(|f| &f.recordings)
-                .filter(|v| v.windows_right < v.windows)
-                .map(|v| {
-                    format!(
-                        "`{}` ({}): {} of {} windows right",
-                        Path::new(&v.file)
-                            .file_name()
-                            .map_or(v.file.clone(), |n| n.to_string_lossy().into_owned()),
-                        v.label,
-                        v.windows_right,
-                        v.windows
-                    )
-                })
-                .collect();
-            if !wrong.is_empty() {
-                let _ = writeln!(
-                    s,
-                    "Recordings with misclassified windows: {}.\n",
-                    wrong.join("; ")
-                );
-            }
-        }
     }
-    s
+    let _ = writeln!(
+        s,
+        "\nPer window, all folds:\n\n{}\nPer recording (combined), all folds:\n\n{}",
+        matrix_md(&set.window_confusion),
+        matrix_md(&set.record_confusion)
+    );
+    misclassified_md(s, set);
+}
+
+/// The recordings with at least one misclassified window, if any.
+fn misclassified_md(s: &mut String, set: &SetOutcome) {
+    let wrong: Vec<String> = set
+        .folds
+        .iter()
+        .flat_map(|f| &f.recordings)
+        .filter(|v| v.windows_right < v.windows)
+        .map(|v| {
+            format!(
+                "`{}` ({}): {} of {} windows right",
+                Path::new(&v.file)
+                    .file_name()
+                    .map_or(v.file.clone(), |n| n.to_string_lossy().into_owned()),
+                v.label,
+                v.windows_right,
+                v.windows
+            )
+        })
+        .collect();
+    if !wrong.is_empty() {
+        let _ = writeln!(
+            s,
+            "Recordings with misclassified windows: {}.\n",
+            wrong.join("; ")
+        );
+    }
 }

@@ -42,7 +42,7 @@ use super::diagnosis::contract::ContractChannel;
 use super::{LearnError, Progress, Stage};
 use crate::dynamics::OperatingPoint;
 use crate::features::phase_space::{PhaseSpaceMethod, Quantity};
-use crate::features::{ExtractScratch, SampleRate};
+use crate::features::{ExtractScratch, FeatureExtractor, SampleRate};
 use crate::recordings::{map_channels, LabelledRecording, Manifest, Recording};
 
 /// Stream of the seeded draw of held-out groups.
@@ -85,12 +85,65 @@ pub fn recorded_dataset(
     progress: &(dyn Fn(f64) + Sync),
     cancel: &AtomicBool,
 ) -> Result<(TrainingConfig, Dataset), LearnError> {
-    let file = |r: &LabelledRecording| manifest.base_dir.join(&r.entry.file).display().to_string();
     let first = recordings
         .first()
         .ok_or_else(|| LearnError::Data("the manifest lists no recording".into()))?;
+    let classes = label_classes(source, recordings)?;
+    let names: Vec<String> = if source.channels.is_empty() {
+        first.channel_names.clone()
+    } else {
+        source.channels.clone()
+    };
+    let columns = channel_columns(manifest, &names, recordings)?;
+    let quantity = recorded_quantity(config, manifest)?;
+    let rate_hz = common_rate(manifest, recordings)?;
+    let rate = SampleRate::from_option(rate_hz)?;
+    let extractor = config.features.build()?;
+    let windowing = Windowing {
+        extractor: &extractor,
+        names: names.iter().map(String::as_str).collect(),
+        window_samples: source.window_samples,
+        rate,
+        with_indicators: recordings.iter().all(|r| {
+            extractor.indicators_applicable(r.entry.sample_rate_hz, r.entry.shaft_speed_hz)
+        }),
+        min_samples: config.features.min_samples,
+    };
+    let (group_names, group_of_run) = groups_of(manifest, recordings);
+    let held_out = held_out_groups(config, source, &group_names)?;
+    let runs = run_specs(recordings, &classes, &held_out, &group_of_run);
+    let per_run = windowing.features(manifest, recordings, &columns, progress, cancel)?;
+    let descriptors = extractor.descriptors(&windowing.names, windowing.with_indicators);
+    let mut dataset = assemble(descriptors, &runs, per_run)?;
+    dataset.recorded = Some(RecordedInput {
+        channels: names
+            .iter()
+            .map(|name| ContractChannel {
+                name: name.clone(),
+                quantity,
+                unit: manifest.unit.clone(),
+            })
+            .collect(),
+        sample_rate_hz: rate_hz,
+        window_samples: source.window_samples,
+        trained_speed_hz: trained_speed_hz(recordings),
+        group_of_run,
+        group_names,
+        files: recordings.iter().map(|r| file_of(manifest, r)).collect(),
+    });
+    Ok((effective_config(config, classes), dataset))
+}
 
-    // Classes: the healthy label first, then the faults in manifest order.
+/// The path of a recording as reports and errors name it.
+fn file_of(manifest: &Manifest, r: &LabelledRecording) -> String {
+    manifest.base_dir.join(&r.entry.file).display().to_string()
+}
+
+/// Classes: the healthy label first, then the faults in manifest order.
+fn label_classes(
+    source: &RecordingsSource,
+    recordings: &[LabelledRecording],
+) -> Result<Vec<ClassSpec>, LearnError> {
     let mut labels: Vec<&str> = vec![source.healthy_label.as_str()];
     for r in recordings {
         if !labels.contains(&r.label.as_str()) {
@@ -108,7 +161,7 @@ pub fn recorded_dataset(
             "every recording has the healthy label; at least one fault label is needed".into(),
         ));
     }
-    let classes: Vec<ClassSpec> = labels
+    Ok(labels
         .iter()
         .enumerate()
         .map(|(i, &name)| ClassSpec {
@@ -119,15 +172,16 @@ pub fn recorded_dataset(
                 source.crack_depth_mm.get(name).copied()
             },
         })
-        .collect();
+        .collect())
+}
 
-    // Channels, quantity, rate and shaft speed: one for all recordings.
-    let names: Vec<String> = if source.channels.is_empty() {
-        first.channel_names.clone()
-    } else {
-        source.channels.clone()
-    };
-    let columns: Vec<Vec<usize>> = recordings
+/// The column of each named channel in each recording.
+fn channel_columns(
+    manifest: &Manifest,
+    names: &[String],
+    recordings: &[LabelledRecording],
+) -> Result<Vec<Vec<usize>>, LearnError> {
+    recordings
         .iter()
         .map(|r| {
             names
@@ -136,14 +190,18 @@ pub fn recorded_dataset(
                     r.channel_names.iter().position(|c| c == n).ok_or_else(|| {
                         LearnError::Data(format!(
                             "{}: no channel `{n}` (channels: {})",
-                            file(r),
+                            file_of(manifest, r),
                             r.channel_names.join(", ")
                         ))
                     })
                 })
                 .collect()
         })
-        .collect::<Result<_, _>>()?;
+        .collect()
+}
+
+/// The manifest's quantity, which must be the one the phase-space features expect.
+fn recorded_quantity(config: &TrainingConfig, manifest: &Manifest) -> Result<Quantity, LearnError> {
     let quantity = match manifest.quantity.trim().to_ascii_lowercase().as_str() {
         "acceleration" => Quantity::Acceleration,
         "velocity" => Quantity::Velocity,
@@ -164,6 +222,17 @@ pub fn recorded_dataset(
             "the recordings measure {quantity:?} but features.phase_space expects {measured:?}"
         )));
     }
+    Ok(quantity)
+}
+
+/// The sample rate every recording shares (`None`: none gives one).
+fn common_rate(
+    manifest: &Manifest,
+    recordings: &[LabelledRecording],
+) -> Result<Option<f64>, LearnError> {
+    let Some(first) = recordings.first() else {
+        return Ok(None);
+    };
     let rate_hz = first.entry.sample_rate_hz;
     if let Some(r) = recordings
         .iter()
@@ -172,36 +241,43 @@ pub fn recorded_dataset(
         return Err(LearnError::Data(format!(
             "{}: sample rate {:?} Hz differs from {:?} Hz of {}; give every recording the same \
              rate, or none (per-sample units)",
-            file(r),
+            file_of(manifest, r),
             r.entry.sample_rate_hz,
             rate_hz,
-            file(first)
+            file_of(manifest, first)
         )));
     }
-    let rate = SampleRate::from_option(rate_hz)?;
-    let extractor = config.features.build()?;
-    let with_indicators = recordings
-        .iter()
-        .all(|r| extractor.indicators_applicable(r.entry.sample_rate_hz, r.entry.shaft_speed_hz));
+    Ok(rate_hz)
+}
+
+/// [min, max] of the recordings' shaft speeds, Hz ([0, 0] unless every recording gives one).
+fn trained_speed_hz(recordings: &[LabelledRecording]) -> [f64; 2] {
     let speeds: Vec<f64> = recordings
         .iter()
         .filter_map(|r| r.entry.shaft_speed_hz)
         .collect();
-    let trained_speed_hz = if speeds.len() == recordings.len() {
+    if speeds.len() == recordings.len() {
         [
             speeds.iter().copied().fold(f64::INFINITY, f64::min),
             speeds.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         ]
     } else {
         [0.0, 0.0]
-    };
+    }
+}
 
-    // Groups and the held-out ones.
+/// The group names in manifest order (a recording without a group is its own, named by its
+/// file), and the group of each recording.
+fn groups_of(manifest: &Manifest, recordings: &[LabelledRecording]) -> (Vec<String>, Vec<usize>) {
     let mut group_names: Vec<String> = Vec::new();
     let group_of_run: Vec<usize> = recordings
         .iter()
         .map(|r| {
-            let name = r.entry.group.clone().unwrap_or_else(|| file(r));
+            let name = r
+                .entry
+                .group
+                .clone()
+                .unwrap_or_else(|| file_of(manifest, r));
             match group_names.iter().position(|g| *g == name) {
                 Some(g) => g,
                 None => {
@@ -211,13 +287,21 @@ pub fn recorded_dataset(
             }
         })
         .collect();
-    let held_out = held_out_groups(config, source, &group_names)?;
+    (group_names, group_of_run)
+}
 
-    let runs: Vec<RunSpec> = recordings
+/// One run per recording: its class, depth, shaft speed and whether its group is held out.
+fn run_specs(
+    recordings: &[LabelledRecording],
+    classes: &[ClassSpec],
+    held_out: &[usize],
+    group_of_run: &[usize],
+) -> Vec<RunSpec> {
+    recordings
         .iter()
         .enumerate()
         .map(|(id, r)| {
-            let class = labels.iter().position(|&l| l == r.label);
+            let class = classes.iter().position(|c| c.name == r.label);
             let depth = class.and_then(|c| classes[c].crack_depth_mm);
             RunSpec {
                 id,
@@ -234,70 +318,79 @@ pub fn recorded_dataset(
                 windows_alone: false,
             }
         })
-        .collect();
+        .collect()
+}
 
-    // Windows and features.
-    let name_refs: Vec<&str> = names.iter().map(String::as_str).collect();
-    let n = source.window_samples;
-    let min_samples = config.features.min_samples;
-    let done = AtomicUsize::new(0);
-    let per_run: Vec<Vec<Vec<f64>>> = recordings
-        .par_iter()
-        .zip(columns.par_iter())
-        .map_init(ExtractScratch::default, |scratch, (r, cols)| {
-            if cancel.load(Ordering::Relaxed) {
-                return Err(LearnError::Cancelled);
-            }
-            let len = r.channels.first().map_or(0, Vec::len);
-            if len < n {
-                return Err(LearnError::Data(format!(
-                    "{}: {len} samples, shorter than one window of {n}",
-                    file(r)
-                )));
-            }
-            let shaft = with_indicators.then_some(r.entry.shaft_speed_hz).flatten();
-            let channels: Vec<&[f64]> = cols.iter().map(|&c| r.channels[c].as_slice()).collect();
-            let windows = window_features(
-                &extractor,
-                &name_refs,
-                &channels,
-                n,
-                rate,
-                shaft,
-                min_samples,
-                false,
-                scratch,
-            )?;
-            let k = done.fetch_add(1, Ordering::Relaxed) + 1;
-            progress(k as f64 / recordings.len() as f64);
-            Ok(windows)
-        })
-        .collect::<Result<_, _>>()?;
-    let descriptors = extractor.descriptors(&name_refs, with_indicators);
-    let mut dataset = assemble(descriptors, &runs, per_run)?;
-    dataset.recorded = Some(RecordedInput {
-        channels: names
-            .iter()
-            .map(|name| ContractChannel {
-                name: name.clone(),
-                quantity,
-                unit: manifest.unit.clone(),
+/// How every recording is cut into windows and turned into features.
+struct Windowing<'a> {
+    extractor: &'a FeatureExtractor,
+    names: Vec<&'a str>,
+    window_samples: usize,
+    rate: SampleRate,
+    with_indicators: bool,
+    min_samples: usize,
+}
+
+impl Windowing<'_> {
+    /// The feature rows of every window of every recording, in parallel, in manifest order.
+    fn features(
+        &self,
+        manifest: &Manifest,
+        recordings: &[LabelledRecording],
+        columns: &[Vec<usize>],
+        progress: &(dyn Fn(f64) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<Vec<Vec<Vec<f64>>>, LearnError> {
+        let n = self.window_samples;
+        let done = AtomicUsize::new(0);
+        recordings
+            .par_iter()
+            .zip(columns.par_iter())
+            .map_init(ExtractScratch::default, |scratch, (r, cols)| {
+                if cancel.load(Ordering::Relaxed) {
+                    return Err(LearnError::Cancelled);
+                }
+                let len = r.channels.first().map_or(0, Vec::len);
+                if len < n {
+                    return Err(LearnError::Data(format!(
+                        "{}: {len} samples, shorter than one window of {n}",
+                        file_of(manifest, r)
+                    )));
+                }
+                let shaft = self
+                    .with_indicators
+                    .then_some(r.entry.shaft_speed_hz)
+                    .flatten();
+                let channels: Vec<&[f64]> =
+                    cols.iter().map(|&c| r.channels[c].as_slice()).collect();
+                let windows = window_features(
+                    self.extractor,
+                    &self.names,
+                    &channels,
+                    n,
+                    self.rate,
+                    shaft,
+                    self.min_samples,
+                    false,
+                    scratch,
+                )?;
+                let k = done.fetch_add(1, Ordering::Relaxed) + 1;
+                progress(k as f64 / recordings.len() as f64);
+                Ok(windows)
             })
-            .collect(),
-        sample_rate_hz: rate_hz,
-        window_samples: n,
-        trained_speed_hz,
-        group_of_run,
-        group_names,
-        files: recordings.iter().map(file).collect(),
-    });
+            .collect()
+    }
+}
 
+/// The configuration [`fit_model`] uses on recordings: the label classes, no report pairs, and
+/// the depth regressor only when every fault has a depth.
+fn effective_config(config: &TrainingConfig, classes: Vec<ClassSpec>) -> TrainingConfig {
     let mut effective = config.clone();
     let all_depths = classes[1..].iter().all(|c| c.crack_depth_mm.is_some());
     effective.depth.enabled = config.depth.enabled && all_depths;
     effective.classes = classes;
     effective.report_pairs = Vec::new();
-    Ok((effective, dataset))
+    effective
 }
 
 /// Indices of the held-out groups: the named ones, or a seeded `held_out_fraction` of all.

@@ -116,49 +116,16 @@ impl Metrics {
     }
 
     fn write(&self, out: &mut String, g: &Gauges) -> std::fmt::Result {
-        writeln!(out, "# HELP gearbox_http_requests_total HTTP requests by route template, method and status.")?;
-        writeln!(out, "# TYPE gearbox_http_requests_total counter")?;
         let requests = lock(&self.requests).clone();
-        for ((route, method, status), h) in &requests {
-            writeln!(
-                out,
-                "gearbox_http_requests_total{{route=\"{}\",method=\"{method}\",status=\"{status}\"}} {}",
-                escape(route),
-                h.count
-            )?;
-        }
-        writeln!(out, "# HELP gearbox_http_request_duration_seconds Time from request to response head, by route, method and status.")?;
-        writeln!(
-            out,
-            "# TYPE gearbox_http_request_duration_seconds histogram"
-        )?;
-        for ((route, method, status), h) in &requests {
-            let labels = format!(
-                "route=\"{}\",method=\"{method}\",status=\"{status}\"",
-                escape(route)
-            );
-            for (bound, n) in LATENCY_BUCKETS_S.iter().zip(h.buckets) {
-                writeln!(
-                    out,
-                    "gearbox_http_request_duration_seconds_bucket{{{labels},le=\"{bound}\"}} {n}"
-                )?;
-            }
-            writeln!(
-                out,
-                "gearbox_http_request_duration_seconds_bucket{{{labels},le=\"+Inf\"}} {}",
-                h.count
-            )?;
-            writeln!(
-                out,
-                "gearbox_http_request_duration_seconds_sum{{{labels}}} {}",
-                h.sum_s
-            )?;
-            writeln!(
-                out,
-                "gearbox_http_request_duration_seconds_count{{{labels}}} {}",
-                h.count
-            )?;
-        }
+        write_request_counts(out, &requests)?;
+        write_request_durations(out, &requests)?;
+        self.write_diagnoses(out)?;
+        self.write_jobs(out, g)?;
+        self.write_state(out, g)
+    }
+
+    /// Diagnosed records by verdict (both verdicts always present) and windows classified.
+    fn write_diagnoses(&self, out: &mut String) -> std::fmt::Result {
         writeln!(
             out,
             "# HELP gearbox_diagnoses_total Diagnosed records by verdict."
@@ -186,6 +153,11 @@ impl Metrics {
             "gearbox_diagnosed_windows_total {}",
             *lock(&self.windows)
         )?;
+        Ok(())
+    }
+
+    /// Retrain jobs by final state, and whether one runs.
+    fn write_jobs(&self, out: &mut String, g: &Gauges) -> std::fmt::Result {
         writeln!(
             out,
             "# HELP gearbox_retrain_jobs_total Retrain jobs by final state."
@@ -209,6 +181,11 @@ impl Metrics {
             "gearbox_retrain_job_running {}",
             u8::from(g.job_running)
         )?;
+        Ok(())
+    }
+
+    /// The gauges read from the state at scrape time, and the uptime.
+    fn write_state(&self, out: &mut String, g: &Gauges) -> std::fmt::Result {
         writeln!(
             out,
             "# HELP gearbox_model_info The active model (value 1; name, version and source as labels)."
@@ -247,6 +224,67 @@ impl Metrics {
             self.started.elapsed().as_secs_f64()
         )
     }
+}
+
+/// Requests by route template, method and status.
+fn write_request_counts(
+    out: &mut String,
+    requests: &BTreeMap<RequestKey, Histogram>,
+) -> std::fmt::Result {
+    writeln!(
+        out,
+        "# HELP gearbox_http_requests_total HTTP requests by route template, method and status."
+    )?;
+    writeln!(out, "# TYPE gearbox_http_requests_total counter")?;
+    for ((route, method, status), h) in requests {
+        writeln!(
+                out,
+                "gearbox_http_requests_total{{route=\"{}\",method=\"{method}\",status=\"{status}\"}} {}",
+                escape(route),
+                h.count
+            )?;
+    }
+    Ok(())
+}
+
+/// The latency histogram of every route, method and status.
+fn write_request_durations(
+    out: &mut String,
+    requests: &BTreeMap<RequestKey, Histogram>,
+) -> std::fmt::Result {
+    writeln!(out, "# HELP gearbox_http_request_duration_seconds Time from request to response head, by route, method and status.")?;
+    writeln!(
+        out,
+        "# TYPE gearbox_http_request_duration_seconds histogram"
+    )?;
+    for ((route, method, status), h) in requests {
+        let labels = format!(
+            "route=\"{}\",method=\"{method}\",status=\"{status}\"",
+            escape(route)
+        );
+        for (bound, n) in LATENCY_BUCKETS_S.iter().zip(h.buckets) {
+            writeln!(
+                out,
+                "gearbox_http_request_duration_seconds_bucket{{{labels},le=\"{bound}\"}} {n}"
+            )?;
+        }
+        writeln!(
+            out,
+            "gearbox_http_request_duration_seconds_bucket{{{labels},le=\"+Inf\"}} {}",
+            h.count
+        )?;
+        writeln!(
+            out,
+            "gearbox_http_request_duration_seconds_sum{{{labels}}} {}",
+            h.sum_s
+        )?;
+        writeln!(
+            out,
+            "gearbox_http_request_duration_seconds_count{{{labels}}} {}",
+            h.count
+        )?;
+    }
+    Ok(())
 }
 
 /// Label values escape backslash, quote and newline.

@@ -479,6 +479,65 @@ pub fn evaluate_model(
     cancel: &AtomicBool,
 ) -> Result<EvaluationReport, LearnError> {
     let t0 = Instant::now();
+    let trained = evaluated_config(model, eval)?;
+    let step = |fraction: f64| {
+        progress(Progress {
+            stage: Stage::Evaluating,
+            fraction,
+        })
+    };
+    step(0.0);
+    let train_data = training_data(&trained, cancel)?;
+    step(0.1);
+    let splits = split_comparison(model, &trained, eval, &train_data, cancel)?;
+    step(0.25);
+    let fresh = FreshRuns::new(model, &trained, eval, cancel)?;
+    let noise = noise_sweep(model, &trained, eval, &fresh, cancel)?;
+    let alone = windows_alone_reports(model, &trained, &fresh, cancel)?;
+    let speed = measure_speed(model, &fresh.config, &fresh.runs, &fresh.records)?;
+    let fresh = fresh.without_records();
+    step(0.45);
+    let outside = outside_reports(model, &trained, &fresh, cancel)?;
+    step(0.55);
+    let depth = depth_report(model, &trained, eval, cancel)?;
+    step(0.65);
+    let ranking = feature_ranking(&trained, &train_data);
+    let set_models = if eval.per_set_models {
+        set_model_reports(
+            &trained,
+            &train_data,
+            &fresh,
+            &noise.datasets,
+            &step,
+            cancel,
+        )?
+    } else {
+        Vec::new()
+    };
+    step(1.0);
+    Ok(EvaluationReport {
+        model: model.name().to_owned(),
+        version: model.version().to_owned(),
+        config: eval.clone(),
+        splits,
+        clean: fresh.report,
+        noise: noise.reports,
+        alone,
+        outside,
+        depth,
+        ranking,
+        set_models,
+        speed,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// The model's training configuration with every feature set on, once the evaluation settings
+/// are known to fit it.
+fn evaluated_config(
+    model: &DiagnosisModel,
+    eval: &EvaluationConfig,
+) -> Result<TrainingConfig, LearnError> {
     // Every feature set is extracted, whatever the model uses, so that the ranking and the
     // per-set models compare PST, statistics and indicators on the same runs.
     let mut trained = model.payload().training.config.clone();
@@ -493,21 +552,46 @@ pub fn evaluate_model(
             "evaluation needs at least one run per class and one window per record".into(),
         ));
     }
-    let step = |fraction: f64| {
-        progress(Progress {
-            stage: Stage::Evaluating,
-            fraction,
-        })
-    };
-    let quiet = |_: f64| {};
-    step(0.0);
+    Ok(trained)
+}
 
-    // 1. The training data again, and the split comparison.
-    let train_runs = plan_runs(&trained);
-    let train_records = simulate_runs(&trained, &train_runs, &quiet, cancel)?;
-    let train_data = extract_dataset(&trained, &train_runs, &train_records, &quiet, cancel)?;
-    drop(train_records);
-    step(0.1);
+/// Simulates the runs of `config` and extracts their dataset.
+fn simulated_dataset(
+    config: &TrainingConfig,
+    runs: &[RunSpec],
+    cancel: &AtomicBool,
+) -> Result<Dataset, LearnError> {
+    let records = simulate_runs(config, runs, &|_| {}, cancel)?;
+    extract_dataset(config, runs, &records, &|_| {}, cancel)
+}
+
+/// Section 1: the model's training data again (same seed, bit for bit).
+fn training_data(trained: &TrainingConfig, cancel: &AtomicBool) -> Result<Dataset, LearnError> {
+    simulated_dataset(trained, &plan_runs(trained), cancel)
+}
+
+/// Section 1: the paper's setting, one deterministic run per class at the nominal operating
+/// point.
+fn paper_config(trained: &TrainingConfig, eval: &EvaluationConfig) -> TrainingConfig {
+    let mut paper = test_config(trained, eval);
+    paper.runs_per_class = 1;
+    paper.record_s = eval.paper_record_s;
+    paper.operating.speed_hz = [30.0, 30.0];
+    paper.operating.load_nm = [48.8, 48.8];
+    paper.variation.random_crack_phase = false;
+    paper.variation.initial_perturbation = 0.0;
+    paper
+}
+
+/// Section 1: the split comparison (the paper's protocol, random-window folds over the varied
+/// runs, group folds by run).
+fn split_comparison(
+    model: &DiagnosisModel,
+    trained: &TrainingConfig,
+    eval: &EvaluationConfig,
+    train_data: &Dataset,
+    cancel: &AtomicBool,
+) -> Result<Vec<SplitRow>, LearnError> {
     let class_rows = train_data.rows_where(|r, _| r.class.is_some());
     let groups: Vec<usize> = class_rows.iter().map(|&r| train_data.run[r]).collect();
     let labels: Vec<usize> = class_rows
@@ -516,97 +600,147 @@ pub fn evaluate_model(
         .collect();
     let by_run = group_k_fold(&groups, &labels, eval.folds, eval.seed);
     let random = random_window_folds(class_rows.len(), eval.folds, eval.seed);
-    let mut paper_config = test_config(&trained, eval);
-    paper_config.runs_per_class = 1;
-    paper_config.record_s = eval.paper_record_s;
-    paper_config.operating.speed_hz = [30.0, 30.0];
-    paper_config.operating.load_nm = [48.8, 48.8];
-    paper_config.variation.random_crack_phase = false;
-    paper_config.variation.initial_perturbation = 0.0;
-    let paper_runs = plan_runs(&paper_config);
-    let paper_records = simulate_runs(&paper_config, &paper_runs, &quiet, cancel)?;
-    let paper_data = extract_dataset(&paper_config, &paper_runs, &paper_records, &quiet, cancel)?;
+    let paper = paper_config(trained, eval);
+    let paper_data = simulated_dataset(&paper, &plan_runs(&paper), cancel)?;
     let paper_rows: Vec<usize> = (0..paper_data.len()).collect();
-    let splits = vec![
-        split_row(
+    let paper_folds = random_window_folds(paper_rows.len(), eval.folds, eval.seed);
+    let row = |protocol: &str, data: &Dataset, rows: &[usize], splits: Vec<Split>| {
+        split_row(protocol, model, trained, data, rows, splits, cancel)
+    };
+    Ok(vec![
+        row(
             "paper: one run per class, random windows",
-            model,
-            &trained,
             &paper_data,
             &paper_rows,
-            random_window_folds(paper_rows.len(), eval.folds, eval.seed),
-            cancel,
+            paper_folds,
         )?,
-        split_row(
+        row(
             "varied runs, random windows",
-            model,
-            &trained,
-            &train_data,
+            train_data,
             &class_rows,
-            random.clone(),
-            cancel,
+            random,
         )?,
-        split_row(
-            "varied runs, split by run",
-            model,
-            &trained,
-            &train_data,
-            &class_rows,
-            by_run,
-            cancel,
-        )?,
-    ];
-    step(0.25);
+        row("varied runs, split by run", train_data, &class_rows, by_run)?,
+    ])
+}
 
-    // 2-3. Fresh runs, clean and noisy.
-    let test = test_config(&trained, eval);
-    let test_runs = plan_runs(&test);
-    let test_records = simulate_runs(&test, &test_runs, &quiet, cancel)?;
-    let clean_data = extract_dataset(&test, &test_runs, &test_records, &quiet, cancel)?;
-    let clean = test_set_report(
-        "clean, within training ranges",
-        model,
-        &trained,
-        &clean_data,
-    );
+/// Section 2: the fresh test runs from the evaluation's seed, clean, and the model's scores on
+/// them.
+struct FreshRuns {
+    /// The test configuration ([`test_config`]).
+    config: TrainingConfig,
+    /// The runs.
+    runs: Vec<RunSpec>,
+    /// Their records (emptied once the noisy and windows-alone sets are built).
+    records: Vec<Record>,
+    /// Their dataset.
+    clean: Dataset,
+    /// The model's scores on `clean`.
+    report: TestSetReport,
+}
+
+impl FreshRuns {
+    fn new(
+        model: &DiagnosisModel,
+        trained: &TrainingConfig,
+        eval: &EvaluationConfig,
+        cancel: &AtomicBool,
+    ) -> Result<Self, LearnError> {
+        let config = test_config(trained, eval);
+        let runs = plan_runs(&config);
+        let records = simulate_runs(&config, &runs, &|_| {}, cancel)?;
+        let clean = extract_dataset(&config, &runs, &records, &|_| {}, cancel)?;
+        let report = test_set_report("clean, within training ranges", model, trained, &clean);
+        Ok(Self {
+            config,
+            runs,
+            records,
+            clean,
+            report,
+        })
+    }
+
+    /// The same, with the records freed.
+    fn without_records(self) -> Self {
+        Self {
+            records: Vec::new(),
+            ..self
+        }
+    }
+}
+
+/// Section 3: the fresh runs at each SNR.
+struct NoiseSweep {
+    /// The model's scores per SNR, dB.
+    reports: Vec<(f64, TestSetReport)>,
+    /// The datasets per SNR (the per-set models reuse the 10 dB one).
+    datasets: Vec<(f64, Dataset)>,
+}
+
+/// Section 3: the fresh runs with white noise at each SNR, scored.
+fn noise_sweep(
+    model: &DiagnosisModel,
+    trained: &TrainingConfig,
+    eval: &EvaluationConfig,
+    fresh: &FreshRuns,
+    cancel: &AtomicBool,
+) -> Result<NoiseSweep, LearnError> {
     let mut noise = Vec::new();
     let mut noise_data = Vec::new();
     for &snr in &eval.snr_db {
-        let records = noisy(&test_records, &test_runs, snr);
-        let data = extract_dataset(&test, &test_runs, &records, &quiet, cancel)?;
+        let records = noisy(&fresh.records, &fresh.runs, snr);
+        let data = extract_dataset(&fresh.config, &fresh.runs, &records, &|_| {}, cancel)?;
         noise.push((
             snr,
-            test_set_report(&format!("{snr} dB"), model, &trained, &data),
+            test_set_report(&format!("{snr} dB"), model, trained, &data),
         ));
         noise_data.push((snr, data));
     }
+    Ok(NoiseSweep {
+        reports: noise,
+        datasets: noise_data,
+    })
+}
+
+/// Section 3: the clean, 20 dB and 10 dB runs cut into windows diagnosed one by one.
+fn windows_alone_reports(
+    model: &DiagnosisModel,
+    trained: &TrainingConfig,
+    fresh: &FreshRuns,
+    cancel: &AtomicBool,
+) -> Result<Vec<TestSetReport>, LearnError> {
     let mut alone = Vec::new();
     for snr in [None, Some(20.0), Some(10.0)] {
         let records = match snr {
-            Some(snr) => noisy(&test_records, &test_runs, snr),
-            None => test_records.clone(),
+            Some(snr) => noisy(&fresh.records, &fresh.runs, snr),
+            None => fresh.records.clone(),
         };
-        let (runs, records) = windows_alone(&records, &test_runs, test.window_samples());
-        let data = extract_dataset(&test, &runs, &records, &quiet, cancel)?;
+        let test = &fresh.config;
+        let (runs, records) = windows_alone(&records, &fresh.runs, test.window_samples());
+        let data = extract_dataset(test, &runs, &records, &|_| {}, cancel)?;
         let name = snr.map_or("clean".to_owned(), |s| format!("{s} dB"));
         alone.push(test_set_report(
             &format!("{name}, windows sent alone"),
             model,
-            &trained,
+            trained,
             &data,
         ));
     }
-    let speed = measure_speed(model, &test, &test_runs, &test_records)?;
-    drop(test_records);
-    step(0.45);
+    Ok(alone)
+}
 
-    // 4. Outside the training ranges.
+/// Section 4: the fresh runs moved 0 to 10 % and 10 to 20 % outside the training ranges.
+fn outside_reports(
+    model: &DiagnosisModel,
+    trained: &TrainingConfig,
+    fresh: &FreshRuns,
+    cancel: &AtomicBool,
+) -> Result<Vec<TestSetReport>, LearnError> {
     let mut outside = Vec::new();
     for (lo, hi) in [(0.0, 0.1), (0.1, 0.2)] {
-        let mut runs = test_runs.clone();
-        move_outside(&mut runs, &trained, lo, hi);
-        let records = simulate_runs(&test, &runs, &quiet, cancel)?;
-        let data = extract_dataset(&test, &runs, &records, &quiet, cancel)?;
+        let mut runs = fresh.runs.clone();
+        move_outside(&mut runs, trained, lo, hi);
+        let data = simulated_dataset(&fresh.config, &runs, cancel)?;
         outside.push(test_set_report(
             &format!(
                 "speed and load {:.0} to {:.0} % outside the training ranges",
@@ -614,18 +748,16 @@ pub fn evaluate_model(
                 100.0 * hi
             ),
             model,
-            &trained,
+            trained,
             &data,
         ));
     }
-    step(0.55);
+    Ok(outside)
+}
 
-    // 5. Depth.
-    let depth = depth_report(model, &trained, eval, cancel)?;
-    step(0.65);
-
-    // 6. Feature ranking and per-set models.
-    let problem = ClassifierProblem::of(&train_data, usize::MAX);
+/// Section 6: every feature's Fisher score on the training windows, best first.
+fn feature_ranking(trained: &TrainingConfig, train_data: &Dataset) -> Vec<RankedFeature> {
+    let problem = ClassifierProblem::of(train_data, usize::MAX);
     let scores = fisher_scores(
         train_data.x.view(),
         &problem.rows,
@@ -642,69 +774,61 @@ pub fn evaluate_model(
         })
         .collect();
     ranking.sort_by(|a, b| b.fisher.total_cmp(&a.fisher));
-    let mut set_models = Vec::new();
-    if eval.per_set_models {
-        let ten_db = noise_data
-            .iter()
-            .find(|(s, _)| *s == 10.0)
-            .map(|(_, d)| d.clone());
-        let ten_db = match ten_db {
-            Some(d) => d,
-            None => {
-                let records = simulate_runs(&test, &test_runs, &quiet, cancel)?;
-                let records = noisy(&records, &test_runs, 10.0);
-                extract_dataset(&test, &test_runs, &records, &quiet, cancel)?
-            }
-        };
-        let sets = [
-            Some(FeatureSet::Pst),
-            Some(FeatureSet::Statistic),
-            Some(FeatureSet::Indicator),
-            None,
-        ];
-        for (i, set) in sets.into_iter().enumerate() {
-            let columns: Vec<usize> = (0..train_data.feature_names.len())
-                .filter(|&c| set.is_none_or(|s| train_data.feature_sets[c] == s))
-                .collect();
-            if columns.is_empty() {
-                continue;
-            }
-            let restricted = restrict(&train_data, &columns);
-            let outcome = fit_model(
-                &trained,
-                &restricted,
-                &|_| {},
-                cancel,
-                Instant::now(),
-                StageTimings::default(),
-            )?;
-            let m = &outcome.model;
-            set_models.push(SetModelReport {
-                set,
-                selected: outcome.report.selected.clone(),
-                cv_accuracy: m.payload().metrics.cv_accuracy,
-                clean: test_set_report("clean", m, &trained, &clean_data),
-                snr_10db: test_set_report("10 dB", m, &trained, &ten_db),
-            });
-            step(0.65 + 0.35 * (i + 1) as f64 / sets.len() as f64);
+    ranking
+}
+
+/// Section 6: one model per feature set (and one on all), fitted as in training on the
+/// training runs, scored on the fresh clean runs and at 10 dB.
+fn set_model_reports(
+    trained: &TrainingConfig,
+    train_data: &Dataset,
+    fresh: &FreshRuns,
+    noise_data: &[(f64, Dataset)],
+    step: &dyn Fn(f64),
+    cancel: &AtomicBool,
+) -> Result<Vec<SetModelReport>, LearnError> {
+    let ten_db = match noise_data.iter().find(|(s, _)| *s == 10.0) {
+        Some((_, d)) => d.clone(),
+        None => {
+            let records = simulate_runs(&fresh.config, &fresh.runs, &|_| {}, cancel)?;
+            let records = noisy(&records, &fresh.runs, 10.0);
+            extract_dataset(&fresh.config, &fresh.runs, &records, &|_| {}, cancel)?
         }
+    };
+    let sets = [
+        Some(FeatureSet::Pst),
+        Some(FeatureSet::Statistic),
+        Some(FeatureSet::Indicator),
+        None,
+    ];
+    let mut set_models = Vec::new();
+    for (i, set) in sets.into_iter().enumerate() {
+        let columns: Vec<usize> = (0..train_data.feature_names.len())
+            .filter(|&c| set.is_none_or(|s| train_data.feature_sets[c] == s))
+            .collect();
+        if columns.is_empty() {
+            continue;
+        }
+        let restricted = restrict(train_data, &columns);
+        let outcome = fit_model(
+            trained,
+            &restricted,
+            &|_| {},
+            cancel,
+            Instant::now(),
+            StageTimings::default(),
+        )?;
+        let m = &outcome.model;
+        set_models.push(SetModelReport {
+            set,
+            selected: outcome.report.selected.clone(),
+            cv_accuracy: m.payload().metrics.cv_accuracy,
+            clean: test_set_report("clean", m, trained, &fresh.clean),
+            snr_10db: test_set_report("10 dB", m, trained, &ten_db),
+        });
+        step(0.65 + 0.35 * (i + 1) as f64 / sets.len() as f64);
     }
-    step(1.0);
-    Ok(EvaluationReport {
-        model: model.name().to_owned(),
-        version: model.version().to_owned(),
-        config: eval.clone(),
-        splits,
-        clean,
-        noise,
-        alone,
-        outside,
-        depth,
-        ranking,
-        set_models,
-        speed,
-        seconds: t0.elapsed().as_secs_f64(),
-    })
+    Ok(set_models)
 }
 
 /// The dataset with only the given columns.
