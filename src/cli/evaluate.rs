@@ -55,30 +55,7 @@ pub struct EvaluateArgs {
 /// Runs `evaluate`.
 pub fn run(args: &EvaluateArgs) -> Result<(), String> {
     if let Some(path) = &args.recordings {
-        let lengths = if args.window_samples.is_empty() {
-            String::new()
-        } else {
-            format!(
-                " --window-samples {}",
-                args.window_samples
-                    .iter()
-                    .map(usize::to_string)
-                    .collect::<Vec<_>>()
-                    .join(",")
-            )
-        };
-        let command = format!(
-            "gearbox-diag evaluate --recordings {}{lengths} --out {}",
-            path.display(),
-            args.out.display()
-        );
-        return super::evaluate_groups::run(
-            path,
-            &args.window_samples,
-            &args.out,
-            args.quiet,
-            &command,
-        );
+        return run_on_recordings(args, path);
     }
     let model = match &args.model {
         Some(p) => DiagnosisModel::load(p).map_err(|e| e.to_string())?,
@@ -133,6 +110,28 @@ pub fn run(args: &EvaluateArgs) -> Result<(), String> {
         report.seconds
     );
     Ok(())
+}
+
+/// `evaluate --recordings`: leave one group out, with the command line echoed in the report.
+fn run_on_recordings(args: &EvaluateArgs, path: &Path) -> Result<(), String> {
+    let lengths = if args.window_samples.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " --window-samples {}",
+            args.window_samples
+                .iter()
+                .map(usize::to_string)
+                .collect::<Vec<_>>()
+                .join(",")
+        )
+    };
+    let command = format!(
+        "gearbox-diag evaluate --recordings {}{lengths} --out {}",
+        path.display(),
+        args.out.display()
+    );
+    super::evaluate_groups::run(path, &args.window_samples, &args.out, args.quiet, &command)
 }
 
 fn write(path: &Path, text: &str) -> Result<(), String> {
