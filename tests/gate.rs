@@ -25,6 +25,9 @@ fn score(version: &str, clean: (usize, usize), noisy: (usize, usize), refused: u
             tally("10 dB", noisy.0, noisy.1),
         ],
         refused,
+        // Tallies only: the unpaired comparison.
+        record_correct: Vec::new(),
+        record_band: Vec::new(),
     }
 }
 
@@ -152,4 +155,54 @@ fn every_gate_record_is_scored_in_every_band_and_scores_repeat() {
     assert_eq!(runs.score(&model, &cancel).unwrap(), first);
     // Healthy against 3.1 mm on clean records is easy.
     assert_eq!(first.by_snr[0].correct, 4, "{first:?}");
+}
+
+/// A score with per-record outcomes: `wrong` of `records` in band 0 wrong (the first ones).
+fn paired(version: &str, records: usize, wrong: &[usize]) -> GateScore {
+    let correct: Vec<bool> = (0..records).map(|r| !wrong.contains(&r)).collect();
+    let right = correct.iter().filter(|&&c| c).count();
+    GateScore {
+        version: version.into(),
+        overall: tally("all", right, records),
+        by_class: Vec::new(),
+        by_snr: vec![tally("5 dB", right, records)],
+        refused: 0,
+        record_correct: correct,
+        record_band: vec![0; records],
+    }
+}
+
+#[test]
+fn paired_records_refuse_only_a_loss_beyond_the_margin_and_beyond_chance() {
+    let policy = GatePolicy {
+        floor: 0.0,
+        margin: 0.02,
+    };
+    let champion = paired("old", 40, &[]);
+    // Three records of forty lost (7.5 points): more than the margin, but within chance.
+    let close = policy.judge(40, paired("new", 40, &[1, 2, 3]), Some(champion.clone()));
+    assert!(close.passed, "{close:?}");
+    // Ten lost: beyond both.
+    let worse = policy.judge(
+        40,
+        paired("new", 40, &(0..10).collect::<Vec<_>>()),
+        Some(champion),
+    );
+    assert!(!worse.passed);
+    assert!(
+        worse
+            .failed
+            .iter()
+            .any(|f| f.contains("wrong on 10 records")),
+        "{:?}",
+        worse.failed
+    );
+    // Losses offset by wins on other records are no loss.
+    let old = paired("old", 40, &(20..30).collect::<Vec<_>>());
+    let swapped = policy.judge(
+        40,
+        paired("new", 40, &(0..10).collect::<Vec<_>>()),
+        Some(old),
+    );
+    assert!(swapped.passed, "{swapped:?}");
 }

@@ -803,10 +803,17 @@ impl TrainingConfig {
     /// not depend on where the data comes from; `train_runs` is the number of training runs
     /// (or recording groups) per class that the folds are dealt from.
     pub(crate) fn check_fitting(&self, train_runs: usize) -> Result<(), LearnError> {
-        let bad = |field: &str, why: String| Err(LearnError::Config(format!("`{field}`: {why}")));
         self.features
             .build()
             .map_err(|e| LearnError::Config(format!("`features`: {e}")))?;
+        self.check_svm(train_runs)?;
+        self.check_selection(train_runs)?;
+        self.check_depth_fit()
+    }
+
+    /// The classifier's folds, grids, windows per run and tolerance.
+    fn check_svm(&self, train_runs: usize) -> Result<(), LearnError> {
+        let bad = |field: &str, why: String| Err(LearnError::Config(format!("`{field}`: {why}")));
         let svm = &self.svm;
         if !(2..=50).contains(&svm.folds) {
             return bad("svm.folds", format!("{} is outside 2..=50", svm.folds));
@@ -844,6 +851,12 @@ impl TrainingConfig {
                 format!("{} is outside (0, 0.1]", svm.tolerance),
             );
         }
+        Ok(())
+    }
+
+    /// Forward selection's folds, size and gain (when it is on).
+    fn check_selection(&self, train_runs: usize) -> Result<(), LearnError> {
+        let bad = |field: &str, why: String| Err(LearnError::Config(format!("`{field}`: {why}")));
         let sel = &self.selection;
         if sel.enabled {
             if !(2..=50).contains(&sel.folds) || sel.folds > train_runs {
@@ -865,6 +878,12 @@ impl TrainingConfig {
                 );
             }
         }
+        Ok(())
+    }
+
+    /// The depth regressor's grid and epsilon (when it is on).
+    fn check_depth_fit(&self) -> Result<(), LearnError> {
+        let bad = |field: &str, why: String| Err(LearnError::Config(format!("`{field}`: {why}")));
         let d = &self.depth;
         if d.enabled {
             if d.c_grid.is_empty() || d.c_grid.len() > 20 {

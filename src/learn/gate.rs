@@ -9,7 +9,11 @@
 //!
 //! The challenger passes when its record accuracy clears an absolute floor and, if a champion
 //! exists, when it is not worse than the champion by more than a margin overall or in any SNR
-//! band. A record the champion cannot read (another sample rate or sensor set) counts against
+//! band. Both models answer the same records, so "worse" is counted pair by pair: the records
+//! the new model loses minus those it wins, which must exceed the margin and twice its standard
+//! error (McNemar) to refuse it; a band of 40 records cannot refuse a better model over 3 of
+//! them (the first full-size retrain was refused that way: better clean and overall, 3 records
+//! worse at 5 dB). A record the champion cannot read (another sample rate or sensor set) counts against
 //! it; a champion that can read none of them is not compared (the report says so) and the
 //! floor alone decides. Per-class tallies are reported, not gated: with a few records per
 //! class one miss moves them by tens of points.
@@ -70,6 +74,13 @@ pub struct GateScore {
     pub by_snr: Vec<Tally>,
     /// Records the model refused (its input contract does not read them); counted as wrong.
     pub refused: usize,
+    /// Per record, in the gate's order: whether the verdict was right (for the paired
+    /// comparison; not serialised).
+    #[serde(skip)]
+    pub record_correct: Vec<bool>,
+    /// Per record: the index of its SNR band in `by_snr` (not serialised).
+    #[serde(skip)]
+    pub record_band: Vec<usize>,
 }
 
 /// The gate's verdict on a challenger, with both scores and every condition that failed.
@@ -152,6 +163,7 @@ impl GateRuns {
         let mut by_class = vec![Counts::default(); classes.len()];
         let mut by_snr = vec![Counts::default(); bands.len()];
         let mut refused = 0;
+        let (mut record_correct, mut record_band) = (Vec::new(), Vec::new());
         for (run, record) in self.runs.iter().zip(&self.records) {
             let Some(class) = run.class else { continue };
             for (b, band) in bands.iter().enumerate() {
@@ -169,6 +181,8 @@ impl GateRuns {
                 for counts in [&mut overall, &mut by_class[class], &mut by_snr[b]] {
                     counts.add(correct);
                 }
+                record_correct.push(correct);
+                record_band.push(b);
             }
         }
         Ok(GateScore {
@@ -185,6 +199,8 @@ impl GateRuns {
                 .map(|(band, c)| c.tally(&band_name(*band)))
                 .collect(),
             refused,
+            record_correct,
+            record_band,
         })
     }
 
@@ -281,8 +297,38 @@ impl GatePolicy {
     }
 
     /// Every slice (overall and each SNR band) where `new` is worse than `old` by more than
-    /// the margin.
+    /// the margin, and beyond chance when both were scored record by record on the same records
+    /// (see [`paired_drop`]).
     fn worse_than(&self, new: &GateScore, old: &GateScore) -> Vec<String> {
+        let paired = !new.record_correct.is_empty()
+            && new.record_correct.len() == old.record_correct.len()
+            && new.record_band == old.record_band;
+        if paired {
+            let slices = std::iter::once((None, &new.overall)).chain(
+                new.by_snr
+                    .iter()
+                    .enumerate()
+                    .map(|(band, tally)| (Some(band), tally)),
+            );
+            return slices
+                .filter_map(|(band, tally)| {
+                    let drop = paired_drop(new, old, band);
+                    drop.fails(self.margin).then(|| {
+                        format!(
+                            "champion: {}: the new model is wrong on {} records the active one \
+                             gets right and right on {} it gets wrong (of {}): worse by {:.4}, \
+                             more than the margin {} and beyond chance",
+                            tally.name,
+                            drop.lost,
+                            drop.won,
+                            drop.records,
+                            drop.fraction(),
+                            self.margin
+                        )
+                    })
+                })
+                .collect();
+        }
         std::iter::once((&new.overall, &old.overall))
             .chain(new.by_snr.iter().zip(&old.by_snr))
             // NaN on either side counts as worse.
@@ -327,6 +373,8 @@ impl GatePolicy {
                 by_class: Vec::new(),
                 by_snr: Vec::new(),
                 refused: 0,
+                record_correct: Vec::new(),
+                record_band: Vec::new(),
             },
             champion: None,
             passed: failed.is_empty(),
@@ -338,4 +386,53 @@ impl GatePolicy {
             ),
         }
     }
+}
+
+/// Two models' verdicts on the same records of one slice, compared pair by pair.
+#[derive(Debug, Clone, Copy)]
+struct PairedDrop {
+    records: usize,
+    /// Records the new model gets wrong and the old one right.
+    lost: usize,
+    /// Records the new model gets right and the old one wrong.
+    won: usize,
+}
+
+impl PairedDrop {
+    fn fraction(self) -> f64 {
+        (self.lost as f64 - self.won as f64) / self.records.max(1) as f64
+    }
+
+    /// Worse by more than `margin`, and by more than chance: the net loss exceeds twice its
+    /// standard error under "no difference" (McNemar's test at about 95 %), so that one record
+    /// in forty (2.5 points) cannot refuse a model that is better everywhere else.
+    fn fails(self, margin: f64) -> bool {
+        let net = self.lost as f64 - self.won as f64;
+        self.records > 0
+            && self.fraction() > margin
+            && net > 2.0 * ((self.lost + self.won) as f64).sqrt()
+    }
+}
+
+/// The paired comparison of `new` and `old` over every record (`band: None`) or one SNR band.
+fn paired_drop(new: &GateScore, old: &GateScore, band: Option<usize>) -> PairedDrop {
+    let mut drop = PairedDrop {
+        records: 0,
+        lost: 0,
+        won: 0,
+    };
+    for ((&n, &o), &b) in new
+        .record_correct
+        .iter()
+        .zip(&old.record_correct)
+        .zip(&new.record_band)
+    {
+        if band.is_some_and(|band| band != b) {
+            continue;
+        }
+        drop.records += 1;
+        drop.lost += usize::from(o && !n);
+        drop.won += usize::from(n && !o);
+    }
+    drop
 }

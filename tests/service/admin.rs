@@ -586,6 +586,11 @@ async fn a_challenger_worse_than_the_champion_is_refused_with_both_scores() {
     // A first model of a new name meets only the floor.
     let mut good = tiny_training(51);
     good["model"] = json!("plant-g");
+    // Eight gate runs per class (as many as it holds out), each scored clean, at 30 and at 20 dB:
+    // 48 records, so that a real loss is beyond chance.
+    good["runs_per_class"] = json!(12);
+    good["held_out_fraction"] = json!(0.67);
+    good["variation"]["snr_db"] = json!([30.0, 20.0]);
     let first = server
         .wait_for_job(
             &finish(server.retrain(&good).await),
@@ -657,7 +662,7 @@ async fn job_records_survive_a_restart_and_a_cut_job_reads_failed() {
     let id = submitted.body["id"].as_str().unwrap().to_string();
     let done = server.wait_for_job(&id, Duration::from_secs(120)).await;
     assert_eq!(done["state"], "succeeded", "{done}");
-    server.shutdown().await;
+    server.stop().await;
     // A record a killed server left `running`, as a crash would.
     let cut = "00000000-0000-4000-8000-000000000001";
     let mut running = done.clone();

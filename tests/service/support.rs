@@ -224,15 +224,21 @@ impl Server {
         }
     }
 
-    /// Stops the server, waits for it to drain and removes its model dir.
-    pub async fn shutdown(mut self) {
+    /// Stops the server and keeps its model directory (for a restart on it).
+    pub async fn stop(mut self) {
         if let Some(stop) = self.stop.take() {
             let _ = stop.send(());
         }
         if let Some(task) = self.task.take() {
             task.await.unwrap().unwrap();
         }
-        let _ = std::fs::remove_dir_all(self.state.store.dir());
+    }
+
+    /// Stops the server, waits for it to drain and removes its model dir.
+    pub async fn shutdown(self) {
+        let dir = self.state.store.dir().to_path_buf();
+        self.stop().await;
+        let _ = std::fs::remove_dir_all(dir);
     }
 
     /// POST /admin/datasets as multipart/form-data with the admin token.
