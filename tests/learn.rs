@@ -4,12 +4,12 @@ use std::sync::atomic::AtomicBool;
 
 use gearbox_diag::features::FeatureSet;
 use gearbox_diag::learn::grid::StandardisedFolds;
-use gearbox_diag::learn::scenario::{extract_dataset, plan_runs, simulate_runs};
+use gearbox_diag::learn::scenario::{extract_dataset, plan_runs, record_request, simulate_runs};
 use gearbox_diag::learn::score::predict_rows;
 use gearbox_diag::learn::train::{fit_model, StageTimings};
 use gearbox_diag::learn::{
-    group_k_fold, train, ChannelRecord, ClassSpec, DiagnoseBody, DiagnoseError, DiagnoseReply,
-    DiagnoseRequest, DiagnosisModel, LearnError, Stage, TrainingConfig,
+    group_k_fold, train, ClassSpec, DiagnoseBody, DiagnoseError, DiagnoseReply, DiagnoseRequest,
+    DiagnosisModel, LearnError, Stage, TrainingConfig,
 };
 use gearbox_diag::learn::{Dataset, RunSpec};
 use ndarray::Array2;
@@ -56,29 +56,7 @@ fn request(model: &DiagnosisModel, config: &TrainingConfig, run: &RunSpec) -> Di
         &AtomicBool::new(false),
     )
     .unwrap();
-    let channels = config
-        .sensors
-        .iter()
-        .zip(&records[0].samples)
-        .filter(|(s, _)| {
-            model
-                .input_contract()
-                .channels
-                .iter()
-                .any(|c| c.name == s.name)
-        })
-        .map(|(s, samples)| ChannelRecord {
-            name: s.name.clone(),
-            quantity: "acceleration".into(),
-            unit: "m/s^2".into(),
-            samples: samples.clone(),
-        })
-        .collect();
-    DiagnoseRequest {
-        sample_rate_hz: Some(config.sample_rate_hz),
-        shaft_speed_hz: Some(run.operating_point.input_speed_hz),
-        channels,
-    }
+    record_request(config, run, &records[0], model.input_contract())
 }
 
 #[test]
