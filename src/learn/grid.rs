@@ -74,11 +74,12 @@ impl StandardisedFolds {
         f: usize,
         columns: &[usize],
         h: &SvmHyper,
+        cancel: &AtomicBool,
     ) -> Result<OvoClassifier, LearnError> {
         let fold = &self.folds[f];
         let x = pick(fold.z.view(), &fold.split.train, columns);
         let labels: Vec<usize> = fold.split.train.iter().map(|&r| self.labels[r]).collect();
-        OvoClassifier::fit(x.view(), &labels, self.classes, h)
+        OvoClassifier::fit(x.view(), &labels, self.classes, h, cancel)
     }
 
     /// Fold `f`'s test rows with their pair decision values and vote.
@@ -87,8 +88,9 @@ impl StandardisedFolds {
         f: usize,
         columns: &[usize],
         h: &SvmHyper,
+        cancel: &AtomicBool,
     ) -> Result<Vec<(usize, Vec<f64>, usize)>, LearnError> {
-        let model = self.fit_fold(f, columns, h)?;
+        let model = self.fit_fold(f, columns, h, cancel)?;
         let fold = &self.folds[f];
         let (mut kernel, mut v) = (Vec::new(), Vec::with_capacity(columns.len()));
         Ok(fold
@@ -112,17 +114,23 @@ impl StandardisedFolds {
         f: usize,
         columns: &[usize],
         h: &SvmHyper,
+        cancel: &AtomicBool,
     ) -> Result<(usize, usize), LearnError> {
-        let d = self.fold_decisions(f, columns, h)?;
+        let d = self.fold_decisions(f, columns, h, cancel)?;
         let right = d.iter().filter(|(r, _, v)| self.labels[*r] == *v).count();
         Ok((right, d.len()))
     }
 
     /// Cross-validated accuracy of `columns` with `h`, folds in parallel.
-    pub fn accuracy(&self, columns: &[usize], h: &SvmHyper) -> Result<f64, LearnError> {
+    pub fn accuracy(
+        &self,
+        columns: &[usize],
+        h: &SvmHyper,
+        cancel: &AtomicBool,
+    ) -> Result<f64, LearnError> {
         let scores: Vec<(usize, usize)> = (0..self.folds.len())
             .into_par_iter()
-            .map(|f| self.fold_score(f, columns, h))
+            .map(|f| self.fold_score(f, columns, h, cancel))
             .collect::<Result<_, _>>()?;
         Ok(ratio(&scores))
     }
@@ -193,7 +201,7 @@ pub fn grid_search(
                 gamma: g / d,
                 tolerance,
             };
-            let s = folds.fold_score(f, columns, &h)?;
+            let s = folds.fold_score(f, columns, &h, cancel)?;
             progress((done.fetch_add(1, Ordering::Relaxed) + 1) as f64 / tasks.len() as f64);
             Ok(s)
         })

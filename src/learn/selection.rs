@@ -77,7 +77,7 @@ pub fn forward_select(
                     gamma: gamma_scales[s] / d,
                     tolerance,
                 };
-                let s = folds.fold_score(f, &columns, &h)?;
+                let s = folds.fold_score(f, &columns, &h, cancel)?;
                 let n = done.fetch_add(1, Ordering::Relaxed) + 1;
                 progress((step as f64 + n as f64 / tasks.len() as f64) / max_steps as f64);
                 Ok(s)

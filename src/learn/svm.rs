@@ -23,6 +23,7 @@ use linfa::prelude::*;
 use linfa_svm::Svm;
 use ndarray::{Array1, ArrayView2};
 use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::LearnError;
 
@@ -320,12 +321,15 @@ pub struct OvoClassifier {
 }
 
 impl OvoClassifier {
-    /// Fits every pair on the rows of its two classes; `labels[i]` in `0..classes`.
+    /// Fits every pair on the rows of its two classes; `labels[i]` in `0..classes`. The
+    /// `cancel` flag is read before each pair: one pair's fit is the longest a cancelled
+    /// training runs on.
     pub fn fit(
         x: ArrayView2<'_, f64>,
         labels: &[usize],
         classes: usize,
         h: &SvmHyper,
+        cancel: &AtomicBool,
     ) -> Result<Self, LearnError> {
         let mut pairs = Vec::new();
         let mut sv_of_row: Vec<Option<u32>> = vec![None; x.nrows()];
@@ -333,6 +337,9 @@ impl OvoClassifier {
         let mut n_sv = 0u32;
         for i in 0..classes {
             for j in i + 1..classes {
+                if cancel.load(Ordering::Relaxed) {
+                    return Err(LearnError::Cancelled);
+                }
                 let rows: Vec<usize> = (0..x.nrows())
                     .filter(|&r| labels[r] == i || labels[r] == j)
                     .collect();

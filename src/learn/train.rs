@@ -452,7 +452,7 @@ fn fit_final(
     let scaler_all = Standardiser::fit(x);
     let scaler = scaler_all.select(&selected);
     let z = scaler_all.transform_rows(x, &all_rows, &selected);
-    let mut classifier = OvoClassifier::fit(z.view(), &problem.labels, classes, &hyper)?;
+    let mut classifier = OvoClassifier::fit(z.view(), &problem.labels, classes, &hyper, cancel)?;
     for (pair, platt) in classifier.pairs.iter_mut().zip(platts) {
         pair.platt = platt;
     }
@@ -658,7 +658,7 @@ fn calibrate(
         .into_par_iter()
         .map(|f| {
             check_cancel(cancel)?;
-            cv.fold_decisions(f, columns, hyper)
+            cv.fold_decisions(f, columns, hyper, cancel)
         })
         .collect::<Result<_, _>>()?;
     let all: Vec<&(usize, Vec<f64>, usize)> = per_fold.iter().flatten().collect();

@@ -33,6 +33,8 @@ use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::{mpsc, oneshot, watch, OwnedSemaphorePermit, Semaphore};
 use tower::ServiceExt;
 
+use super::head_errors::ProblemOnParseError;
+
 /// The paths a reserve connection may ask (liveness and readiness probes).
 pub const PROBE_PATHS: [&str; 2] = ["/health", "/ready"];
 
@@ -43,7 +45,7 @@ const RESERVE_HEADER_TIMEOUT: Duration = Duration::from_secs(2);
 const RESERVE_LIFETIME: Duration = Duration::from_secs(5);
 
 /// Largest request head (request line and headers); hyper answers 431 beyond.
-const MAX_HEADER_BYTES: usize = 64 * 1024;
+pub const MAX_HEADER_BYTES: usize = 64 * 1024;
 
 /// Pause after a failed accept (for example out of file descriptors), so the loop cannot spin.
 const ACCEPT_BACKOFF: Duration = Duration::from_millis(50);
@@ -158,7 +160,8 @@ impl Task {
             request.extensions_mut().insert(ConnectInfo(peer));
             app.clone().oneshot(request.map(Body::new))
         });
-        let connection = builder.serve_connection(TokioIo::new(tcp), service);
+        let connection =
+            builder.serve_connection(TokioIo::new(ProblemOnParseError::new(tcp)), service);
         tokio::pin!(connection);
         let mut closing = false;
         loop {
@@ -204,7 +207,8 @@ impl Task {
             .header_read_timeout(RESERVE_HEADER_TIMEOUT)
             .max_header_size(MAX_HEADER_BYTES)
             .keep_alive(false);
-        let connection = builder.serve_connection(TokioIo::new(tcp), service);
+        let connection =
+            builder.serve_connection(TokioIo::new(ProblemOnParseError::new(tcp)), service);
         tokio::pin!(connection);
         let lifetime = tokio::time::sleep(RESERVE_LIFETIME);
         tokio::pin!(lifetime);

@@ -492,6 +492,42 @@ pub async fn finalize_problems(request: Request, next: Next) -> Response {
     Response::from_parts(parts, Body::from(body))
 }
 
+/// The problem+json body for a refusal the HTTP layer makes before any route sees the request
+/// (see [`super::head_errors`]): 400 a malformed head, 414 a request target too long, 431 a head
+/// too large. `None` for any other status.
+pub fn protocol_problem(status: u16) -> Option<Vec<u8>> {
+    let (slug, detail) = match status {
+        400 => (
+            "malformed-request",
+            "the request line or a header is not valid HTTP/1.1; the connection is closed"
+                .to_string(),
+        ),
+        414 => (
+            "uri-too-long",
+            "the request target is longer than the server accepts; send parameters in a body"
+                .to_string(),
+        ),
+        431 => (
+            "headers-too-large",
+            format!(
+                "the request line and headers exceed {} KiB; the connection is closed",
+                super::connections::MAX_HEADER_BYTES / 1024
+            ),
+        ),
+        _ => return None,
+    };
+    let code = StatusCode::from_u16(status).ok()?;
+    let problem = Problem {
+        type_uri: format!("{TYPE_PREFIX}{slug}"),
+        title: code.canonical_reason().unwrap_or("Error").to_string(),
+        status,
+        detail,
+        instance: None,
+        request_id: None,
+    };
+    serde_json::to_vec(&problem).ok()
+}
+
 fn is_plain_text(headers: &HeaderMap) -> bool {
     headers
         .get(header::CONTENT_TYPE)

@@ -29,6 +29,7 @@ pub mod connections;
 pub mod datasets;
 pub mod diagnose;
 pub mod error;
+pub mod head_errors;
 pub mod job_history;
 pub mod jobs;
 pub mod metrics;

@@ -130,3 +130,55 @@ async fn a_trickled_body_is_cut_off_by_the_read_timeout() {
     let took = started.elapsed();
     assert!(took < Duration::from_secs(3), "{took:?}");
 }
+
+/// The status and the problem body of a raw response.
+fn problem_of(response: &str) -> (u16, serde_json::Value) {
+    let (head, body) = response
+        .split_once("\r\n\r\n")
+        .unwrap_or_else(|| panic!("no head in {response:?}"));
+    let status = head
+        .split(' ')
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no status in {head:?}"));
+    assert!(
+        head.to_ascii_lowercase()
+            .contains("content-type: application/problem+json"),
+        "{head}"
+    );
+    let problem = serde_json::from_str(body).unwrap_or_else(|e| panic!("{e}: {body:?}"));
+    (status, problem)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn requests_the_http_layer_refuses_get_a_problem_body_too() {
+    let server = Server::start(config("head-errors")).await;
+    let huge = format!(
+        "GET /health HTTP/1.1\r\nHost: x\r\nX-Padding: {}\r\n\r\n",
+        "a".repeat(70 * 1024)
+    );
+    let cases = [
+        ("GARBAGE\r\n\r\n".to_string(), 400, "malformed-request"),
+        (
+            "GET /health HTTP/1.1\r\nHost: x\r\nBad Header\r\n\r\n".to_string(),
+            400,
+            "malformed-request",
+        ),
+        (huge, 431, "headers-too-large"),
+    ];
+    for (head, status, slug) in cases {
+        let mut tcp = open(&server, &head).await;
+        let response = read_until_closed(&mut tcp, Duration::from_secs(5)).await;
+        let (got, problem) = problem_of(&response);
+        assert_eq!(got, status, "{response}");
+        assert_eq!(problem["status"], status);
+        assert!(
+            problem["type"].as_str().unwrap().ends_with(slug),
+            "{problem}"
+        );
+    }
+    // A normal request on the same server is untouched.
+    let reply = server.get("/health").await;
+    assert_eq!(reply.status, 200);
+    server.shutdown().await;
+}

@@ -361,7 +361,7 @@ fn cv_votes(
     };
     let per_fold: Vec<Vec<(usize, Vec<f64>, usize)>> = (0..folds.folds.len())
         .into_par_iter()
-        .map(|f| folds.fold_decisions(f, &all, &hyper))
+        .map(|f| folds.fold_decisions(f, &all, &hyper, cancel))
         .collect::<Result<_, _>>()?;
     Ok(per_fold
         .into_iter()
