@@ -12,7 +12,10 @@ mod serve;
 mod simulate;
 mod train;
 
-use std::path::PathBuf;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use crate::dynamics::{GearboxDescription, ResolvedGearbox};
 
 use clap::{Parser, Subcommand, ValueEnum};
 
@@ -60,6 +63,16 @@ pub enum Command {
         /// Samples over the revolution.
         #[arg(long, default_value_t = 1000)]
         points: usize,
+        /// The gearbox, a description file (TOML or JSON; see gearboxes/); default: Table 1.
+        #[arg(long)]
+        gearbox: Option<PathBuf>,
+    },
+    /// Check a gearbox description (TOML or JSON) and print it resolved: the pair, every 6-DOF
+    /// parameter with where it came from (given, derived, assumed from Table 1), the contact
+    /// ratio and the deepest crack it takes.
+    Gearbox {
+        /// The description file.
+        file: PathBuf,
     },
     /// Simulate the gearbox and write every output channel (CSV or JSON), optionally with plots.
     #[command(allow_negative_numbers = true)]
@@ -82,13 +95,43 @@ pub fn run(cli: Cli) -> Result<(), String> {
             crack_depth_mm,
             crack_angle_deg,
             points,
-        } => simulate::stiffness_csv(crack_depth_mm, crack_angle_deg, points),
+            gearbox,
+        } => simulate::stiffness_csv(crack_depth_mm, crack_angle_deg, points, gearbox.as_deref()),
+        Command::Gearbox { file } => print_gearbox(&file),
         Command::Simulate(args) => simulate::run(&args),
         Command::Serve(config) => serve::run(config),
         Command::Train(args) => train::run(&args),
         Command::Diagnose(args) => diagnose::run(&args),
         Command::Evaluate(args) => evaluate::run(&args),
     }
+}
+
+/// The gearbox a command works on: the description in `file` (`.json` as JSON, anything else as
+/// TOML), checked, or the paper's (Table 1) without one.
+pub(crate) fn load_gearbox(file: Option<&Path>) -> Result<ResolvedGearbox, String> {
+    let description = match file {
+        None => GearboxDescription::default(),
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+            let parsed = if path.extension().is_some_and(|e| e == "json") {
+                serde_json::from_str(&text).map_err(|e| e.to_string())
+            } else {
+                toml::from_str(&text).map_err(|e| e.to_string())
+            };
+            parsed.map_err(|e| format!("{}: {e}", path.display()))?
+        }
+    };
+    description.resolve().map_err(|e| e.to_string())
+}
+
+/// Runs `gearbox FILE`: the resolved description as JSON on standard output.
+fn print_gearbox(file: &Path) -> Result<(), String> {
+    let resolved = load_gearbox(Some(file))?;
+    let mut out = open_output(None)?;
+    serde_json::to_writer_pretty(&mut out, &resolved).map_err(|e| e.to_string())?;
+    writeln!(out).map_err(|e| e.to_string())?;
+    out.flush().map_err(|e| e.to_string())
 }
 
 /// Where a command writes: a file, or standard output for `None` or `-`.

@@ -1,7 +1,7 @@
 //! `gearbox-diag stiffness` and `gearbox-diag simulate`.
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::Args;
@@ -54,8 +54,12 @@ pub struct SimulateArgs {
     #[arg(long, value_delimiter = ',')]
     pub channels: Vec<String>,
     /// Physical parameter set.
-    #[arg(long, value_enum, default_value_t = Params::Table1)]
+    #[arg(long, value_enum, default_value_t = Params::Table1, conflicts_with = "gearbox")]
     pub params: Params,
+    /// The gearbox to simulate, a description file (TOML or JSON; see gearboxes/); default:
+    /// the paper's (Table 1, or --params).
+    #[arg(long)]
+    pub gearbox: Option<PathBuf>,
     /// Output file (default: standard output).
     #[arg(long)]
     pub output: Option<PathBuf>,
@@ -72,14 +76,17 @@ pub fn stiffness_csv(
     crack_depth_mm: f64,
     crack_angle_deg: f64,
     points: usize,
+    gearbox: Option<&Path>,
 ) -> Result<(), String> {
     if !(1..=10_000_000).contains(&points) {
         return Err(format!("--points {points}: expected 1 to 10000000"));
     }
+    let resolved = super::load_gearbox(gearbox)?;
     let spec = GearboxSpec {
+        pair: resolved.pair,
+        material: resolved.material,
         crack_depth_mm,
         crack_angle_deg,
-        ..GearboxSpec::default()
     };
     let table = spec
         .stiffness_table(MeshStiffnessTable::DEFAULT_POINTS_PER_REVOLUTION)
@@ -151,14 +158,17 @@ fn parse_channels(names: &[String]) -> Result<Vec<Channel>, String> {
 
 /// Runs `simulate`.
 pub fn run(args: &SimulateArgs) -> Result<(), String> {
+    let resolved = super::load_gearbox(args.gearbox.as_deref())?;
     let spec = GearboxSpec {
+        pair: resolved.pair,
+        material: resolved.material,
         crack_depth_mm: args.crack_depth_mm,
         crack_angle_deg: args.crack_angle_deg,
-        ..GearboxSpec::default()
     };
-    let params = match args.params {
-        Params::Table1 => crate::dynamics::SystemParams::table1(),
-        Params::PlausibleDamping => crate::dynamics::SystemParams::plausible_damping(),
+    let params = match (&args.gearbox, args.params) {
+        (Some(_), _) => resolved.params,
+        (None, Params::Table1) => crate::dynamics::SystemParams::table1(),
+        (None, Params::PlausibleDamping) => crate::dynamics::SystemParams::plausible_damping(),
     };
     let config = SimulationConfig {
         operating_point: OperatingPoint {

@@ -5,12 +5,14 @@
 //! decimation, sensor noise) -> [`simulate::SimulationOutput`].
 
 pub mod daq;
+pub mod description;
 pub mod gearbox;
 pub mod integrator;
 pub mod model;
 pub mod params;
 pub mod simulate;
 
+pub use description::{GearboxDescription, ResolvedGearbox};
 pub use gearbox::GearboxSpec;
 pub use model::GearboxModel;
 pub use params::{ParamPreset, SpeedRegulator, SystemParams};
