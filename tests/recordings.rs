@@ -303,3 +303,44 @@ fn a_recipe_that_yields_no_features_is_refused_not_a_panic() {
     assert!(matches!(err, LearnError::Config(_)), "{err}");
     assert!(err.to_string().contains("no features"), "{err}");
 }
+
+/// Healthy-only detection (`evaluate --novelty-train-groups`): the threshold comes from the
+/// training groups alone, the test groups are the others, and on the measured recordings the
+/// plain statistics separate broken-tooth windows of unseen loads from healthy ones.
+#[test]
+fn healthy_only_detection_is_measured_on_unseen_loads() {
+    use gearbox_diag::learn::evaluate::novelty::{evaluate_novelty, NoveltyProtocol};
+    let manifest = Manifest::load(Path::new("data/spectraquest.toml")).unwrap();
+    let train_groups: Vec<String> = ["load_0", "load_20", "load_50", "load_80"]
+        .map(String::from)
+        .to_vec();
+    let protocol = NoveltyProtocol {
+        train_groups: train_groups.clone(),
+        false_alarm_rate: 0.01,
+    };
+    let cancel = AtomicBool::new(false);
+    let report = evaluate_novelty(&small_config(), &manifest, &protocol, &cancel).unwrap();
+    assert_eq!(report.test_groups.len(), 4);
+    assert!(report.test_groups.iter().all(|g| !train_groups.contains(g)));
+    assert!(!report.outcomes.is_empty());
+    for o in &report.outcomes {
+        // The empirical quantile allows at most the target share of held-out windows above it.
+        assert!(o.calibration_false_alarm_rate <= 0.01 + 1e-12, "{o:?}");
+        assert_eq!((o.faulty_recordings, o.healthy_recordings), (4, 4), "{o:?}");
+        assert!(o.window_auc.is_finite() && o.threshold.is_finite(), "{o:?}");
+    }
+    let baseline = report
+        .outcomes
+        .iter()
+        .find(|o| o.set == "stat16" && o.scorer == "robust_mahalanobis")
+        .expect("the baseline is always measured");
+    assert_eq!(baseline.features, 16, "rms, kurtosis, crest, peak-to-peak of 4 sensors");
+    assert!(baseline.window_auc > 0.95, "{baseline:?}");
+
+    let unknown = NoveltyProtocol {
+        train_groups: vec!["load_7".into(), "load_0".into()],
+        false_alarm_rate: 0.01,
+    };
+    let err = evaluate_novelty(&small_config(), &manifest, &unknown, &cancel).unwrap_err();
+    assert!(err.to_string().contains("load_7"), "{err}");
+}

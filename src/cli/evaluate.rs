@@ -47,6 +47,14 @@ pub struct EvaluateArgs {
     /// configuration's `recordings.window_samples`).
     #[arg(long, value_delimiter = ',')]
     pub window_samples: Vec<usize>,
+    /// With `--recordings`: measure healthy-only detection instead, trained on the healthy
+    /// recordings of these groups (comma separated, e.g. load_0,load_20,load_50,load_80) and
+    /// tested on every other group.
+    #[arg(long, value_delimiter = ',', requires = "recordings")]
+    pub novelty_train_groups: Vec<String>,
+    /// Target false-alarm rate per window of the healthy-only evaluation.
+    #[arg(long, default_value_t = 0.01)]
+    pub false_alarm_rate: f64,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -54,6 +62,9 @@ pub struct EvaluateArgs {
 
 /// Runs `evaluate`.
 pub fn run(args: &EvaluateArgs) -> Result<(), String> {
+    if let (Some(path), false) = (&args.recordings, args.novelty_train_groups.is_empty()) {
+        return super::evaluate_novelty::run(args, path);
+    }
     if let Some(path) = &args.recordings {
         return run_on_recordings(args, path);
     }

@@ -6,6 +6,7 @@
 mod diagnose;
 mod evaluate;
 mod evaluate_groups;
+mod evaluate_novelty;
 mod markdown;
 mod plot;
 mod serve;

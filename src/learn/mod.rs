@@ -22,6 +22,8 @@
 //! - [`metrics`]: confusion matrices, accuracies, depth errors, as a model file stores them;
 //!   [`score`]: a model scored on dataset rows with the rules it serves with.
 //! - [`train`](mod@train): the whole pipeline behind [`train()`], with progress and cancellation.
+//! - [`novelty`]: healthy-only scoring (robust Mahalanobis, one-class SVM), alarm thresholds
+//!   for a false-alarm rate, ROC AUC.
 //! - [`gate`]: champion against challenger on the same fresh runs, before a retrain replaces
 //!   the active model.
 //! - [`model_file`]: the versioned, checksummed bytes of a model and the consistency checks of
@@ -44,6 +46,7 @@ pub mod grid;
 pub mod metrics;
 pub mod model;
 pub mod model_file;
+pub mod novelty;
 pub mod probe;
 pub mod ranking;
 pub mod recorded;

@@ -161,7 +161,7 @@ pub fn leave_one_group_out(
 
 /// The recordings read and their features extracted once (every set the configuration
 /// enables), and the configuration [`fit_model`] is to use with them.
-fn group_dataset(
+pub(crate) fn group_dataset(
     config: &TrainingConfig,
     manifest: &Manifest,
     cancel: &AtomicBool,
@@ -176,7 +176,7 @@ fn group_dataset(
 
 /// The column subsets to evaluate: each enabled set alone, then all together when there is
 /// more than one.
-fn feature_set_columns(dataset: &Dataset) -> Vec<(String, Vec<usize>)> {
+pub(crate) fn feature_set_columns(dataset: &Dataset) -> Vec<(String, Vec<usize>)> {
     let mut sets: Vec<(String, Vec<usize>)> = Vec::new();
     for (name, set) in [
         ("pst", FeatureSet::Pst),
