@@ -334,7 +334,10 @@ fn healthy_only_detection_is_measured_on_unseen_loads() {
         .iter()
         .find(|o| o.set == "stat16" && o.scorer == "robust_mahalanobis")
         .expect("the baseline is always measured");
-    assert_eq!(baseline.features, 16, "rms, kurtosis, crest, peak-to-peak of 4 sensors");
+    assert_eq!(
+        baseline.features, 16,
+        "rms, kurtosis, crest, peak-to-peak of 4 sensors"
+    );
     assert!(baseline.window_auc > 0.95, "{baseline:?}");
 
     let unknown = NoveltyProtocol {

@@ -171,6 +171,9 @@ impl Default for GearboxDescription {
     }
 }
 
+/// The field of [`SystemParams`] a resolved value goes to.
+type Slot = fn(&mut SystemParams) -> &mut f64;
+
 /// Where a resolved parameter came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -428,7 +431,7 @@ impl GearboxDescription {
             ),
             ..table1
         };
-        let assumed: [(&str, Option<f64>, f64, fn(&mut SystemParams) -> &mut f64); 6] = [
+        let assumed: [(&str, Option<f64>, f64, Slot); 6] = [
             (
                 "motor_inertia_kg_m2",
                 b.motor_inertia_kg_m2,
@@ -479,13 +482,7 @@ impl GearboxDescription {
             other => other,
         };
         let critical = CriticalDamping::of(&p);
-        let damping: [(
-            &str,
-            Option<f64>,
-            f64,
-            f64,
-            fn(&mut SystemParams) -> &mut f64,
-        ); 4] = [
+        let damping: [(&str, Option<f64>, f64, f64, Slot); 4] = [
             (
                 "input_coupling_damping_nms_per_rad",
                 b.input_coupling_damping_nms_per_rad,

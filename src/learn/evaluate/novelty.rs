@@ -217,6 +217,9 @@ fn split_rows(dataset: &Dataset, protocol: &NoveltyProtocol) -> Result<Split, Le
     Ok(split)
 }
 
+/// A fitted scorer: a raw feature row to its anomaly score.
+type ScoreFn = Box<dyn Fn(&[f64]) -> f64>;
+
 #[derive(Debug, Clone, Copy)]
 enum Scorer {
     RobustMahalanobis,
@@ -232,11 +235,7 @@ impl Scorer {
     }
 
     /// Fits on `rows` of `x` and returns the scoring function.
-    fn fit(
-        self,
-        x: &Array2<f64>,
-        rows: &[usize],
-    ) -> Result<Box<dyn Fn(&[f64]) -> f64>, LearnError> {
+    fn fit(self, x: &Array2<f64>, rows: &[usize]) -> Result<ScoreFn, LearnError> {
         let train = x.select(Axis(0), rows);
         Ok(match self {
             Scorer::RobustMahalanobis => {
