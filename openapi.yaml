@@ -37,6 +37,12 @@ paths:
         model's input contract (`GET /model`): the channels it names, their quantity and unit, the
         sample rate (or an integer multiple of it, which is decimated). Records longer than one
         window are split into windows, each diagnosed, and the windows combined.
+        `shaft_speed_hz` is optional for a model with a sample rate: the speed is read from the
+        record's mesh lines (the model's trained range widened by 20 %, or +-10 % around a given
+        speed); a given speed more than 0.5 % off the record's loses to it, with a warning. A
+        channel of quantity `tachometer` (once-per-revolution pulses or a square wave, any unit)
+        gives the speed directly. The response's `shaft_speed` says which speed was used and
+        where it came from; a record without a credible mesh line is a 422 `no-mesh-line`.
       parameters:
         - $ref: '#/components/parameters/ModelName'
       requestBody:
@@ -518,7 +524,7 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     Unprocessable:
-      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound or spikes that dominate a record); the detail says what is needed.
+      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound or spikes that dominate a record; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines); the detail says what is needed.
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
@@ -556,7 +562,7 @@ components:
       required: [name, quantity, unit, samples]
       properties:
         name: {type: string, example: pinion_y}
-        quantity: {type: string, example: acceleration}
+        quantity: {type: string, example: acceleration, description: 'The model''s quantity for its channels; `tachometer` for a once-per-revolution pulse channel (any unit), which gives the shaft speed.'}
         unit: {type: string, example: m/s^2}
         samples:
           type: array
@@ -567,7 +573,7 @@ components:
       required: [channels]
       properties:
         sample_rate_hz: {type: number, nullable: true, example: 20000}
-        shaft_speed_hz: {type: number, nullable: true, example: 30}
+        shaft_speed_hz: {type: number, nullable: true, example: 30, description: 'Pinion shaft speed, Hz, if known (read from the record otherwise).'}
         channels:
           type: array
           items: {$ref: '#/components/schemas/ChannelRecord'}
@@ -620,9 +626,21 @@ components:
         windows: {type: integer, minimum: 0}
         feature_us: {type: integer, minimum: 0}
         predict_us: {type: integer, minimum: 0}
+    ShaftSpeed:
+      type: object
+      nullable: true
+      description: The shaft speed the record was diagnosed at (`null` when the model uses none and none was given).
+      required: [hz, source, given_hz]
+      properties:
+        hz: {type: number, description: 'The pinion shaft speed used, Hz (the mean over the channels, each refined to its mesh lines).'}
+        source:
+          type: string
+          enum: [given, refined, estimated, tachometer]
+          description: '`given`: the request''s, confirmed by the mesh lines; `refined`: the request''s, corrected by at most 0.5 %; `estimated`: read from the mesh lines (none given, or the given one farther off); `tachometer`: from the tachometer channel.'
+        given_hz: {type: number, nullable: true, description: 'The request''s shaft_speed_hz, if any.'}
     DiagnoseResponse:
       type: object
-      required: [verdict, class, crack_depth_mm, probabilities, windows, model, timing]
+      required: [verdict, class, crack_depth_mm, probabilities, windows, shaft_speed, model, timing]
       properties:
         verdict: {type: string, enum: [healthy, cracked]}
         class: {type: string}
@@ -631,6 +649,7 @@ components:
         windows:
           type: array
           items: {$ref: '#/components/schemas/WindowResult'}
+        shaft_speed: {$ref: '#/components/schemas/ShaftSpeed'}
         model: {$ref: '#/components/schemas/ModelRef'}
         timing: {$ref: '#/components/schemas/Timing'}
         warnings:

@@ -11,8 +11,10 @@ use plotters::prelude::*;
 use super::markdown::matrix_md;
 use super::train::progress_bar;
 use crate::learn::evaluate::protocol::{
-    evaluate_model, EvaluationConfig, EvaluationReport, PairMatrix, TestSetReport,
+    evaluate_model, evaluate_speed_errors, EvaluationConfig, EvaluationReport, PairMatrix,
+    TestSetReport,
 };
+use crate::learn::evaluate::speed_errors::{SpeedCondition, SpeedErrorRow, SPEED_ERROR_SNR_DB};
 use crate::learn::metrics::ConfusionMatrix;
 use crate::learn::{default_model, DiagnosisModel};
 use crate::model_io::ModelFileIo;
@@ -38,6 +40,10 @@ pub struct EvaluateArgs {
     /// Skip the per-feature-set models (the slowest part).
     #[arg(long)]
     pub no_set_models: bool,
+    /// Only section 8 (the speed omitted or given off), on freshly simulated runs: writes
+    /// report.md and report.json to `--out`.
+    #[arg(long)]
+    pub speed_errors_only: bool,
     /// Leave one load out on labelled recordings instead: a training configuration with a
     /// `[recordings]` section (its settings are used) or a manifest (default settings). Writes
     /// report.md and report.json to `--out`; `--model` and the other options are not used.
@@ -81,6 +87,9 @@ pub fn run(args: &EvaluateArgs) -> Result<(), String> {
     std::fs::create_dir_all(&args.out)
         .map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
     let cancel = AtomicBool::new(false);
+    if args.speed_errors_only {
+        return run_speed_errors_only(args, &model, &eval, &cancel);
+    }
     let report = evaluate_model(&model, &eval, &progress_bar(args.quiet), &cancel)
         .map_err(|e| e.to_string())?;
     let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
@@ -110,6 +119,92 @@ pub fn run(args: &EvaluateArgs) -> Result<(), String> {
         report.seconds
     );
     Ok(())
+}
+
+/// `evaluate --speed-errors-only`: section 8 alone, with the command line echoed.
+fn run_speed_errors_only(
+    args: &EvaluateArgs,
+    model: &DiagnosisModel,
+    eval: &EvaluationConfig,
+    cancel: &AtomicBool,
+) -> Result<(), String> {
+    let t0 = std::time::Instant::now();
+    let rows = evaluate_speed_errors(model, eval, cancel).map_err(|e| e.to_string())?;
+    let json = serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?;
+    write(&args.out.join("report.json"), &json)?;
+    let mut s = format!(
+        "# Speed not given exactly: {} {}\n\nMade with `gearbox-diag {}` in {:.0} s: {} test \
+         runs per class, seed {}, records of {} s.\n",
+        model.name(),
+        model.version(),
+        std::env::args().skip(1).collect::<Vec<_>>().join(" "),
+        t0.elapsed().as_secs_f64(),
+        eval.runs_per_class,
+        eval.seed,
+        eval.record_s
+    );
+    speed_errors_table(&mut s, &rows);
+    write(&args.out.join("report.md"), &s)?;
+    eprintln!("wrote {} (report.md, report.json)", args.out.display());
+    Ok(())
+}
+
+/// Section 8's table: one row per condition, one column per SNR.
+fn speed_errors_table(s: &mut String, rows: &[SpeedErrorRow]) {
+    let _ = writeln!(
+        s,
+        "\nHealthy-vs-cracked accuracy per record through `DiagnosisModel::diagnose` (the path of \
+         a request), the speed sent as the row says; a refused record (422) counts as wrong. In \
+         brackets: records refused, healthy records called cracked. Last column: the largest \
+         relative error of the speed used, over every SNR.\n"
+    );
+    let snr_name = |snr: Option<f64>| snr.map_or("clean".to_owned(), |d| format!("{d} dB"));
+    let header: Vec<String> = SPEED_ERROR_SNR_DB.iter().map(|&d| snr_name(d)).collect();
+    let _ = writeln!(
+        s,
+        "| speed sent | {} | speed error |\n|---|{}---|",
+        header.join(" | "),
+        "---|".repeat(header.len())
+    );
+    for condition in SpeedCondition::ALL {
+        let of: Vec<&SpeedErrorRow> = rows.iter().filter(|r| r.condition == condition).collect();
+        if of.is_empty() {
+            continue;
+        }
+        let cells: Vec<String> = SPEED_ERROR_SNR_DB
+            .iter()
+            .map(|&snr| match of.iter().find(|r| r.snr_db == snr) {
+                Some(r) => format!(
+                    "{} ({}, {})",
+                    pct(r.accuracy()),
+                    r.refused,
+                    r.healthy_called_cracked
+                ),
+                None => "-".to_owned(),
+            })
+            .collect();
+        let error = of.iter().fold(0.0_f64, |m, r| m.max(r.max_speed_error));
+        let _ = writeln!(
+            s,
+            "| {} | {} | {error:.1e} |",
+            condition.label(),
+            cells.join(" | ")
+        );
+    }
+    let _ = writeln!(
+        s,
+        "| drift +-2 % within the record | not measured yet: the simulator has no speed \
+         profile | | | | |"
+    );
+}
+
+/// Section 8: the speed omitted or given off.
+fn speed_errors_md(s: &mut String, r: &EvaluationReport) {
+    if r.speed_errors.is_empty() {
+        return;
+    }
+    let _ = writeln!(s, "\n## 8. Speed not given exactly");
+    speed_errors_table(s, &r.speed_errors);
 }
 
 /// `evaluate --recordings`: leave one group out, with the command line echoed in the report.
@@ -203,6 +298,7 @@ fn markdown(r: &EvaluationReport, model: &DiagnosisModel, args: &EvaluateArgs) -
     set_fisher_md(&mut s, r);
     set_models_md(&mut s, r);
     speed_md(&mut s, r);
+    speed_errors_md(&mut s, r);
     s
 }
 

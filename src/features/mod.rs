@@ -10,6 +10,8 @@
 //! - [`legendre`]: Legendre polynomials and the precomputed least-squares fit whose coefficients
 //!   are the phase-space topology (PST) features of the paper.
 //! - [`statistics`]: RMS, kurtosis, crest factor and the other time-domain statistics.
+//! - [`speed`]: the shaft speed from the record's mesh-harmonic comb or a tachometer channel,
+//!   for the synchronous average when the speed is not given exactly.
 //! - [`synchronous`]: optional time-synchronous averaging of a whole record over the pinion's
 //!   revolutions before windowing (noise that does not repeat with the shaft is removed).
 //! - [`indicators`]: FM0, FM4, NA4, energy ratio and sideband level.
@@ -21,6 +23,7 @@ pub mod indicators;
 pub mod kde;
 pub mod legendre;
 pub mod phase_space;
+pub mod speed;
 pub mod statistics;
 pub mod synchronous;
 pub mod window;

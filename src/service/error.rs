@@ -176,6 +176,8 @@ pub enum Kind {
     InvalidRecording,
     /// 422 `implausible-record`: values no sensor reports, or spikes that dominate a record.
     ImplausibleRecord,
+    /// 422 `no-mesh-line`: the shaft speed cannot be read from the record's mesh lines.
+    NoMeshLine,
     /// 409 `conflict`.
     Conflict,
     /// 507 `insufficient-storage`: the disk or the quota is full.
@@ -197,7 +199,8 @@ impl Kind {
             Kind::InvalidShape
             | Kind::Unprocessable
             | Kind::InvalidRecording
-            | Kind::ImplausibleRecord => StatusCode::UNPROCESSABLE_ENTITY,
+            | Kind::ImplausibleRecord
+            | Kind::NoMeshLine => StatusCode::UNPROCESSABLE_ENTITY,
             Kind::BodyTooLarge => StatusCode::PAYLOAD_TOO_LARGE,
             Kind::BodyTimeout => StatusCode::REQUEST_TIMEOUT,
             Kind::Overloaded | Kind::TooManyAuthFailures => StatusCode::TOO_MANY_REQUESTS,
@@ -232,6 +235,7 @@ impl Kind {
             Kind::InvalidParameter => "invalid-parameter",
             Kind::InvalidRecording => "invalid-recording",
             Kind::ImplausibleRecord => "implausible-record",
+            Kind::NoMeshLine => "no-mesh-line",
             Kind::Conflict => "conflict",
             Kind::InsufficientStorage => "insufficient-storage",
             Kind::StorageUnavailable => "storage-unavailable",
@@ -283,13 +287,14 @@ impl AppError {
     }
 }
 
-/// Values no sensor reports are `implausible-record`; every other refusal of a record is
-/// `unprocessable-input`.
+/// Values no sensor reports are `implausible-record`, a record without a readable speed
+/// `no-mesh-line`; every other refusal of a record is `unprocessable-input`.
 fn diagnose_kind(e: &DiagnoseError) -> Kind {
     match e {
         DiagnoseError::ImplausibleValue { .. }
         | DiagnoseError::ImplausibleRecord { .. }
         | DiagnoseError::NonFiniteFeatures { .. } => Kind::ImplausibleRecord,
+        DiagnoseError::NoMeshLine { .. } => Kind::NoMeshLine,
         DiagnoseError::InRecord { source, .. } => diagnose_kind(source),
         _ => Kind::Unprocessable,
     }

@@ -11,6 +11,7 @@
 //! - `disk`: the model directory at startup: corrupt bundled files, copied versions, stale temps;
 //! - `lifecycle`: startup, readiness, shutdown and drain, admission (503 at the caps);
 //! - `plausible`: values no sensor reports, glitch spikes, a seeded sweep of odd records;
+//! - `speed`: the shaft speed omitted, given off, or from a tachometer; no mesh line refused;
 //! - `connections`: slow clients, the connection cap and its reserve, body timeouts.
 
 mod admin;
@@ -22,4 +23,5 @@ mod diagnose;
 mod disk;
 mod lifecycle;
 mod plausible;
+mod speed;
 mod support;

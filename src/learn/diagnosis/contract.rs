@@ -23,6 +23,11 @@
 //!   model has no rate to resample to.
 //! - extra channels are ignored (and named in the response's warnings); the record's tail that
 //!   does not fill a window is ignored too.
+//! - a channel of quantity `tachometer` (once-per-revolution pulses or a square wave, any unit,
+//!   at the request's rate) is not a vibration channel: it is not bounded as one, and gives the
+//!   shaft speed ([`crate::features::speed::tachometer_speed`]).
+//! - the shaft speed may be omitted by a model with a sample rate: diagnosis reads it from the
+//!   record ([`super::speed`]). A model in per-sample units that uses it still needs it.
 
 use serde::{Deserialize, Serialize};
 
@@ -30,6 +35,10 @@ use super::plausibility;
 use super::request::{ChannelRecord, DiagnoseError, DiagnoseRequest};
 use crate::dynamics::daq::kaiser_lowpass;
 use crate::features::phase_space::Quantity;
+use crate::features::speed::tachometer_speed;
+
+/// The quantity a request names a tachometer channel with.
+pub const TACHOMETER_QUANTITY: &str = "tachometer";
 
 /// Most samples accepted per channel and record (60 s at 20 kHz).
 pub const MAX_SAMPLES_PER_CHANNEL: usize = 1_200_000;
@@ -75,8 +84,10 @@ pub struct PreparedRecord {
     pub channels: Vec<Vec<f64>>,
     /// Whole windows in the record.
     pub windows: usize,
-    /// The request's shaft speed (validated if given).
+    /// The request's shaft speed (validated if given); diagnosis replaces it by the speed used.
     pub shaft_speed_hz: Option<f64>,
+    /// The shaft speed the request's tachometer channel gives, Hz (if it has one).
+    pub tachometer_hz: Option<f64>,
     /// Notes for the caller: ignored channels, resampling, operating point outside training.
     pub warnings: Vec<String>,
 }
@@ -114,6 +125,14 @@ fn accepted_units(quantity: Quantity) -> &'static [(&'static str, f64)] {
     }
 }
 
+/// Whether a request channel is a tachometer.
+fn is_tachometer(channel: &ChannelRecord) -> bool {
+    channel
+        .quantity
+        .trim()
+        .eq_ignore_ascii_case(TACHOMETER_QUANTITY)
+}
+
 fn parse_quantity(text: &str) -> Option<Quantity> {
     match text.trim().to_ascii_lowercase().as_str() {
         "acceleration" => Some(Quantity::Acceleration),
@@ -140,7 +159,7 @@ impl InputContract {
             ),
             None => format!("at least {} samples", self.window_samples),
         };
-        let speed = if self.requires_shaft_speed {
+        let speed = if self.requires_shaft_speed && self.sample_rate_hz.is_none() {
             ", and shaft_speed_hz"
         } else {
             ""
@@ -176,6 +195,7 @@ impl InputContract {
             ));
         }
         let shaft_speed_hz = self.check_shaft_speed(request, pinion_teeth, &mut warnings)?;
+        let tachometer_hz = self.tachometer(request, &mut warnings)?;
         let mut channels = Vec::with_capacity(self.channels.len());
         for want in &self.channels {
             let (got, factor) = self.find_channel(request, want)?;
@@ -185,7 +205,7 @@ impl InputContract {
         for extra in request
             .channels
             .iter()
-            .filter(|c| !self.channels.iter().any(|w| w.name == c.name))
+            .filter(|c| !self.channels.iter().any(|w| w.name == c.name) && !is_tachometer(c))
         {
             warnings.push(format!(
                 "channel `{}` is not used by this model",
@@ -197,8 +217,34 @@ impl InputContract {
             channels,
             windows,
             shaft_speed_hz,
+            tachometer_hz,
             warnings,
         })
+    }
+
+    /// The speed of the request's tachometer channel, if it has one and the rate is known (a
+    /// model in per-sample units ignores it, with a warning).
+    fn tachometer(
+        &self,
+        request: &DiagnoseRequest,
+        warnings: &mut Vec<String>,
+    ) -> Result<Option<f64>, DiagnoseError> {
+        let Some(tach) = request.channels.iter().find(|c| is_tachometer(c)) else {
+            return Ok(None);
+        };
+        let (Some(_), Some(rate)) = (self.sample_rate_hz, request.sample_rate_hz) else {
+            warnings.push(format!(
+                "tachometer channel `{}` ignored: the model works in per-sample units",
+                tach.name
+            ));
+            return Ok(None);
+        };
+        tachometer_speed(&tach.samples, rate)
+            .map(|t| Some(t.shaft_speed_hz))
+            .map_err(|reason| DiagnoseError::BadTachometer {
+                channel: tach.name.clone(),
+                reason,
+            })
     }
 
     /// Lengths and finiteness of every channel, named or not, so a malformed request is refused
@@ -253,7 +299,8 @@ impl InputContract {
         let f = match request.shaft_speed_hz {
             Some(f) if !(f.is_finite() && (0.1..=1000.0).contains(&f)) => return Err(bad(f)),
             Some(f) => f,
-            None if self.requires_shaft_speed => {
+            // With a rate, diagnosis reads the speed from the record; without one it cannot.
+            None if self.requires_shaft_speed && self.sample_rate_hz.is_none() => {
                 return Err(DiagnoseError::MissingShaftSpeed {
                     needed: self.describe(),
                 })

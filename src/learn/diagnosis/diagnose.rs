@@ -1,8 +1,8 @@
-//! One diagnosis, parse to apply: a checked record cut into windows, each window through the
+//! One diagnosis, parse to apply: a checked record at a checked speed cut into windows, each window through the
 //! model, the windows combined by [`super::rules`].
 //!
 //! The last step of the data flow: a request is checked against the model's input contract
-//! ([`super::contract`]), cut into windows, each window goes through the feature extractor, the
+//! ([`super::contract`]), its shaft speed chosen ([`super::speed`]), cut into windows, each window goes through the feature extractor, the
 //! scaler, the one-vs-one SVMs with calibrated probabilities and the depth regressor
 //! ([`crate::learn::model`]); the windows of a record are then combined. The service and
 //! `gearbox-diag diagnose` both call [`DiagnosisModel::diagnose_body`], so they share one format
@@ -69,6 +69,7 @@ impl DiagnosisModel {
         let t0 = Instant::now();
         let contract = self.input_contract();
         let mut record = contract.prepare(request, self.payload().feature_config.pinion_teeth)?;
+        let chosen = self.choose_shaft_speed(&mut record)?;
         let rate = SampleRate::from_option(contract.sample_rate_hz)
             .expect("the contract's rate was checked when the model was loaded");
         let noise = self.prepare_record(&mut record, rate);
@@ -121,6 +122,7 @@ impl DiagnosisModel {
         let response = self.combine(&predictions, &warnings, contract.window_s);
         let t2 = Instant::now();
         Ok(DiagnoseResponse {
+            shaft_speed: chosen.map(|c| c.used(&noise)),
             timing: Timing {
                 windows: predictions.len(),
                 feature_us: (t1 - t0).as_micros() as u64,
@@ -166,6 +168,7 @@ impl DiagnosisModel {
             crack_depth_mm: depth,
             probabilities: named(classes, &record_p),
             windows,
+            shaft_speed: None,
             model: ModelRef {
                 name: self.name().to_owned(),
                 version: self.version().to_owned(),

@@ -1,4 +1,4 @@
-//! Diagnosis: everything `POST /diagnose` does, parse to apply, in four files.
+//! Diagnosis: everything `POST /diagnose` does, parse to apply, in a few files.
 //!
 //! - [`request`]: the body (one record or a batch) and [`DiagnoseError`], why one is refused;
 //! - [`contract`]: the model's [`InputContract`], checked once against a request, which comes
@@ -8,6 +8,8 @@
 //!   checks every used channel with;
 //! - [`diagnose`](mod@diagnose): `impl DiagnosisModel { diagnose_body, diagnose }`, the windows of a
 //!   record through the model ([`crate::learn::model`]);
+//! - [`speed`](mod@speed): the shaft speed a record is diagnosed at: given, refined, read from its
+//!   mesh lines or from a tachometer channel;
 //! - [`rules`]: the verdict rule and the combination of windows, which training and evaluation
 //!   score with too;
 //! - [`response`]: the answer, with the [`Verdict`] of the record and of each window.
@@ -20,8 +22,12 @@ pub mod plausibility;
 pub mod request;
 pub mod response;
 pub mod rules;
+pub mod speed;
 
 pub use contract::{ContractChannel, InputContract, MAX_SAMPLES_PER_CHANNEL};
 pub use request::{ChannelRecord, DiagnoseBody, DiagnoseError, DiagnoseRequest, MAX_BATCH_RECORDS};
-pub use response::{DiagnoseReply, DiagnoseResponse, ModelRef, Timing, Verdict, WindowResult};
+pub use response::{
+    DiagnoseReply, DiagnoseResponse, ModelRef, ShaftSpeed, SpeedSource, Timing, Verdict,
+    WindowResult,
+};
 pub use rules::{combine_windows, decide_class, median};

@@ -5,6 +5,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::features::speed::SpeedError;
+
 /// Most records in one batch request.
 pub const MAX_BATCH_RECORDS: usize = 1000;
 
@@ -14,7 +16,8 @@ pub const MAX_BATCH_RECORDS: usize = 1000;
 pub struct ChannelRecord {
     /// Channel name, e.g. `pinion_y`.
     pub name: String,
-    /// Measured quantity, e.g. `acceleration`.
+    /// Measured quantity, e.g. `acceleration`; `tachometer` for a once-per-revolution pulse
+    /// channel (any unit), which gives the shaft speed.
     pub quantity: String,
     /// Unit of the samples, e.g. `m/s^2`.
     pub unit: String,
@@ -29,7 +32,8 @@ pub struct DiagnoseRequest {
     /// Sample rate of every channel, Hz.
     #[serde(default)]
     pub sample_rate_hz: Option<f64>,
-    /// Pinion (input) shaft speed, Hz, if known.
+    /// Pinion (input) shaft speed, Hz, if known (read from the record otherwise; a given speed
+    /// far from the record's is corrected).
     #[serde(default)]
     pub shaft_speed_hz: Option<f64>,
     /// The channels.
@@ -157,7 +161,8 @@ pub enum DiagnoseError {
         /// Largest multiple that is decimated.
         max_multiple: usize,
     },
-    /// The model uses gear indicators, which need the shaft speed.
+    /// The model needs the shaft speed and cannot read it from the record (it works in
+    /// per-sample units, or knows no trained speed range to search).
     #[error("shaft_speed_hz is missing; the model needs {needed}")]
     MissingShaftSpeed {
         /// The input contract, described.
@@ -171,6 +176,26 @@ pub enum DiagnoseError {
         /// Teeth of the pinion the model was trained on (its mesh frequency is this many times
         /// the shaft speed).
         pinion_teeth: u32,
+    },
+    /// The shaft speed cannot be read from the record: no comb of mesh lines stands credibly
+    /// above the noise where the speed was searched (a wrong sensor, a wrong given speed's
+    /// neighbourhood, or no gear in the record); a verdict at a guessed speed would be a guess.
+    #[error(
+        "{reason}; the record's shaft speed cannot be read from its mesh lines, so no \
+             verdict is given (send shaft_speed_hz or a tachometer channel if the gear is \
+             really there, or check the sensor)"
+    )]
+    NoMeshLine {
+        /// What the search found.
+        reason: SpeedError,
+    },
+    /// A tachometer channel that gives no speed.
+    #[error("channel `{channel}` (tachometer): {reason}")]
+    BadTachometer {
+        /// The channel.
+        channel: String,
+        /// Why it gives no speed.
+        reason: SpeedError,
     },
     /// The record is shorter than one window.
     #[error("channel `{channel}` has {samples} samples; the model needs at least {needed} (one window{})", needed_s.map(|s| format!(" of {s} s")).unwrap_or_default())]

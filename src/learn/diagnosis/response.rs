@@ -86,6 +86,31 @@ pub struct Timing {
     pub predict_us: u64,
 }
 
+/// Where the shaft speed a record was diagnosed at came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SpeedSource {
+    /// The request's `shaft_speed_hz`, which the record's mesh lines confirmed.
+    Given,
+    /// The request's speed, corrected (by at most 0.5 %) to the record's mesh lines.
+    Refined,
+    /// Read from the record's mesh lines (no speed given, or the given one too far off).
+    Estimated,
+    /// The request's tachometer channel, refined to the mesh lines.
+    Tachometer,
+}
+
+/// The shaft speed a record was diagnosed at, and where it came from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ShaftSpeed {
+    /// The pinion shaft speed used, Hz (the mean over the channels when each was refined).
+    pub hz: f64,
+    /// Where it came from.
+    pub source: SpeedSource,
+    /// The request's `shaft_speed_hz`, if any.
+    pub given_hz: Option<f64>,
+}
+
 /// The diagnosis of one record.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DiagnoseResponse {
@@ -99,6 +124,10 @@ pub struct DiagnoseResponse {
     pub probabilities: BTreeMap<String, f64>,
     /// Per-window results.
     pub windows: Vec<WindowResult>,
+    /// The shaft speed used (`null` when none was needed or known: a model that uses no speed,
+    /// or one in per-sample units without a given speed).
+    #[serde(default)]
+    pub shaft_speed: Option<ShaftSpeed>,
     /// The model that answered.
     pub model: ModelRef,
     /// Timing.

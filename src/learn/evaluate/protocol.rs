@@ -20,6 +20,10 @@
 //! 6. **Feature sets**: Fisher scores of every feature on the training windows, and a model per
 //!    set (PST, statistics, indicators alone: selection, grid and fit as in training), scored on
 //!    the fresh clean runs and at 10 dB.
+//! 7. **Diagnosis time** per window.
+//! 8. **Speed not given exactly** ([`super::speed_errors`]): the fresh runs through
+//!    `DiagnosisModel::diagnose` with the speed omitted or given a few per cent off, at clean,
+//!    20, 10 and 5 dB.
 
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
@@ -44,6 +48,8 @@ use crate::learn::svm::SvmHyper;
 use crate::learn::train::{fit_model, ClassifierProblem, StageTimings};
 use crate::learn::{LearnError, Progress, Stage};
 
+use super::speed_errors::{speed_error_rows, SpeedErrorRow};
+
 /// Settings of one evaluation; every field has a default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -66,6 +72,8 @@ pub struct EvaluationConfig {
     pub paper_record_s: f64,
     /// Fit and score one model per feature set (the slowest part).
     pub per_set_models: bool,
+    /// Diagnose the fresh runs with the speed omitted or off (section 8).
+    pub speed_errors: bool,
 }
 
 impl Default for EvaluationConfig {
@@ -80,6 +88,7 @@ impl Default for EvaluationConfig {
             folds: 10,
             paper_record_s: 2.0,
             per_set_models: true,
+            speed_errors: true,
         }
     }
 }
@@ -223,6 +232,9 @@ pub struct EvaluationReport {
     pub set_models: Vec<SetModelReport>,
     /// Diagnosis speed through [`DiagnosisModel::diagnose`].
     pub speed: SpeedReport,
+    /// The fresh runs with the shaft speed omitted or off (section 8).
+    #[serde(default)]
+    pub speed_errors: Vec<SpeedErrorRow>,
     /// Wall-clock seconds of the whole evaluation.
     pub seconds: f64,
 }
@@ -495,6 +507,11 @@ pub fn evaluate_model(
     let noise = noise_sweep(model, &trained, eval, &fresh, cancel)?;
     let alone = windows_alone_reports(model, &trained, &fresh, cancel)?;
     let speed = measure_speed(model, &fresh.config, &fresh.runs, &fresh.records)?;
+    let speed_errors = if eval.speed_errors {
+        speed_error_rows(model, &fresh.config, &fresh.runs, &fresh.records, cancel)?
+    } else {
+        Vec::new()
+    };
     let fresh = fresh.without_records();
     step(0.45);
     let outside = outside_reports(model, &trained, &fresh, cancel)?;
@@ -528,8 +545,24 @@ pub fn evaluate_model(
         ranking,
         set_models,
         speed,
+        speed_errors,
         seconds: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// Section 8 alone, on fresh runs simulated for it (no features extracted, no other section):
+/// the cheap way to measure what the speed stage does. Returns the test configuration's runs'
+/// rows.
+pub fn evaluate_speed_errors(
+    model: &DiagnosisModel,
+    eval: &EvaluationConfig,
+    cancel: &AtomicBool,
+) -> Result<Vec<SpeedErrorRow>, LearnError> {
+    let trained = evaluated_config(model, eval)?;
+    let config = test_config(&trained, eval);
+    let runs = plan_runs(&config);
+    let records = simulate_runs(&config, &runs, &|_| {}, cancel)?;
+    speed_error_rows(model, &config, &runs, &records, cancel)
 }
 
 /// The model's training configuration with every feature set on, once the evaluation settings

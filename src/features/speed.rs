@@ -1,0 +1,407 @@
+//! The pinion shaft speed from the record itself: a comb of mesh harmonics, or a tachometer.
+//!
+//! In the data flow record -> (speed) -> synchronous average -> windows -> features this step
+//! comes first: the synchronous average and the gear indicators need the speed to about 1e-5,
+//! and a plant often knows only a nameplate speed (1-4 % off by motor slip) or none at all. The
+//! model knows its pinion's tooth count `T`, so the mesh lines sit at `h T f` for the shaft speed
+//! `f`; the record says where they are.
+//!
+//! [`estimate_shaft_speed`], in stages:
+//! 1. **Spectrum.** Per channel, a Hann-windowed, 2x zero-padded power spectrum, divided by its
+//!    local noise floor (the median of blocks of [`FLOOR_BLOCK_BINS`] bins): a line's
+//!    *prominence*. The channels share one shaft, so their prominences are averaged.
+//! 2. **Comb.** Every candidate speed of the search range ([`SpeedPrior`]) on a grid fine enough
+//!    that its highest harmonic moves by half a bin per step is scored over its first
+//!    [`MAX_COMB_HARMONICS`] mesh harmonics below 0.45 fs: harmonic `h` adds `w_h c_h`, with
+//!    `c_h = ln(prominence / PRESENT_PROMINENCE)`, zero below [`PRESENT_PROMINENCE`], and
+//!    `w_h = 1 / sqrt(h)`. On a log scale a comb gains more from explaining one more line than
+//!    from one line being stronger, so one noise or interference peak cannot win (and a comb
+//!    needs [`MIN_COMB_LINES`] lines to compete at all). Strength still counts: a cracked
+//!    pinion puts lines at every shaft harmonic `k f`, so a comb at `m f / T` (every `m`-th
+//!    shaft harmonic) explains as many lines as the mesh comb, only weaker ones. The falling
+//!    weights reject the octave errors a wide range admits: at `f / 2` the true lines are the
+//!    even harmonics (smaller weights) and the odd ones are noise, at `2 f` only the even true
+//!    lines are explained.
+//! 3. **Credibility.** The winner must explain at least [`MIN_COMB_LINES`] lines, the strongest
+//!    of them [`MIN_LINE_PROMINENCE`] times above its floor; otherwise [`SpeedError::NoMeshLine`]
+//!    (white noise at every speed of the range stays below a prominence of about 15).
+//! 4. **Refinement.** Each channel refines the comb's speed with
+//!    [`super::synchronous::refine_shaft_speed`] (4x padding, parabolic interpolation, to about
+//!    1e-6), and the channels' speeds are averaged.
+//!
+//! [`tachometer_speed`] reads a once-per-revolution channel instead: rising edges through
+//! mid-range with hysteresis, the period by a least-squares line through the edge times.
+
+use std::f64::consts::TAU;
+
+use rustfft::num_complex::Complex;
+use thiserror::Error;
+
+use super::synchronous::{refine_shaft_speed, MAX_HARMONIC_FRACTION};
+
+/// Half-width of the search around a given speed, relative (a nameplate speed is rarely further
+/// off than motor slip, a few per cent).
+pub const GIVEN_SEARCH_FRACTION: f64 = 0.10;
+
+/// How far a model's trained speed range is widened on each side when no speed is given,
+/// relative to its ends.
+pub const TRAINED_RANGE_WIDENING: f64 = 0.20;
+
+/// Mesh harmonics a candidate speed is scored over.
+pub const MAX_COMB_HARMONICS: usize = 10;
+
+/// Prominence (power over the local floor) from which a line counts in a comb.
+pub const PRESENT_PROMINENCE: f64 = 10.0;
+
+/// Prominence the strongest line of the winning comb needs for the estimate to be credible.
+pub const MIN_LINE_PROMINENCE: f64 = 30.0;
+
+/// Mesh lines the winning comb must explain (one line could be any tone).
+pub const MIN_COMB_LINES: usize = 2;
+
+/// Bins per block of the noise-floor median.
+pub const FLOOR_BLOCK_BINS: usize = 256;
+
+/// Fewest samples a record needs for a speed estimate.
+pub const MIN_SAMPLES: usize = 256;
+
+/// Hysteresis of the tachometer's edge detector, as a fraction of its range on each side of the
+/// mid level.
+pub const TACHOMETER_HYSTERESIS: f64 = 0.1;
+
+/// Where to look for the speed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SpeedPrior {
+    /// A given speed, Hz: searched within [`GIVEN_SEARCH_FRACTION`] of it.
+    Given(f64),
+    /// A range of speeds, Hz.
+    Range {
+        /// Lowest speed searched, Hz.
+        lo_hz: f64,
+        /// Highest speed searched, Hz.
+        hi_hz: f64,
+    },
+}
+
+impl SpeedPrior {
+    /// The range a model trained on `trained_hz` ([lo, hi]) searches when no speed is given:
+    /// widened by [`TRAINED_RANGE_WIDENING`] on each side. `None` for an unknown range ([0, 0]):
+    /// a guess over all speeds would take any tone for a mesh line.
+    pub fn from_trained(trained_hz: [f64; 2]) -> Option<Self> {
+        let [lo, hi] = trained_hz;
+        (lo > 0.0 && hi >= lo && hi.is_finite()).then_some(SpeedPrior::Range {
+            lo_hz: lo * (1.0 - TRAINED_RANGE_WIDENING),
+            hi_hz: hi * (1.0 + TRAINED_RANGE_WIDENING),
+        })
+    }
+
+    /// The searched speeds, Hz.
+    pub fn range_hz(self) -> (f64, f64) {
+        match self {
+            SpeedPrior::Given(f) => (
+                f * (1.0 - GIVEN_SEARCH_FRACTION),
+                f * (1.0 + GIVEN_SEARCH_FRACTION),
+            ),
+            SpeedPrior::Range { lo_hz, hi_hz } => (lo_hz, hi_hz),
+        }
+    }
+}
+
+/// A speed found in a record.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpeedEstimate {
+    /// The pinion shaft speed, refined, Hz.
+    pub shaft_speed_hz: f64,
+    /// The comb's speed before refinement, Hz.
+    pub comb_hz: f64,
+    /// Prominence of the comb's strongest line over its local noise floor.
+    pub prominence: f64,
+    /// Mesh lines the comb explains (of [`Self::harmonics`]).
+    pub lines: usize,
+    /// Mesh harmonics the comb was scored over.
+    pub harmonics: usize,
+}
+
+/// Why no speed could be read from a record.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SpeedError {
+    /// No comb of mesh lines stands credibly above the noise anywhere in the range.
+    #[error(
+        "no credible mesh line found for a shaft speed from {lo_hz:.3} to {hi_hz:.3} Hz: the \
+         best comb explains {lines} line(s), the strongest {prominence:.1} times above the \
+         noise floor (needed: {MIN_COMB_LINES} lines, one {MIN_LINE_PROMINENCE} times above)"
+    )]
+    NoMeshLine {
+        /// Lowest speed searched, Hz.
+        lo_hz: f64,
+        /// Highest speed searched, Hz.
+        hi_hz: f64,
+        /// Prominence of the best comb's strongest line.
+        prominence: f64,
+        /// Lines the best comb explains.
+        lines: usize,
+    },
+    /// The range holds no speed whose mesh frequency is below 0.45 of the sample rate.
+    #[error(
+        "no shaft speed from {lo_hz:.3} to {hi_hz:.3} Hz puts the mesh frequency \
+         ({teeth} x speed) below 0.45 of the sample rate {sample_rate_hz} Hz"
+    )]
+    BadRange {
+        /// Lowest speed asked for, Hz.
+        lo_hz: f64,
+        /// Highest speed asked for, Hz.
+        hi_hz: f64,
+        /// Pinion teeth.
+        teeth: u32,
+        /// Sample rate, Hz.
+        sample_rate_hz: f64,
+    },
+    /// The record is too short for a spectrum that resolves the mesh lines.
+    #[error("{samples} samples are too few to estimate the shaft speed (at least {MIN_SAMPLES})")]
+    TooShort {
+        /// Samples given.
+        samples: usize,
+    },
+    /// A tachometer channel holds fewer than two rising edges (not one whole revolution).
+    #[error(
+        "the tachometer channel has {edges} rising edge(s) through mid-range; at least two \
+         (one whole revolution) are needed"
+    )]
+    NoPulses {
+        /// Edges found.
+        edges: usize,
+    },
+}
+
+/// The pinion speed of a record from its mesh lines, refined (see the module docs). `channels`
+/// share one shaft and one sample rate; `teeth` is the pinion's tooth count.
+pub fn estimate_shaft_speed(
+    channels: &[&[f64]],
+    sample_rate_hz: f64,
+    teeth: u32,
+    prior: SpeedPrior,
+) -> Result<SpeedEstimate, SpeedError> {
+    let comb = mesh_comb_speed(channels, sample_rate_hz, teeth, prior)?;
+    let refined = channels
+        .iter()
+        .map(|x| refine_shaft_speed(x, sample_rate_hz, comb.comb_hz, teeth))
+        .sum::<f64>()
+        / channels.len() as f64;
+    Ok(SpeedEstimate {
+        shaft_speed_hz: refined,
+        ..comb
+    })
+}
+
+/// Stages 1-3 of [`estimate_shaft_speed`] without the refinement: the comb's speed, to about
+/// 1e-4 (`shaft_speed_hz` = `comb_hz`). For a caller that refines each channel itself (the
+/// synchronous average does), which saves a spectrum per channel.
+pub fn mesh_comb_speed(
+    channels: &[&[f64]],
+    sample_rate_hz: f64,
+    teeth: u32,
+    prior: SpeedPrior,
+) -> Result<SpeedEstimate, SpeedError> {
+    let n = channels.iter().map(|c| c.len()).min().unwrap_or(0);
+    if n < MIN_SAMPLES {
+        return Err(SpeedError::TooShort { samples: n });
+    }
+    let (lo_asked, hi_asked) = prior.range_hz();
+    let t = f64::from(teeth);
+    let hi_hz = hi_asked.min(MAX_HARMONIC_FRACTION * sample_rate_hz / t);
+    let lo_hz = lo_asked.max(f64::MIN_POSITIVE);
+    if !(lo_hz.is_finite() && hi_hz.is_finite() && lo_hz <= hi_hz && teeth > 0) {
+        return Err(SpeedError::BadRange {
+            lo_hz: lo_asked,
+            hi_hz: hi_asked,
+            teeth,
+            sample_rate_hz,
+        });
+    }
+    let size = (2 * n).next_power_of_two();
+    let mut prominence = vec![0.0; size / 2];
+    let mut planner = rustfft::FftPlanner::new();
+    let fft = planner.plan_fft_forward(size);
+    for x in channels {
+        let p = normalised_power(&x[..n], fft.as_ref(), size);
+        for (acc, v) in prominence.iter_mut().zip(p) {
+            *acc += v / channels.len() as f64;
+        }
+    }
+    let bin_hz = sample_rate_hz / size as f64;
+    let best = best_comb(&prominence, bin_hz, sample_rate_hz, t, lo_hz, hi_hz);
+    if best.lines < MIN_COMB_LINES || best.prominence < MIN_LINE_PROMINENCE {
+        return Err(SpeedError::NoMeshLine {
+            lo_hz,
+            hi_hz,
+            prominence: best.prominence,
+            lines: best.lines,
+        });
+    }
+    Ok(SpeedEstimate {
+        shaft_speed_hz: best.speed_hz,
+        comb_hz: best.speed_hz,
+        prominence: best.prominence,
+        lines: best.lines,
+        harmonics: best.harmonics,
+    })
+}
+
+/// The best-scoring comb of a search.
+#[derive(Debug, Clone, Copy, Default)]
+struct Comb {
+    speed_hz: f64,
+    score: f64,
+    prominence: f64,
+    lines: usize,
+    harmonics: usize,
+}
+
+/// Scores every candidate speed in [lo_hz, hi_hz] over the prominence spectrum (stage 2).
+fn best_comb(
+    prominence: &[f64],
+    bin_hz: f64,
+    sample_rate_hz: f64,
+    teeth: f64,
+    lo_hz: f64,
+    hi_hz: f64,
+) -> Comb {
+    let step = 0.5 * bin_hz / (MAX_COMB_HARMONICS as f64 * teeth);
+    let candidates = ((hi_hz - lo_hz) / step).ceil() as usize + 1;
+    let weights: Vec<f64> = (1..=MAX_COMB_HARMONICS)
+        .map(|h| 1.0 / (h as f64).sqrt())
+        .collect();
+    let last = prominence.len().saturating_sub(2);
+    let mut best = Comb::default();
+    for i in 0..candidates {
+        let f = (lo_hz + i as f64 * step).min(hi_hz);
+        let mut comb = Comb {
+            speed_hz: f,
+            ..Comb::default()
+        };
+        for (h, w) in weights.iter().enumerate() {
+            let line_hz = (h + 1) as f64 * teeth * f;
+            if line_hz >= MAX_HARMONIC_FRACTION * sample_rate_hz {
+                break;
+            }
+            let k = ((line_hz / bin_hz).round() as usize).clamp(1, last);
+            let q = prominence[k - 1].max(prominence[k]).max(prominence[k + 1]);
+            comb.harmonics += 1;
+            if q >= PRESENT_PROMINENCE {
+                comb.lines += 1;
+                comb.score += w * (q / PRESENT_PROMINENCE).ln();
+            }
+            comb.prominence = comb.prominence.max(q);
+        }
+        // A comb of one line is any tone: it competes only while no comb has two.
+        let rank = |c: &Comb| (c.lines >= MIN_COMB_LINES, c.score);
+        if i == 0 || rank(&comb) > rank(&best) {
+            best = comb;
+        }
+    }
+    best
+}
+
+/// One channel's Hann-windowed, zero-padded power spectrum (bins 0..size/2) over its local noise
+/// floor: the median of each block of [`FLOOR_BLOCK_BINS`] bins.
+fn normalised_power(x: &[f64], fft: &dyn rustfft::Fft<f64>, size: usize) -> Vec<f64> {
+    let n = x.len();
+    let mean = x.iter().sum::<f64>() / n as f64;
+    let mut buf: Vec<Complex<f64>> = x
+        .iter()
+        .enumerate()
+        .map(|(t, v)| {
+            let hann = 0.5 - 0.5 * (TAU * t as f64 / (n - 1) as f64).cos();
+            Complex::new((v - mean) * hann, 0.0)
+        })
+        .collect();
+    buf.resize(size, Complex::new(0.0, 0.0));
+    fft.process(&mut buf);
+    let mut power: Vec<f64> = buf[..size / 2].iter().map(|c| c.norm_sqr()).collect();
+    let mut block = Vec::with_capacity(FLOOR_BLOCK_BINS);
+    for chunk in power.chunks_mut(FLOOR_BLOCK_BINS) {
+        block.clear();
+        block.extend_from_slice(chunk);
+        let mid = block.len() / 2;
+        let floor = *block.select_nth_unstable_by(mid, f64::total_cmp).1;
+        // A silent block (all zeros) has no noise to stand above.
+        let floor = if floor > 0.0 { floor } else { f64::INFINITY };
+        chunk.iter_mut().for_each(|p| *p /= floor);
+    }
+    power
+}
+
+/// A shaft speed read from a tachometer channel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TachometerSpeed {
+    /// Mean shaft speed over the whole pulses, Hz.
+    pub shaft_speed_hz: f64,
+    /// Rising edges found (revolutions + 1).
+    pub edges: usize,
+}
+
+/// The mean shaft speed of a once-per-revolution tachometer channel (pulses or a square wave,
+/// any unit): rising edges through the mid level of its range, armed [`TACHOMETER_HYSTERESIS`]
+/// of the range below it and fired as far above (so noise on a level does not count twice),
+/// each placed by linear interpolation at the mid-level crossing; the period is the slope of
+/// a least-squares line through the edge times, which averages the sampling jitter of every
+/// edge instead of only the first and last.
+pub fn tachometer_speed(
+    samples: &[f64],
+    sample_rate_hz: f64,
+) -> Result<TachometerSpeed, SpeedError> {
+    let (lo, hi) = samples
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| {
+            (l.min(v), h.max(v))
+        });
+    let range = hi - lo;
+    if !(range.is_finite() && range > 0.0) {
+        return Err(SpeedError::NoPulses { edges: 0 });
+    }
+    let mid = lo + 0.5 * range;
+    let (arm, fire) = (
+        mid - TACHOMETER_HYSTERESIS * range,
+        mid + TACHOMETER_HYSTERESIS * range,
+    );
+    let mut edges = Vec::new();
+    let mut armed = false;
+    // Index of the last sample below the mid level while armed: the crossing lies after it.
+    let mut below = 0;
+    for (i, &v) in samples.iter().enumerate() {
+        if v < arm {
+            armed = true;
+        }
+        if armed && v < mid {
+            below = i;
+        }
+        if armed && v >= fire {
+            armed = false;
+            let (a, b) = (samples[below], samples[below + 1]);
+            let frac = if b > a { (mid - a) / (b - a) } else { 0.0 };
+            edges.push(below as f64 + frac.clamp(0.0, 1.0));
+        }
+    }
+    if edges.len() < 2 {
+        return Err(SpeedError::NoPulses { edges: edges.len() });
+    }
+    let period_samples = slope(&edges);
+    Ok(TachometerSpeed {
+        shaft_speed_hz: sample_rate_hz / period_samples,
+        edges: edges.len(),
+    })
+}
+
+/// Least-squares slope of `y` against its index.
+fn slope(y: &[f64]) -> f64 {
+    let n = y.len() as f64;
+    let mean_i = (n - 1.0) / 2.0;
+    let mean_y = y.iter().sum::<f64>() / n;
+    let (mut num, mut den) = (0.0, 0.0);
+    for (i, v) in y.iter().enumerate() {
+        let di = i as f64 - mean_i;
+        num += di * (v - mean_y);
+        den += di * di;
+    }
+    num / den
+}

@@ -1,0 +1,208 @@
+//! Which shaft speed a record is diagnosed at: the stage between the input contract and the
+//! synchronous average.
+//!
+//! The synchronous average and the gear indicators need the speed to about 1e-5; a speed off by
+//! 1 % made every record look cracked, with a 200 (issue 14). So, for a model with a sample rate
+//! that uses the speed (gear indicators or the synchronous average):
+//! - a **tachometer** channel gives it (source `tachometer`); the mesh lines are a cross-check,
+//!   a warning if they disagree by more than [`MAX_SPEED_CORRECTION`];
+//! - a **given** speed is searched around ([`SpeedPrior::Given`], +-10 %): within
+//!   [`MAX_SPEED_CORRECTION`] of the record's mesh lines it is kept and refined per channel by
+//!   the synchronous step (source `given`, or `refined` if that moved it); farther off, the
+//!   record's speed wins, with a warning naming both (source `estimated`);
+//! - **no speed**: the model's trained range widened by 20 % is searched (source `estimated`);
+//!   a model that knows no trained range refuses (`MissingShaftSpeed`) rather than guess.
+//!
+//! A record in which no credible comb of mesh lines is found is refused (`NoMeshLine`, 422):
+//! a verdict at an unverified speed could be confidently wrong. A model in per-sample units
+//! keeps the old rules: the given speed, as given.
+
+use super::contract::PreparedRecord;
+use super::request::DiagnoseError;
+use super::response::{ShaftSpeed, SpeedSource};
+use crate::features::speed::{
+    estimate_shaft_speed, mesh_comb_speed, SpeedError, SpeedEstimate, SpeedPrior,
+};
+use crate::features::synchronous::MAX_SPEED_CORRECTION;
+use crate::features::ChannelNoise;
+use crate::learn::model::DiagnosisModel;
+
+/// The speed chosen before the synchronous average, and where it came from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChosenSpeed {
+    /// Speed handed to the synchronous step, Hz.
+    pub hz: f64,
+    /// Its source (`Given` may still become `Refined` there).
+    pub source: SpeedSource,
+    /// The request's speed.
+    pub given_hz: Option<f64>,
+}
+
+impl ChosenSpeed {
+    /// The speed the record was diagnosed at, once the synchronous step refined it per
+    /// channel (`noise`, empty if nothing was averaged).
+    pub fn used(self, noise: &[ChannelNoise]) -> ShaftSpeed {
+        let hz = if noise.is_empty() {
+            self.hz
+        } else {
+            noise.iter().map(|n| n.shaft_speed_hz).sum::<f64>() / noise.len() as f64
+        };
+        let source = match self.source {
+            SpeedSource::Given if hz != self.hz => SpeedSource::Refined,
+            other => other,
+        };
+        ShaftSpeed {
+            hz,
+            source,
+            given_hz: self.given_hz,
+        }
+    }
+}
+
+fn relative(a: f64, b: f64) -> f64 {
+    (a / b - 1.0).abs()
+}
+
+impl DiagnosisModel {
+    /// Chooses the record's speed (see the module docs), sets it in `record` and returns it;
+    /// `None` when the model uses no speed and none was given.
+    pub fn choose_shaft_speed(
+        &self,
+        record: &mut PreparedRecord,
+    ) -> Result<Option<ChosenSpeed>, DiagnoseError> {
+        let contract = self.input_contract();
+        let config = &self.payload().feature_config;
+        let given = record.shaft_speed_hz;
+        let (Some(fs), true) = (
+            contract.sample_rate_hz,
+            contract.requires_shaft_speed || config.synchronous_average,
+        ) else {
+            return Ok(given.map(|hz| ChosenSpeed {
+                hz,
+                source: SpeedSource::Given,
+                given_hz: Some(hz),
+            }));
+        };
+        let teeth = config.pinion_teeth;
+        let search = Search {
+            channels: record.channels.iter().map(Vec::as_slice).collect(),
+            fs,
+            teeth,
+            refine: !config.synchronous_average,
+        };
+        let mut warnings = Vec::new();
+        let chosen = match (record.tachometer_hz, given) {
+            (Some(tach), _) => search.tachometer(tach, given, &mut warnings),
+            (None, Some(g)) => search.around_given(g, &mut warnings)?,
+            (None, None) => {
+                let prior =
+                    SpeedPrior::from_trained(contract.trained_speed_hz).ok_or_else(|| {
+                        DiagnoseError::MissingShaftSpeed {
+                            needed: format!(
+                                "{}, and shaft_speed_hz or a tachometer channel (it knows no \
+                             trained speed range to read the speed from the record in)",
+                                contract.describe()
+                            ),
+                        }
+                    })?;
+                ChosenSpeed {
+                    hz: search.run(prior, None)?.shaft_speed_hz,
+                    source: SpeedSource::Estimated,
+                    given_hz: None,
+                }
+            }
+        };
+        if f64::from(teeth) * chosen.hz >= fs / 2.0 {
+            return Err(DiagnoseError::BadShaftSpeed {
+                shaft_speed_hz: chosen.hz,
+                pinion_teeth: teeth,
+            });
+        }
+        record.warnings.extend(warnings);
+        record.shaft_speed_hz = Some(chosen.hz);
+        Ok(Some(chosen))
+    }
+}
+
+/// A record's channels, ready to be searched for the speed.
+struct Search<'r> {
+    channels: Vec<&'r [f64]>,
+    fs: f64,
+    teeth: u32,
+    /// Refine the comb's speed here; not when the synchronous average refines it per channel
+    /// anyway (the comb's 1e-4 decides "within 0.5 %" well enough).
+    refine: bool,
+}
+
+impl Search<'_> {
+    /// The mesh-line estimate for `prior`, or the refusal (`given`: the request's speed).
+    fn run(&self, prior: SpeedPrior, given: Option<f64>) -> Result<SpeedEstimate, DiagnoseError> {
+        let estimate = if self.refine {
+            estimate_shaft_speed
+        } else {
+            mesh_comb_speed
+        };
+        estimate(&self.channels, self.fs, self.teeth, prior).map_err(|e| match (e, given) {
+            (SpeedError::BadRange { .. }, Some(g)) => DiagnoseError::BadShaftSpeed {
+                shaft_speed_hz: g,
+                pinion_teeth: self.teeth,
+            },
+            (reason, _) => DiagnoseError::NoMeshLine { reason },
+        })
+    }
+
+    /// The tachometer's speed, cross-checked against the mesh lines and the given speed.
+    fn tachometer(&self, tach: f64, given: Option<f64>, warnings: &mut Vec<String>) -> ChosenSpeed {
+        match self.run(SpeedPrior::Given(tach), None) {
+            Ok(e) if relative(e.shaft_speed_hz, tach) > MAX_SPEED_CORRECTION => {
+                warnings.push(format!(
+                    "the tachometer gives {tach:.4} Hz but the mesh lines of the record say \
+                     {:.4} Hz; the tachometer's speed is used (check its pulses per revolution)",
+                    e.shaft_speed_hz
+                ))
+            }
+            Ok(_) => {}
+            Err(e) => warnings.push(format!(
+                "the tachometer's {tach:.4} Hz could not be cross-checked: {e}"
+            )),
+        }
+        if let Some(g) = given.filter(|g| relative(*g, tach) > MAX_SPEED_CORRECTION) {
+            warnings.push(format!(
+                "shaft_speed_hz {g} Hz ignored: the tachometer gives {tach:.4} Hz"
+            ));
+        }
+        ChosenSpeed {
+            hz: tach,
+            source: SpeedSource::Tachometer,
+            given_hz: given,
+        }
+    }
+
+    /// A given speed, kept if the mesh lines confirm it, else replaced by theirs.
+    fn around_given(
+        &self,
+        given: f64,
+        warnings: &mut Vec<String>,
+    ) -> Result<ChosenSpeed, DiagnoseError> {
+        let e = self.run(SpeedPrior::Given(given), Some(given))?;
+        if relative(e.shaft_speed_hz, given) <= MAX_SPEED_CORRECTION {
+            return Ok(ChosenSpeed {
+                hz: given,
+                source: SpeedSource::Given,
+                given_hz: Some(given),
+            });
+        }
+        warnings.push(format!(
+            "shaft_speed_hz {given} Hz is {:+.2} % off the {:.4} Hz the mesh lines of the record \
+             give (more than the {} % a given speed is refined by); the record's speed is used",
+            100.0 * (given / e.shaft_speed_hz - 1.0),
+            e.shaft_speed_hz,
+            100.0 * MAX_SPEED_CORRECTION
+        ));
+        Ok(ChosenSpeed {
+            hz: e.shaft_speed_hz,
+            source: SpeedSource::Estimated,
+            given_hz: Some(given),
+        })
+    }
+}

@@ -1,0 +1,168 @@
+//! The shaft speed of /diagnose: omitted, given a few per cent off, or from a tachometer, the
+//! records of the simulator are diagnosed at their true speed and the response says where it
+//! came from; a record without mesh lines is refused.
+
+use serde_json::{json, Value};
+
+use crate::support::{config, Server};
+
+/// The simulator's default speed, Hz.
+const TRUE_HZ: f64 = 30.0;
+const FS: f64 = 20_000.0;
+
+/// A 1 s simulated record (speed as the simulator sends it).
+async fn record(server: &Server, crack_depth_mm: f64, snr_db: Option<f64>, seed: u64) -> Value {
+    let r = server
+        .post_json(
+            "/simulate",
+            "/simulate",
+            &json!({"crack_depth_mm": crack_depth_mm, "seed": seed, "snr_db": snr_db,
+                    "duration_s": 1.0, "speed_hz": TRUE_HZ}),
+        )
+        .await;
+    assert_eq!(r.status, 200, "{:?}", r.body);
+    r.body
+}
+
+/// `record` with its speed omitted (`None`) or given `off` (relative) from the true one.
+fn with_speed(record: &Value, off: Option<f64>) -> Value {
+    let mut r = record.clone();
+    let map = r.as_object_mut().unwrap();
+    match off {
+        Some(off) => map.insert("shaft_speed_hz".into(), json!(TRUE_HZ * (1.0 + off))),
+        None => map.remove("shaft_speed_hz"),
+    };
+    r
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn records_given_a_wrong_speed_or_none_are_diagnosed_at_their_own() {
+    let server = Server::start(config("speed")).await;
+    let offsets = [
+        None,
+        Some(0.01),
+        Some(0.03),
+        Some(0.05),
+        Some(-0.05),
+        Some(0.10),
+    ];
+    for (depth, expected) in [(0.0, "healthy"), (3.1, "cracked")] {
+        for (i, snr) in [None, Some(20.0), Some(10.0)].into_iter().enumerate() {
+            let base = record(&server, depth, snr, 3 + i as u64).await;
+            let records: Vec<Value> = offsets.iter().map(|&o| with_speed(&base, o)).collect();
+            let r = server
+                .post_json("/diagnose", "/diagnose", &json!({ "records": records }))
+                .await;
+            assert_eq!(r.status, 200, "{depth} mm, {snr:?} dB: {}", r.body);
+            for (result, off) in r.body["results"].as_array().unwrap().iter().zip(offsets) {
+                let what = format!("{depth} mm, {snr:?} dB, off {off:?}");
+                assert_eq!(result["verdict"], expected, "{what}: {result}");
+                let speed = &result["shaft_speed"];
+                let hz = speed["hz"].as_f64().unwrap();
+                assert!((hz / TRUE_HZ - 1.0).abs() < 1e-3, "{what}: {speed}");
+                assert_eq!(speed["source"], "estimated", "{what}: {speed}");
+                match off {
+                    None => assert!(speed["given_hz"].is_null(), "{speed}"),
+                    Some(_) => {
+                        assert!(speed["given_hz"].as_f64().is_some(), "{speed}");
+                        let warned = result["warnings"].as_array().is_some_and(|w| {
+                            w.iter().any(|w| w.as_str().unwrap().contains("off the"))
+                        });
+                        assert!(warned, "{what}: {result}");
+                    }
+                }
+            }
+        }
+    }
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_close_speed_is_refined_and_a_tachometer_gives_the_speed() {
+    let server = Server::start(config("speed-tach")).await;
+    let base = record(&server, 0.0, Some(20.0), 8).await;
+    let close = server
+        .post_json("/diagnose", "/diagnose", &with_speed(&base, Some(0.002)))
+        .await;
+    assert_eq!(close.status, 200, "{}", close.body);
+    let speed = &close.body["shaft_speed"];
+    assert_eq!(speed["source"], "refined", "{speed}");
+    assert!((speed["hz"].as_f64().unwrap() / TRUE_HZ - 1.0).abs() < 1e-4);
+
+    // Once-per-revolution pulses from the known speed, as a plant's keyphasor sends them.
+    let n = base["channels"][0]["samples"].as_array().unwrap().len();
+    let pulses: Vec<f64> = (0..n)
+        .map(|i| {
+            let revolution = (i as f64 / FS * TRUE_HZ + 0.25).fract();
+            if revolution < 0.1 {
+                5.0
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let mut tach = with_speed(&base, None);
+    tach["channels"].as_array_mut().unwrap().push(
+        json!({"name": "keyphasor", "quantity": "tachometer", "unit": "V", "samples": pulses}),
+    );
+    let r = server.post_json("/diagnose", "/diagnose", &tach).await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    assert_eq!(r.body["verdict"], "healthy", "{}", r.body);
+    let speed = &r.body["shaft_speed"];
+    assert_eq!(speed["source"], "tachometer", "{speed}");
+    assert!((speed["hz"].as_f64().unwrap() / TRUE_HZ - 1.0).abs() < 1e-4);
+    let warnings = r.body["warnings"].to_string();
+    assert!(
+        !warnings.contains("keyphasor"),
+        "a tachometer is used: {warnings}"
+    );
+
+    // A tachometer 5 % off the mesh lines (two pulses per revolution read as one, say) warns.
+    let fast: Vec<f64> = (0..n)
+        .map(|i| f64::from(u8::from((i as f64 / FS * TRUE_HZ * 1.05).fract() < 0.1)))
+        .collect();
+    let last = tach["channels"].as_array().unwrap().len() - 1;
+    tach["channels"][last]["samples"] = json!(fast);
+    let r = server.post_json("/diagnose", "/diagnose", &tach).await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    assert!(
+        r.body["warnings"].to_string().contains("tachometer gives"),
+        "{}",
+        r.body
+    );
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn white_noise_has_no_mesh_line_and_is_refused() {
+    let server = Server::start(config("speed-noise")).await;
+    let base = record(&server, 0.0, None, 1).await;
+    let mut noise = base.clone();
+    let mut state = 0x2545_f491_4f6c_dd1d_u64;
+    for channel in noise["channels"].as_array_mut().unwrap() {
+        let n = channel["samples"].as_array().unwrap().len();
+        let samples: Vec<f64> = (0..n)
+            .map(|_| {
+                // xorshift: uniform noise is white enough for a spectrum.
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            })
+            .collect();
+        channel["samples"] = json!(samples);
+    }
+    for off in [None, Some(0.0)] {
+        let r = server
+            .post_json("/diagnose", "/diagnose", &with_speed(&noise, off))
+            .await;
+        assert_eq!(r.status, 422, "{}", r.body);
+        assert_eq!(
+            r.body["type"], "urn:gearbox-diag:problem:no-mesh-line",
+            "{}",
+            r.body
+        );
+        assert!(r.body["detail"].as_str().unwrap().contains("mesh line"));
+    }
+    server.shutdown().await;
+}
