@@ -13,6 +13,7 @@ use gearbox_diag::features::kde::{
 };
 use gearbox_diag::features::legendre::LegendreProjection;
 use gearbox_diag::features::phase_space::PhaseSpaceMethod;
+use gearbox_diag::features::speed::{estimate_shaft_speed, mesh_comb_speed, SpeedPrior};
 use gearbox_diag::features::statistics::Moments;
 use gearbox_diag::features::{FeatureConfig, FeatureSet, FeatureSets, SampleRate};
 use rand::SeedableRng;
@@ -171,8 +172,36 @@ fn synchronous_average(c: &mut Criterion) {
     });
 }
 
+/// The speed search of a 1 s record of two channels with no speed given (the default model's
+/// range, 20 to 42 Hz): the mesh comb alone (what diagnosis runs before the synchronous average,
+/// which refines per channel) and the comb refined.
+fn speed_estimate(c: &mut Criterion) {
+    let shaft = 30.0;
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut channel = || -> Vec<f64> {
+        (0..20_000)
+            .map(|i| {
+                let w = 2.0 * PI * 19.0 * shaft * i as f64 / FS;
+                let noise: f64 = StandardNormal.sample(&mut rng);
+                w.sin() + 0.4 * (2.0 * w).sin() + 0.3 * (3.0 * w).sin() + 0.3 * noise
+            })
+            .collect()
+    };
+    let (a, b) = (channel(), channel());
+    let prior = SpeedPrior::from_trained([25.0, 35.0]).unwrap();
+    let mut group = c.benchmark_group("speed_estimate_1s_record_two_channels");
+    group.bench_function("comb", |bench| {
+        bench.iter(|| mesh_comb_speed(black_box(&[&a, &b]), FS, 19, prior).unwrap())
+    });
+    group.bench_function("comb_refined", |bench| {
+        bench.iter(|| estimate_shaft_speed(black_box(&[&a, &b]), FS, 19, prior).unwrap())
+    });
+    group.finish();
+}
+
 criterion_group!(
     benches,
+    speed_estimate,
     kde,
     legendre,
     phase_space,
