@@ -649,6 +649,10 @@ components:
       properties:
         speed_hz: {type: number, default: 30, description: 'Input shaft speed, Hz (1 to 200).'}
         load_nm: {type: number, default: 48.8, description: 'Load torque, N m (0 to 2000).'}
+        speed_profile:
+          allOf: [{$ref: '#/components/schemas/SpeedProfile'}]
+          nullable: true
+          description: How the speed varies about speed_hz within the run (constant if absent; JSON body only).
         crack_depth_mm: {type: number, default: 0}
         crack_phase_rad: {type: number, default: 0, minimum: -1000, maximum: 1000}
         snr_db: {type: number, nullable: true}
@@ -663,6 +667,31 @@ components:
         quantity:
           allOf: [{$ref: '#/components/schemas/Quantity'}]
           nullable: true
+    SpeedProfile:
+      description: >-
+        constant; ramp (constant through the transient, then linear from speed_hz at the record's
+        start to speed_hz (1 + relative_change) at its end); sinusoidal (speed_hz (1 +
+        relative_amplitude sin(2 pi t / period_s + phase_rad)), t from the start of the transient).
+      oneOf:
+        - type: object
+          additionalProperties: false
+          required: [kind]
+          properties:
+            kind: {type: string, enum: [constant]}
+        - type: object
+          additionalProperties: false
+          required: [kind, relative_change]
+          properties:
+            kind: {type: string, enum: [ramp]}
+            relative_change: {type: number, minimum: -0.5, maximum: 0.5}
+        - type: object
+          additionalProperties: false
+          required: [kind, relative_amplitude, period_s]
+          properties:
+            kind: {type: string, enum: [sinusoidal]}
+            relative_amplitude: {type: number, minimum: 0, maximum: 0.5}
+            period_s: {type: number, minimum: 0.01, maximum: 1000}
+            phase_rad: {type: number, default: 0, minimum: -1000, maximum: 1000}
     Health:
       type: object
       required: [status]

@@ -110,6 +110,8 @@ fn synthetic(runs: usize, windows: usize) -> Dataset {
             seed: r as u64,
             held_out: r % 5 == 4,
             windows_alone: false,
+            speed_profile: Default::default(),
+            anti_alias: Default::default(),
         });
         for w in 0..windows {
             let i = r * windows + w;

@@ -8,7 +8,9 @@ use clap::Args;
 use serde_json::json;
 
 use super::{open_output, Format, Params};
-use crate::dynamics::{Channel, GearboxSpec, OperatingPoint, SimulationConfig, SimulationOutput};
+use crate::dynamics::{
+    Channel, GearboxSpec, OperatingPoint, SimulationConfig, SimulationOutput, SpeedProfile,
+};
 use crate::gear::MeshStiffnessTable;
 
 /// Arguments of `simulate`.
@@ -29,6 +31,18 @@ pub struct SimulateArgs {
     /// Load torque on the output shaft.
     #[arg(long, default_value_t = 48.8)]
     pub load_nm: f64,
+    /// Ramp the speed linearly over the record by this relative change (0.03: to 3 % above).
+    #[arg(long, conflicts_with = "speed_fluctuation")]
+    pub speed_ramp: Option<f64>,
+    /// Fluctuate the speed sinusoidally with this relative amplitude (0.02: +-2 %).
+    #[arg(long)]
+    pub speed_fluctuation: Option<f64>,
+    /// Period of the speed fluctuation.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed_fluctuation_period_s: f64,
+    /// Phase of the speed fluctuation at t = 0 (the start of the transient).
+    #[arg(long, default_value_t = 0.0)]
+    pub speed_fluctuation_phase_rad: f64,
     /// Length of the record.
     #[arg(long, default_value_t = 1.0)]
     pub duration_s: f64,
@@ -149,6 +163,20 @@ fn parse_channels(names: &[String]) -> Result<Vec<Channel>, String> {
         .collect()
 }
 
+/// The speed profile the flags ask for (constant without `--speed-ramp` or
+/// `--speed-fluctuation`; the simulator checks the ranges).
+fn speed_profile(args: &SimulateArgs) -> SpeedProfile {
+    match (args.speed_ramp, args.speed_fluctuation) {
+        (Some(relative_change), _) => SpeedProfile::Ramp { relative_change },
+        (None, Some(relative_amplitude)) => SpeedProfile::Sinusoidal {
+            relative_amplitude,
+            period_s: args.speed_fluctuation_period_s,
+            phase_rad: args.speed_fluctuation_phase_rad,
+        },
+        (None, None) => SpeedProfile::Constant,
+    }
+}
+
 /// Runs `simulate`.
 pub fn run(args: &SimulateArgs) -> Result<(), String> {
     let spec = GearboxSpec {
@@ -165,6 +193,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), String> {
             input_speed_hz: args.speed_hz,
             load_torque_nm: args.load_nm,
         },
+        speed_profile: speed_profile(args),
         cracked_tooth_angle_rad: args.crack_phase_rad,
         duration_s: args.duration_s,
         transient_s: args.transient_s,

@@ -10,6 +10,9 @@
 
 use rand::Rng;
 use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use super::DynamicsError;
 
 /// Stopband attenuation of both stages.
 const ATTENUATION_DB: f64 = 80.0;
@@ -155,6 +158,79 @@ fn with_window_droop_compensation(taps: &[f64]) -> Vec<f64> {
     out
 }
 
+/// The last anti-alias stage, as a DAQ's filter would be specified: band edges as fractions of
+/// the output rate and the stopband attenuation (which sets the filter's length, its order).
+///
+/// The default (0.4, 0.5, 80 dB) is the chain every shipped model was trained on. A cheaper
+/// DAQ's filter has a lower cut-off, a transition past Nyquist (aliasing the band edge) or a
+/// lower attenuation; an attenuation of at most 8 dB leaves a single tap, i.e. no anti-alias
+/// filter at all (plain decimation of the fine samples). Training can vary it so a model does not
+/// learn one filter.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AntiAliasFilter {
+    /// Passband edge, fraction of the output rate.
+    pub pass_edge: f64,
+    /// Stopband edge, fraction of the output rate (above 0.5: the band edge aliases).
+    pub stop_edge: f64,
+    /// Stopband attenuation, dB.
+    pub attenuation_db: f64,
+}
+
+impl Default for AntiAliasFilter {
+    fn default() -> Self {
+        Self {
+            pass_edge: 0.4,
+            stop_edge: 0.5,
+            attenuation_db: ATTENUATION_DB,
+        }
+    }
+}
+
+impl AntiAliasFilter {
+    /// Whether this is the default filter (serialisation omits it, so old files read the same).
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// Checks the edges (0.05 <= pass < stop <= 1, a transition of at least 0.02) and the
+    /// attenuation (0 to 120 dB).
+    pub fn validate(&self) -> Result<(), DynamicsError> {
+        let bad = |name, value, expected| {
+            Err(DynamicsError::InvalidParameter {
+                name,
+                value,
+                expected,
+            })
+        };
+        if !(self.pass_edge.is_finite() && (0.05..=0.5).contains(&self.pass_edge)) {
+            return bad(
+                "anti_alias.pass_edge",
+                self.pass_edge,
+                "a passband edge from 0.05 to 0.5 of the output rate",
+            );
+        }
+        if !(self.stop_edge.is_finite()
+            && self.stop_edge >= self.pass_edge + 0.02
+            && self.stop_edge <= 1.0)
+        {
+            return bad(
+                "anti_alias.stop_edge",
+                self.stop_edge,
+                "a stopband edge at least 0.02 above the passband edge and at most 1",
+            );
+        }
+        if !(self.attenuation_db.is_finite() && (0.0..=120.0).contains(&self.attenuation_db)) {
+            return bad(
+                "anti_alias.attenuation_db",
+                self.attenuation_db,
+                "an attenuation from 0 to 120 dB",
+            );
+        }
+        Ok(())
+    }
+}
+
 /// The two-stage anti-alias chain from the fine rate down to the output rate.
 #[derive(Debug, Clone)]
 pub struct DaqChain {
@@ -163,8 +239,14 @@ pub struct DaqChain {
 }
 
 impl DaqChain {
-    /// A chain for `decimation` fine samples per output sample (an even number >= 2).
+    /// A chain for `decimation` fine samples per output sample (an even number >= 2), with the
+    /// default last stage.
     pub fn new(decimation: usize, channels: usize) -> Self {
+        Self::with_filter(decimation, channels, AntiAliasFilter::default())
+    }
+
+    /// A chain whose last stage is `filter` (checked by [`AntiAliasFilter::validate`]).
+    pub fn with_filter(decimation: usize, channels: usize, filter: AntiAliasFilter) -> Self {
         let first_factor = (decimation / 2).max(1);
         let first = (first_factor > 1).then(|| {
             // At the fine rate fs = 2 R first_factor: keep 0.4 R, reject what would fold below
@@ -177,7 +259,12 @@ impl DaqChain {
             )
         });
         // The stage that runs at the fine rate carries the droop compensation.
-        let mut second_taps = kaiser_lowpass(0.2, 0.25, ATTENUATION_DB);
+        // It runs at twice the output rate, so its edges are half the filter's.
+        let mut second_taps = kaiser_lowpass(
+            filter.pass_edge / 2.0,
+            filter.stop_edge / 2.0,
+            filter.attenuation_db,
+        );
         if first.is_none() {
             second_taps = with_window_droop_compensation(&second_taps);
         }

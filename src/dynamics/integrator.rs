@@ -22,12 +22,24 @@ pub struct Propagator {
     stiffness_step_n_per_m: f64,
     maps: Vec<StepMap>,
     slopes: Vec<StepMap>,
+    /// Response over one step to a unit extra forcing (see [`Propagator::with_forcing`]).
+    extra: Vec<State>,
+    extra_slopes: Vec<State>,
 }
 
 /// The exact step map for one constant stiffness.
 pub fn step_map(model: &GearboxModel, mesh_stiffness_n_per_m: f64, step_s: f64) -> StepMap {
+    step_map_forced(model, mesh_stiffness_n_per_m, step_s, &model.forcing())
+}
+
+/// The exact step map for one constant stiffness and a given constant forcing `b`.
+pub fn step_map_forced(
+    model: &GearboxModel,
+    mesh_stiffness_n_per_m: f64,
+    step_s: f64,
+    b: &State,
+) -> StepMap {
     let a = model.state_matrix(mesh_stiffness_n_per_m);
-    let b = model.forcing();
     let mut m = SMatrix::<f64, AUG, AUG>::zeros();
     m.fixed_view_mut::<N_STATE, N_STATE>(0, 0)
         .copy_from(&(a * step_s));
@@ -56,7 +68,40 @@ impl Propagator {
             stiffness_step_n_per_m: dk,
             maps,
             slopes,
+            extra: Vec::new(),
+            extra_slopes: Vec::new(),
         }
+    }
+
+    /// Adds the step response to a second constant forcing `c` (scaled per step by
+    /// [`Self::step_forced`]), on the same stiffness grid: the last column of the augmented
+    /// exponential with `c` in place of `b`.
+    pub fn with_forcing(mut self, model: &GearboxModel, c: &State) -> Self {
+        let levels = self.maps.len() - 1;
+        let dk = self.stiffness_step_n_per_m;
+        self.extra = (0..=levels)
+            .map(|j| {
+                step_map_forced(model, j as f64 * dk, self.step_s, c)
+                    .fixed_view::<N_STATE, 1>(0, N_STATE)
+                    .into_owned()
+            })
+            .collect();
+        self.extra_slopes = self.extra.windows(2).map(|w| w[1] - w[0]).collect();
+        self
+    }
+
+    /// One step with stiffness k and, on top of the model's forcing, `scale` times the forcing
+    /// given to [`Self::with_forcing`] (without it, the same as [`Self::step`]).
+    #[inline]
+    pub fn step_forced(&self, x: &State, mesh_stiffness_n_per_m: f64, scale: f64) -> State {
+        let y = self.step(x, mesh_stiffness_n_per_m);
+        if self.extra_slopes.is_empty() {
+            return y;
+        }
+        let u = (mesh_stiffness_n_per_m / self.stiffness_step_n_per_m).max(0.0);
+        let j = (u as usize).min(self.extra_slopes.len() - 1);
+        let frac = u - j as f64;
+        y + (self.extra[j] + self.extra_slopes[j] * frac) * scale
     }
 
     /// Step length.

@@ -10,6 +10,7 @@ pub mod integrator;
 pub mod model;
 pub mod params;
 pub mod simulate;
+pub mod speed_profile;
 
 pub use gearbox::GearboxSpec;
 pub use model::GearboxModel;
@@ -18,6 +19,7 @@ pub use simulate::{
     simulate, Channel, ConstantStiffness, MeshEvents, OperatingPoint, SimulationConfig,
     SimulationOutput, StiffnessProfile,
 };
+pub use speed_profile::{NominalRotation, SpeedProfile};
 
 /// Why a simulation cannot run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

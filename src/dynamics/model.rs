@@ -53,6 +53,7 @@ pub struct GearboxModel {
     feedforward_torque_nm: f64,
     drive_kp_nms_per_rad: f64,
     drive_ki_nm_per_rad: f64,
+    drive_train_inertia_kg_m2: f64,
 }
 
 impl GearboxModel {
@@ -98,6 +99,7 @@ impl GearboxModel {
             feedforward_torque_nm: load_torque_nm * ratio,
             drive_kp_nms_per_rad: kp,
             drive_ki_nm_per_rad: ki,
+            drive_train_inertia_kg_m2: drive_train_inertia,
         })
     }
 
@@ -216,6 +218,21 @@ impl GearboxModel {
         b[N_DOF + MOTOR] = self.feedforward_torque_nm / self.params.motor_inertia_kg_m2;
         b[N_DOF + LOAD] = -self.load_torque_nm / self.params.load_inertia_kg_m2;
         b
+    }
+
+    /// Forcing per unit nominal pinion acceleration (rad/s^2), for a varying speed profile
+    /// (see [`super::speed_profile`]): in deviation coordinates every rotating body feels
+    /// `-alpha` (gear and load `-alpha Rb1/Rb2`), and the drive's feed-forward adds the rigid
+    /// drive train's `J alpha` on the motor, so a rigid train follows the profile exactly.
+    pub fn nominal_acceleration_forcing(&self) -> State {
+        let p = &self.params;
+        let ratio = self.pinion_base_radius_m / self.gear_base_radius_m;
+        let mut c = State::zeros();
+        c[N_DOF + MOTOR] = self.drive_train_inertia_kg_m2 / p.motor_inertia_kg_m2 - 1.0;
+        c[N_DOF + PINION] = -1.0;
+        c[N_DOF + GEAR] = -ratio;
+        c[N_DOF + LOAD] = -ratio;
+        c
     }
 
     /// Static equilibrium under the load for a constant mesh stiffness: A(k) x = -b.

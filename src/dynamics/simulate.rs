@@ -4,7 +4,8 @@
 //! [`StiffnessProfile`] over the pinion angle (built once per crack configuration in
 //! [`crate::gear`]); each internal step uses the exact mean of that profile over the angle the
 //! pinion sweeps in the step, so engagement instants need not fall on step boundaries. The
-//! stiffness is read at the nominal pinion angle: the dynamic deviation is below 1e-3 rad, a phase
+//! nominal angle follows the run's [`SpeedProfile`] (constant by default; see
+//! [`super::speed_profile`]). The stiffness is read at the nominal pinion angle: the dynamic deviation is below 1e-3 rad, a phase
 //! shift of the stiffness curve that the operating point's crack phase already randomises.
 
 use rand::SeedableRng;
@@ -12,10 +13,11 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use super::daq::{add_white_noise, DaqChain};
-use super::integrator::{step_map, Propagator};
+use super::daq::{add_white_noise, AntiAliasFilter, DaqChain};
+use super::integrator::{step_map, step_map_forced, Propagator};
 use super::model::{GearboxModel, State, GEAR_Y, MOTOR, N_DOF, PINION_Y};
 use super::params::{SpeedRegulator, SystemParams};
+use super::speed_profile::{NominalRotation, SpeedProfile};
 use super::DynamicsError;
 use crate::gear::MeshStiffnessTable;
 
@@ -245,6 +247,9 @@ impl Default for OperatingPoint {
 pub struct SimulationConfig {
     /// Speed and load.
     pub operating_point: OperatingPoint,
+    /// How the input speed varies about the operating point's (default constant).
+    #[serde(skip_serializing_if = "SpeedProfile::is_constant")]
+    pub speed_profile: SpeedProfile,
     /// Pinion angle of the stiffness profile at t = 0 (0: the cracked tooth is entering contact).
     pub cracked_tooth_angle_rad: f64,
     /// Length of the recorded response.
@@ -257,6 +262,9 @@ pub struct SimulationConfig {
     pub min_internal_rate_hz: f64,
     /// Grid size of the stiffness-dependent step maps.
     pub stiffness_levels: usize,
+    /// The DAQ's last anti-alias stage (default: the chain the shipped models were trained on).
+    #[serde(skip_serializing_if = "AntiAliasFilter::is_default")]
+    pub anti_alias: AntiAliasFilter,
     /// White Gaussian noise per channel at this SNR (signal variance over noise variance), if any.
     pub snr_db: Option<f64>,
     /// Seed for the initial-state perturbation and the noise.
@@ -275,12 +283,14 @@ impl Default for SimulationConfig {
     fn default() -> Self {
         Self {
             operating_point: OperatingPoint::default(),
+            speed_profile: SpeedProfile::Constant,
             cracked_tooth_angle_rad: 0.0,
             duration_s: 1.0,
             transient_s: 0.2,
             sample_rate_hz: 20_000.0,
             min_internal_rate_hz: 200_000.0,
             stiffness_levels: 256,
+            anti_alias: AntiAliasFilter::default(),
             snr_db: None,
             seed: 0,
             initial_perturbation: 0.0,
@@ -316,6 +326,8 @@ impl SimulationConfig {
     pub fn validate(&self, pinion_teeth: usize) -> Result<(), DynamicsError> {
         self.params.validate()?;
         self.drive.validate()?;
+        self.speed_profile.validate()?;
+        self.anti_alias.validate()?;
         let op = &self.operating_point;
         let check = |name: &'static str, value: f64, ok: bool, expected: &'static str| {
             if ok && value.is_finite() {
@@ -364,7 +376,17 @@ impl SimulationConfig {
             (0.0..=1.0).contains(&self.initial_perturbation),
             "a relative perturbation from 0 to 1",
         )?;
-        let mesh_hz = pinion_teeth as f64 * op.input_speed_hz;
+        let (low, high) = (
+            self.speed_profile.min_speed_factor(),
+            self.speed_profile.max_speed_factor(),
+        );
+        check(
+            "speed_profile",
+            op.input_speed_hz * low,
+            op.input_speed_hz * low >= 1.0 && op.input_speed_hz * high <= 200.0,
+            "a profile keeping the speed from 1 to 200 Hz",
+        )?;
+        let mesh_hz = pinion_teeth as f64 * op.input_speed_hz * high;
         if !(self.sample_rate_hz.is_finite() && self.sample_rate_hz >= 2.0 * mesh_hz) {
             return Err(DynamicsError::SampleRateTooLow {
                 sample_rate_hz: self.sample_rate_hz,
@@ -462,20 +484,30 @@ pub fn simulate(
     )?;
     let decimation = config.decimation();
     let step_s = 1.0 / (config.sample_rate_hz * decimation as f64);
-    let propagator = Propagator::new(
-        &model,
-        step_s,
-        stiffness.max_stiffness_n_per_m() * (1.0 + 1e-9),
-        config.stiffness_levels,
+    let rotation = NominalRotation::new(
+        config.speed_profile,
+        op.input_speed_hz,
+        config.transient_s,
+        config.duration_s,
     );
-    let sub_propagator = events.map(|_| {
-        Propagator::new(
+    // A varying profile adds the nominal rotation's inertial forcing, scaled per step by the
+    // mean nominal acceleration; a constant one keeps today's step maps untouched.
+    let alpha_forcing = model.nominal_acceleration_forcing();
+    let propagator_of = |h: f64| {
+        let p = Propagator::new(
             &model,
-            step_s / JUMP_SUBSTEPS as f64,
+            h,
             stiffness.max_stiffness_n_per_m() * (1.0 + 1e-9),
             config.stiffness_levels,
-        )
-    });
+        );
+        if rotation.is_constant() {
+            p
+        } else {
+            p.with_forcing(&model, &alpha_forcing)
+        }
+    };
+    let propagator = propagator_of(step_s);
+    let sub_propagator = events.map(|_| propagator_of(step_s / JUMP_SUBSTEPS as f64));
     let omega = 2.0 * std::f64::consts::PI * op.input_speed_hz;
     // The stiffness repeats every pinion revolution: reduce the phase so that a huge finite one
     // (1e16 rad) keeps the angle's precision and the event search advances.
@@ -494,7 +526,7 @@ pub fn simulate(
 
     let channels = config.output_channels();
     let selected: Vec<usize> = channels.iter().map(|c| c.index()).collect();
-    let mut chain = DaqChain::new(decimation, channels.len());
+    let mut chain = DaqChain::with_filter(decimation, channels.len(), config.anti_alias);
     let delay = chain.delay_fine_samples() as f64;
     // Output j leaves the chain after fine sample m = D (j + 1) - 1 (fine sample m is centred on
     // the grid instant t_start + (m + 1) h) and represents the instant `delay` fine samples
@@ -512,8 +544,18 @@ pub fn simulate(
     }
     let t_start = config.transient_s - offset(skip_out);
     if t_start > 0.0 {
-        let k = stiffness.mean_stiffness_between(theta0, theta0 + omega * t_start);
-        let map = step_map(&model, k, t_start);
+        let k = stiffness.mean_stiffness_between(theta0, rotation.angle_rad(theta0, t_start));
+        let map = if rotation.is_constant() {
+            step_map(&model, k, t_start)
+        } else {
+            let alpha = rotation.mean_acceleration_rad_per_s2(0.0, t_start);
+            step_map_forced(
+                &model,
+                k,
+                t_start,
+                &(model.forcing() + alpha_forcing * alpha),
+            )
+        };
         let mut z = nalgebra::SVector::<f64, { super::model::N_STATE + 1 }>::zeros();
         z.fixed_rows_mut::<{ super::model::N_STATE }>(0)
             .copy_from(&x);
@@ -534,10 +576,11 @@ pub fn simulate(
     let report_every = (total_steps / 100).max(1);
 
     let mut next_event = events.map_or(f64::INFINITY, |ev| {
-        ev.next_after(theta0 + omega * t_start - 1e-12)
+        ev.next_after(rotation.angle_rad(theta0, t_start) - 1e-12)
     });
     let inv_step_angle = 1.0 / (omega * step_s);
-    let mut angle_b_prev = theta0 + omega * t_start;
+    let mut angle_b_prev = rotation.angle_rad(theta0, t_start);
+    let mut alpha = 0.0;
     let mut integral_a = stiffness.stiffness_integral(angle_b_prev);
     for n in 0..total_steps {
         if n % report_every == 0 {
@@ -547,9 +590,15 @@ pub fn simulate(
             motor_angle_at_record = x[MOTOR];
         }
         let angle_a = angle_b_prev;
-        let angle_b = theta0 + omega * (t_start + (n + 1) as f64 * step_s);
+        let t_b = t_start + (n + 1) as f64 * step_s;
+        let angle_b = rotation.angle_rad(theta0, t_b);
         let integral_b = stiffness.stiffness_integral(angle_b);
-        let mean_k = (integral_b - integral_a) * inv_step_angle;
+        let mean_k = if rotation.is_constant() {
+            (integral_b - integral_a) * inv_step_angle
+        } else {
+            alpha = rotation.mean_acceleration_rad_per_s2(t_b - step_s, t_b);
+            (integral_b - integral_a) / (angle_b - angle_a)
+        };
         (angle_b_prev, integral_a) = (angle_b, integral_b);
         let delta = model.mesh_deflection_m(&x);
         // Contact is decided at the start of the step: a first-order switch, exact between events.
@@ -570,11 +619,15 @@ pub fn simulate(
                 let sub_angle = (angle_b - angle_a) / JUMP_SUBSTEPS as f64;
                 for j in 0..JUMP_SUBSTEPS {
                     let a = angle_a + j as f64 * sub_angle;
-                    y = sub.step(&y, stiffness.mean_stiffness_between(a, a + sub_angle));
+                    y = sub.step_forced(
+                        &y,
+                        stiffness.mean_stiffness_between(a, a + sub_angle),
+                        alpha,
+                    );
                 }
                 y
             }
-            _ => propagator.step(&x, k),
+            _ => propagator.step_forced(&x, k, alpha),
         };
         if sampler.advance(&x_next, k, &mut fine) {
             for (p, &i) in picked.iter_mut().zip(&selected) {
@@ -595,7 +648,8 @@ pub fn simulate(
 
     let record_steps = total_steps - record_first_step;
     let record_s = record_steps as f64 * step_s;
-    let mean_speed = op.input_speed_hz
+    let t_record = t_start + record_first_step as f64 * step_s;
+    let mean_speed = rotation.mean_speed_hz(t_record, t_record + record_s)
         + (x[MOTOR] - motor_angle_at_record) / record_s / (2.0 * std::f64::consts::PI);
 
     if let Some(snr) = config.snr_db {

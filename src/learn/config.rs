@@ -118,6 +118,63 @@ pub struct VariationConfig {
     /// Fraction of runs whose windows go through the record-level step one by one, as requests
     /// of a single window do (0: every run as one record).
     pub windows_alone_fraction: f64,
+    /// Relative amplitude range of a sinusoidal speed fluctuation within each run (each run
+    /// draws one uniformly, with a period from `speed_drift_period_s` and a random phase);
+    /// default [0, 0]: every run at constant speed, as the shipped models were trained.
+    #[serde(skip_serializing_if = "is_no_drift")]
+    pub speed_drift: Range2,
+    /// Range of the fluctuation's period, s (default [0.5, 2]).
+    #[serde(skip_serializing_if = "is_default_drift_period")]
+    pub speed_drift_period_s: Range2,
+    /// Range of the DAQ's anti-alias passband edge, fraction of the sample rate (each run draws
+    /// one; default [0.4, 0.4], the fixed chain the shipped models were trained on).
+    #[serde(skip_serializing_if = "is_default_pass_edge")]
+    pub anti_alias_pass_edge: Range2,
+    /// Range of the filter's transition width (stopband edge minus passband edge), fraction of
+    /// the sample rate (default [0.1, 0.1]; above 0.5 - pass edge the band edge aliases).
+    #[serde(skip_serializing_if = "is_default_transition")]
+    pub anti_alias_transition: Range2,
+    /// Range of the filter's stopband attenuation, dB (default [80, 80]; at most 8 dB: no
+    /// anti-alias filter at all, a plain DAQ).
+    #[serde(skip_serializing_if = "is_default_attenuation")]
+    pub anti_alias_attenuation_db: Range2,
+}
+
+/// Default ranges of the anti-alias variation: the one fixed filter.
+const DEFAULT_PASS_EDGE: Range2 = [0.4, 0.4];
+const DEFAULT_TRANSITION: Range2 = [0.1, 0.1];
+const DEFAULT_ATTENUATION_DB: Range2 = [80.0, 80.0];
+
+fn is_default_pass_edge(r: &Range2) -> bool {
+    *r == DEFAULT_PASS_EDGE
+}
+
+fn is_default_transition(r: &Range2) -> bool {
+    *r == DEFAULT_TRANSITION
+}
+
+fn is_default_attenuation(r: &Range2) -> bool {
+    *r == DEFAULT_ATTENUATION_DB
+}
+
+impl VariationConfig {
+    /// Whether runs vary the anti-alias filter (otherwise every run gets the default one).
+    pub fn varies_anti_alias(&self) -> bool {
+        !(is_default_pass_edge(&self.anti_alias_pass_edge)
+            && is_default_transition(&self.anti_alias_transition)
+            && is_default_attenuation(&self.anti_alias_attenuation_db))
+    }
+}
+
+/// Default range of the speed fluctuation's period, s.
+const DEFAULT_DRIFT_PERIOD_S: Range2 = [0.5, 2.0];
+
+fn is_no_drift(r: &Range2) -> bool {
+    *r == [0.0, 0.0]
+}
+
+fn is_default_drift_period(r: &Range2) -> bool {
+    *r == DEFAULT_DRIFT_PERIOD_S
 }
 
 impl Default for VariationConfig {
@@ -128,6 +185,11 @@ impl Default for VariationConfig {
             snr_db: vec![30.0, 20.0, 15.0, 10.0, 5.0],
             clean_fraction: 0.3,
             windows_alone_fraction: 0.0,
+            speed_drift: [0.0, 0.0],
+            speed_drift_period_s: DEFAULT_DRIFT_PERIOD_S,
+            anti_alias_pass_edge: DEFAULT_PASS_EDGE,
+            anti_alias_transition: DEFAULT_TRANSITION,
+            anti_alias_attenuation_db: DEFAULT_ATTENUATION_DB,
         }
     }
 }
@@ -597,6 +659,35 @@ impl TrainingConfig {
             "N m",
         )?;
         let v = &self.variation;
+        check_range("variation.speed_drift", v.speed_drift, 0.0, 0.2, "")?;
+        check_range(
+            "variation.speed_drift_period_s",
+            v.speed_drift_period_s,
+            0.05,
+            100.0,
+            "s",
+        )?;
+        check_range(
+            "variation.anti_alias_pass_edge",
+            v.anti_alias_pass_edge,
+            0.05,
+            0.5,
+            "of the sample rate",
+        )?;
+        check_range(
+            "variation.anti_alias_transition",
+            v.anti_alias_transition,
+            0.02,
+            0.5,
+            "of the sample rate",
+        )?;
+        check_range(
+            "variation.anti_alias_attenuation_db",
+            v.anti_alias_attenuation_db,
+            0.0,
+            120.0,
+            "dB",
+        )?;
         if !(0.0..=1.0).contains(&v.initial_perturbation) {
             return bad(
                 "variation.initial_perturbation",
@@ -635,7 +726,9 @@ impl TrainingConfig {
                 format!("{} is outside [1000, 200000] Hz", self.sample_rate_hz),
             );
         }
-        let mesh_hz = f64::from(self.features.pinion_teeth) * self.operating.speed_hz[1];
+        let mesh_hz = f64::from(self.features.pinion_teeth)
+            * self.operating.speed_hz[1]
+            * (1.0 + self.variation.speed_drift[1]);
         if self.sample_rate_hz < 2.5 * mesh_hz {
             return bad(
                 "sample_rate_hz",

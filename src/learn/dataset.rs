@@ -10,7 +10,8 @@ use serde::{Deserialize, Serialize};
 
 use super::diagnosis::contract::{ContractChannel, InputContract};
 use super::LearnError;
-use crate::dynamics::OperatingPoint;
+use crate::dynamics::daq::AntiAliasFilter;
+use crate::dynamics::{OperatingPoint, SpeedProfile};
 use crate::features::{ExtractScratch, FeatureExtractor, FeatureSet, SampleRate, Window};
 
 /// One run (simulated, or a recording): everything that makes it different from the others.
@@ -36,6 +37,12 @@ pub struct RunSpec {
     /// one window: nothing to average over but the window itself).
     #[serde(default)]
     pub windows_alone: bool,
+    /// How the run's speed varies within it (constant unless the configuration asks for drift).
+    #[serde(default, skip_serializing_if = "SpeedProfile::is_constant")]
+    pub speed_profile: SpeedProfile,
+    /// The DAQ's anti-alias filter for the run (the default unless the configuration varies it).
+    #[serde(default, skip_serializing_if = "AntiAliasFilter::is_default")]
+    pub anti_alias: AntiAliasFilter,
 }
 
 /// The feature matrix of a set of runs: one row per window.

@@ -316,6 +316,8 @@ fn run_specs(
                 seed: 0,
                 held_out: held_out.contains(&group_of_run[id]),
                 windows_alone: false,
+                speed_profile: Default::default(),
+                anti_alias: Default::default(),
             }
         })
         .collect()

@@ -26,8 +26,8 @@ use super::dataset::{assemble, window_features, Dataset, RunSpec};
 use super::diagnosis::contract::{quantity_name, si_unit, InputContract};
 use super::diagnosis::request::{ChannelRecord, DiagnoseRequest};
 use super::LearnError;
-use crate::dynamics::daq::add_white_noise;
-use crate::dynamics::{GearboxSpec, OperatingPoint, SimulationConfig};
+use crate::dynamics::daq::{add_white_noise, AntiAliasFilter};
+use crate::dynamics::{GearboxSpec, OperatingPoint, SimulationConfig, SpeedProfile};
 use crate::features::{ExtractScratch, FeatureExtractor, SampleRate};
 use crate::gear::MeshStiffnessTable;
 
@@ -67,6 +67,26 @@ pub fn plan_runs(config: &TrainingConfig) -> Vec<RunSpec> {
         // Drawn last, so the draws above do not depend on it.
         let windows_alone =
             v.windows_alone_fraction > 0.0 && rng.gen::<f64>() < v.windows_alone_fraction;
+        // After every other draw, and only when asked for: datasets without drift stay the same.
+        let speed_profile = if v.speed_drift[1] > 0.0 {
+            SpeedProfile::Sinusoidal {
+                relative_amplitude: draw(&mut rng, v.speed_drift),
+                period_s: draw(&mut rng, v.speed_drift_period_s),
+                phase_rad: rng.gen_range(0.0..std::f64::consts::TAU),
+            }
+        } else {
+            SpeedProfile::Constant
+        };
+        let anti_alias = if v.varies_anti_alias() {
+            let pass_edge = draw(&mut rng, v.anti_alias_pass_edge);
+            AntiAliasFilter {
+                pass_edge,
+                stop_edge: pass_edge + draw(&mut rng, v.anti_alias_transition),
+                attenuation_db: draw(&mut rng, v.anti_alias_attenuation_db),
+            }
+        } else {
+            AntiAliasFilter::default()
+        };
         runs.push(RunSpec {
             id,
             class,
@@ -77,6 +97,8 @@ pub fn plan_runs(config: &TrainingConfig) -> Vec<RunSpec> {
             seed,
             held_out: false,
             windows_alone,
+            speed_profile,
+            anti_alias,
         });
     };
     for (c, spec) in config.classes.iter().enumerate() {
@@ -159,6 +181,8 @@ impl StiffnessTables {
 pub fn simulation_config(config: &TrainingConfig, run: &RunSpec) -> SimulationConfig {
     SimulationConfig {
         operating_point: run.operating_point,
+        speed_profile: run.speed_profile,
+        anti_alias: run.anti_alias,
         cracked_tooth_angle_rad: run.crack_phase_rad,
         duration_s: config.windows_per_record() as f64 * config.window_s,
         transient_s: config.transient_s,

@@ -20,7 +20,9 @@ use axum::Json;
 use serde::{Deserialize, Deserializer};
 
 use super::{body, AppError, AppState};
-use crate::dynamics::{Channel, DynamicsError, GearboxSpec, OperatingPoint, SimulationConfig};
+use crate::dynamics::{
+    Channel, DynamicsError, GearboxSpec, OperatingPoint, SimulationConfig, SpeedProfile,
+};
 use crate::features::phase_space::Quantity;
 use crate::gear::MeshStiffnessTable;
 use crate::learn::diagnosis::contract::{quantity_name, InputContract};
@@ -90,6 +92,8 @@ pub struct SimulateRequest {
     pub speed_hz: f64,
     /// Load torque on the output shaft, N m.
     pub load_nm: f64,
+    /// How the speed varies about `speed_hz` within the run (constant if absent); JSON only.
+    pub speed_profile: Option<SpeedProfile>,
     /// Root crack depth on one pinion tooth, mm (0: healthy).
     pub crack_depth_mm: f64,
     /// Pinion angle of the cracked tooth at t = 0, rad.
@@ -117,6 +121,7 @@ impl Default for SimulateRequest {
         Self {
             speed_hz: 30.0,
             load_nm: 48.8,
+            speed_profile: None,
             crack_depth_mm: 0.0,
             crack_phase_rad: 0.0,
             snr_db: None,
@@ -282,6 +287,7 @@ fn simulation_config(
             input_speed_hz: request.speed_hz,
             load_torque_nm: request.load_nm,
         },
+        speed_profile: request.speed_profile.unwrap_or_default(),
         cracked_tooth_angle_rad: request.crack_phase_rad,
         duration_s,
         transient_s: request.transient_s,
