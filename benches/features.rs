@@ -14,7 +14,9 @@ use gearbox_diag::features::kde::{
 use gearbox_diag::features::legendre::LegendreProjection;
 use gearbox_diag::features::phase_space::PhaseSpaceMethod;
 use gearbox_diag::features::statistics::Moments;
-use gearbox_diag::features::{FeatureConfig, FeatureSet, FeatureSets, SampleRate};
+use gearbox_diag::features::{
+    FeatureConfig, FeatureSet, FeatureSets, SampleRate, SynchronousMethod,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -171,6 +173,48 @@ fn synchronous_average(c: &mut Criterion) {
     });
 }
 
+/// The record-level step on a 1 s record of two channels at 20 kHz whose 30 Hz speed drifts by
+/// +-2 % (period 0.5 s): the plain harmonic fit against order tracking in front of it.
+fn order_tracking(c: &mut Criterion) {
+    let shaft = 30.0;
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let channel = |rng: &mut ChaCha8Rng, gain: f64| -> Vec<f64> {
+        (0..20_000)
+            .map(|i| {
+                let t = i as f64 / FS;
+                let k = 2.0 * PI / 0.5;
+                let phase = shaft * (t + 0.02 / k * (1.0 - (k * t).cos()));
+                let w = 2.0 * PI * 19.0 * phase;
+                let noise: f64 = StandardNormal.sample(rng);
+                gain * (w.sin() + 0.4 * (3.0 * w).sin()) + 0.3 * noise
+            })
+            .collect()
+    };
+    let record = vec![channel(&mut rng, 1.0), channel(&mut rng, 0.6)];
+    let rate = SampleRate::from_hz(FS).unwrap();
+    let mut group = c.benchmark_group("record_1s_2_channels_drifting");
+    for (name, method) in [
+        ("harmonic_fit", SynchronousMethod::HarmonicFit),
+        ("order_tracking", SynchronousMethod::OrderTracking),
+    ] {
+        let ex = FeatureConfig {
+            synchronous_average: true,
+            synchronous_method: method,
+            ..FeatureConfig::default()
+        }
+        .build()
+        .unwrap();
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                let mut channels = record.clone();
+                ex.prepare_record(black_box(&mut channels), rate, Some(shaft))
+                    .unwrap()
+            })
+        });
+    }
+    group.finish();
+}
+
 criterion_group!(
     benches,
     kde,
@@ -178,6 +222,7 @@ criterion_group!(
     phase_space,
     indicators,
     extraction,
-    synchronous_average
+    synchronous_average,
+    order_tracking
 );
 criterion_main!(benches);

@@ -27,9 +27,10 @@ use serde::{Deserialize, Serialize};
 use super::indicators::{GearIndicatorEngine, Indicator, IndicatorConfig, IndicatorScratch};
 use super::kde::{BandwidthRule, KdeEstimator, KdeEvaluator, KdeScratch};
 use super::legendre::LegendreProjection;
+use super::order_tracking::tracked_synchronous_part_in_place;
 use super::phase_space::PhaseSpaceMethod;
 use super::statistics::{Statistic, Statistics};
-use super::synchronous::{refine_shaft_speed, synchronous_part_in_place};
+use super::synchronous::{refine_shaft_speed, synchronous_part_in_place, SynchronousFit};
 use super::window::{FeatureError, SampleRate, Window};
 
 /// Which feature sets the extractor produces.
@@ -148,6 +149,30 @@ pub struct FeatureConfig {
     /// (see [`super::synchronous`]; needs the sample rate and the shaft speed, and records of at
     /// least four revolutions; shorter records are used as they are). Default off.
     pub synchronous_average: bool,
+    /// How the synchronous average is formed (default `harmonic_fit`, what the shipped models
+    /// were trained with; `order_tracking` also follows a speed that drifts within the record).
+    #[serde(skip_serializing_if = "SynchronousMethod::is_harmonic_fit")]
+    pub synchronous_method: SynchronousMethod,
+}
+
+/// How [`FeatureExtractor::prepare_record`] forms the synchronous average.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SynchronousMethod {
+    /// Least-squares fit of the shaft harmonics at one constant (refined) speed
+    /// ([`super::synchronous`]).
+    #[default]
+    HarmonicFit,
+    /// The record resampled at uniform shaft angle from the mesh lines' phase, then the same fit
+    /// ([`super::order_tracking`]); falls back to the plain fit when no mesh line can be tracked.
+    OrderTracking,
+}
+
+impl SynchronousMethod {
+    /// Whether this is the default (model files then omit the field and read as before).
+    pub fn is_harmonic_fit(&self) -> bool {
+        *self == SynchronousMethod::HarmonicFit
+    }
 }
 
 impl Default for FeatureConfig {
@@ -167,6 +192,7 @@ impl Default for FeatureConfig {
             indicator_mesh_harmonics: ind.mesh_harmonics,
             min_samples: 64,
             synchronous_average: false,
+            synchronous_method: SynchronousMethod::HarmonicFit,
         }
     }
 }
@@ -301,8 +327,8 @@ impl FeatureExtractor {
         channels
             .iter_mut()
             .map(|x| {
-                let shaft_speed_hz = refine_shaft_speed(x, fs, shaft, self.config.pinion_teeth);
-                let fit = synchronous_part_in_place(x, fs / shaft_speed_hz)?;
+                let refined = refine_shaft_speed(x, fs, shaft, self.config.pinion_teeth);
+                let (fit, shaft_speed_hz) = self.synchronous_part(x, fs, refined)?;
                 let k = fit.harmonics as f64;
                 let outside_mesh = 1.0 - (2.0 * (k / teeth).floor() + 1.0) / (2.0 * k + 1.0);
                 Some(ChannelNoise {
@@ -313,6 +339,25 @@ impl FeatureExtractor {
                 })
             })
             .collect()
+    }
+
+    /// One channel's synchronous part by the configured method, with the speed it runs at.
+    fn synchronous_part(
+        &self,
+        x: &mut [f64],
+        sample_rate_hz: f64,
+        shaft_speed_hz: f64,
+    ) -> Option<(SynchronousFit, f64)> {
+        if self.config.synchronous_method == SynchronousMethod::OrderTracking {
+            let teeth = self.config.pinion_teeth;
+            if let Some(t) =
+                tracked_synchronous_part_in_place(x, sample_rate_hz, shaft_speed_hz, teeth)
+            {
+                return Some((t.fit, t.mean_shaft_speed_hz));
+            }
+        }
+        let fit = synchronous_part_in_place(x, sample_rate_hz / shaft_speed_hz)?;
+        Some((fit, shaft_speed_hz))
     }
 
     /// Whether [`Self::extract`] includes gear indicators for this rate and shaft speed.

@@ -12,6 +12,8 @@
 //! - [`statistics`]: RMS, kurtosis, crest factor and the other time-domain statistics.
 //! - [`synchronous`]: optional time-synchronous averaging of a whole record over the pinion's
 //!   revolutions before windowing (noise that does not repeat with the shaft is removed).
+//! - [`order_tracking`]: the same average for a record whose speed drifts: the shaft phase
+//!   from the mesh lines, the record resampled at uniform shaft angle.
 //! - [`indicators`]: FM0, FM4, NA4, energy ratio and sideband level.
 //! - [`extractor`]: [`FeatureConfig`] -> [`FeatureExtractor`], one window in, one named
 //!   feature vector out.
@@ -20,6 +22,7 @@ pub mod extractor;
 pub mod indicators;
 pub mod kde;
 pub mod legendre;
+pub mod order_tracking;
 pub mod phase_space;
 pub mod statistics;
 pub mod synchronous;
@@ -27,7 +30,7 @@ pub mod window;
 
 pub use extractor::{
     ChannelNoise, ExtractScratch, FeatureConfig, FeatureDescriptor, FeatureExtractor, FeatureSet,
-    FeatureSets,
+    FeatureSets, SynchronousMethod,
 };
 pub use window::{split_windows, FeatureError, SampleRate, Window};
 

@@ -1,0 +1,236 @@
+//! Computed order tracking: the shaft phase of a drifting record, the synchronous part kept after
+//! resampling at uniform angle, and the features it gives on constant and drifting records.
+
+use std::f64::consts::TAU;
+
+use gearbox_diag::dynamics::{Channel, GearboxSpec, SimulationConfig, SpeedProfile};
+use gearbox_diag::features::order_tracking::{
+    track_shaft_phase, tracked_synchronous_part_in_place,
+};
+use gearbox_diag::features::synchronous::synchronous_part_in_place;
+use gearbox_diag::features::{
+    split_windows, ExtractScratch, FeatureConfig, FeatureExtractor, SampleRate, SynchronousMethod,
+    Window,
+};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+const FS: f64 = 20_000.0;
+const SHAFT_HZ: f64 = 30.0;
+const TEETH: u32 = 19;
+
+/// True shaft phase (revolutions) of a +-`amplitude` sinusoidal drift of period `period_s`.
+fn drifting_phase(t: f64, amplitude: f64, period_s: f64) -> f64 {
+    let k = TAU / period_s;
+    SHAFT_HZ * (t + amplitude / k * (1.0 - (k * t).cos()))
+}
+
+/// A mesh comb (five mesh harmonics and their first shaft sidebands) on a drifting shaft, with
+/// white noise of the given standard deviation.
+fn drifting_comb(amplitude: f64, period_s: f64, noise: f64) -> (Vec<f64>, Vec<f64>) {
+    comb_with_sidebands(amplitude, period_s, noise, 0.1)
+}
+
+fn comb_with_sidebands(
+    amplitude: f64,
+    period_s: f64,
+    noise: f64,
+    sideband: f64,
+) -> (Vec<f64>, Vec<f64>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let phase: Vec<f64> = (0..20_000)
+        .map(|i| drifting_phase(i as f64 / FS, amplitude, period_s))
+        .collect();
+    let comb = phase
+        .iter()
+        .map(|&p| {
+            let mut v = 0.0;
+            for h in 1..=5 {
+                let order = (h * TEETH as usize) as f64;
+                v += (1.0 / h as f64) * (TAU * order * p + 0.4 * h as f64).sin();
+                v += sideband * (TAU * (order + 1.0) * p).sin();
+            }
+            let z: f64 = StandardNormal.sample(&mut rng);
+            v + noise * z
+        })
+        .collect();
+    (comb, phase)
+}
+
+fn energy(x: &[f64]) -> f64 {
+    let mean = x.iter().sum::<f64>() / x.len() as f64;
+    x.iter().map(|v| (v - mean) * (v - mean)).sum()
+}
+
+#[test]
+fn the_tracked_phase_of_a_drifting_comb_is_within_a_hundredth_of_a_revolution() {
+    let (comb, truth) = drifting_comb(0.02, 0.5, 0.1);
+    let (phase, passes) = track_shaft_phase(&comb, FS, SHAFT_HZ, TEETH).unwrap();
+    let offset = phase.iter().zip(&truth).map(|(a, b)| a - b).sum::<f64>() / truth.len() as f64;
+    let rms = (phase
+        .iter()
+        .zip(&truth)
+        .map(|(a, b)| (a - b - offset).powi(2))
+        .sum::<f64>()
+        / truth.len() as f64)
+        .sqrt();
+    assert!(
+        rms < 0.01,
+        "phase error {rms} rev rms after {passes} passes"
+    );
+    // The plain straight-line phase is off by the drift itself (0.048 rev amplitude).
+    let straight_rms = (truth
+        .iter()
+        .enumerate()
+        .map(|(i, p)| p - i as f64 * SHAFT_HZ / FS)
+        .map(|e| e * e)
+        .sum::<f64>()
+        / truth.len() as f64)
+        .sqrt();
+    assert!(straight_rms > 0.02, "{straight_rms}");
+}
+
+#[test]
+fn after_tracking_the_synchronous_part_keeps_the_comb_where_the_plain_fit_loses_it() {
+    let (clean, _) = drifting_comb(0.02, 0.5, 0.0);
+    let comb_energy = energy(&clean);
+    let mut plain = clean.clone();
+    synchronous_part_in_place(&mut plain, FS / SHAFT_HZ).unwrap();
+    let mut tracked = clean.clone();
+    let fit = tracked_synchronous_part_in_place(&mut tracked, FS, SHAFT_HZ, TEETH).unwrap();
+    let (kept_plain, kept_tracked) = (energy(&plain) / comb_energy, energy(&tracked) / comb_energy);
+    assert!(
+        kept_tracked > 0.95,
+        "tracked keeps {kept_tracked} (async fraction {})",
+        fit.fit.asynchronous_fraction
+    );
+    assert!(kept_plain < 0.5, "plain fit keeps {kept_plain}");
+    assert!((fit.mean_shaft_speed_hz - SHAFT_HZ).abs() < 0.01 * SHAFT_HZ);
+}
+
+#[test]
+fn a_record_without_a_mesh_line_in_range_is_refused() {
+    let (comb, _) = drifting_comb(0.0, 1.0, 0.0);
+    // The mesh line above 0.45 of the rate: nothing to track.
+    assert!(track_shaft_phase(&comb, FS, 600.0, TEETH).is_none());
+    assert!(track_shaft_phase(&comb[..100], FS, SHAFT_HZ, TEETH).is_none());
+    let mut unchanged = comb.clone();
+    assert!(tracked_synchronous_part_in_place(&mut unchanged, FS, 0.0, TEETH).is_none());
+    assert_eq!(unchanged, comb);
+}
+
+/// One pinion-y acceleration record of the simulator.
+fn simulated(depth_mm: f64, profile: SpeedProfile, seed: u64) -> Vec<f64> {
+    let spec = GearboxSpec::with_crack_mm(depth_mm);
+    let table = spec.stiffness_table(1 << 14).unwrap();
+    let config = SimulationConfig {
+        speed_profile: profile,
+        duration_s: 1.0,
+        transient_s: 0.1,
+        min_internal_rate_hz: 100_000.0,
+        stiffness_levels: 128,
+        snr_db: Some(20.0),
+        seed,
+        cracked_tooth_angle_rad: 0.37 * seed as f64,
+        channels: vec![Channel::PinionYAcceleration],
+        ..SimulationConfig::default()
+    };
+    let out = spec.simulate(&table, &config, &mut |_| {}).unwrap();
+    out.samples.into_iter().next().unwrap()
+}
+
+fn extractor(method: SynchronousMethod) -> FeatureExtractor {
+    FeatureConfig {
+        synchronous_average: true,
+        synchronous_method: method,
+        ..FeatureConfig::default()
+    }
+    .build()
+    .unwrap()
+}
+
+/// Feature vectors of the 0.05 s windows of one record, averaged by the extractor first.
+fn window_features(ex: &FeatureExtractor, record: &[f64]) -> Vec<Vec<f64>> {
+    let rate = SampleRate::from_hz(FS).unwrap();
+    let mut channels = vec![record.to_vec()];
+    let noise = ex
+        .prepare_record(&mut channels, rate, Some(SHAFT_HZ))
+        .unwrap();
+    let mut scratch = ExtractScratch::default();
+    split_windows(record.len(), 1000)
+        .unwrap()
+        .into_iter()
+        .map(|r| {
+            let w = Window::new(&[("pinion_y", &channels[0][r])], rate, 64).unwrap();
+            let mut out = Vec::new();
+            ex.extract_window_in_record(&w, Some(SHAFT_HZ), &noise, &mut scratch, &mut out)
+                .unwrap();
+            out
+        })
+        .collect()
+}
+
+#[test]
+fn on_a_constant_speed_record_order_tracking_gives_the_plain_fits_features() {
+    let record = simulated(0.0, SpeedProfile::Constant, 1);
+    let plain = window_features(&extractor(SynchronousMethod::HarmonicFit), &record);
+    let tracked = window_features(&extractor(SynchronousMethod::OrderTracking), &record);
+    let names = extractor(SynchronousMethod::HarmonicFit).feature_names(&["pinion_y"]);
+    // Compare each feature's window mean, relative to its spread over the windows.
+    for (f, name) in names.iter().enumerate() {
+        let col = |v: &[Vec<f64>]| v.iter().map(|w| w[f]).collect::<Vec<_>>();
+        let (a, b) = (col(&plain), col(&tracked));
+        let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+        let spread = (a.iter().map(|v| (v - mean(&a)).powi(2)).sum::<f64>() / a.len() as f64)
+            .sqrt()
+            .max(1e-6 * mean(&a).abs())
+            .max(1e-12);
+        // Within the windows' own spread plus 1.5 % of the value: the tracked phase's noise
+        // (about 1e-4 rev, a jitter of 0.07 samples) moves the features a little; the largest
+        // changes seen are 0.8 % of NA4 and 0.67 of the spread of `acc.pst.c1` (near 0).
+        let d = (mean(&a) - mean(&b)).abs() / (spread + 0.015 * mean(&a).abs());
+        assert!(
+            d < 1.0,
+            "{name}: {} vs {} ({d:.3} window spreads)",
+            mean(&a),
+            mean(&b)
+        );
+    }
+}
+
+/// A drifting comb with, optionally, a short burst once per revolution at a fixed shaft angle
+/// (what a root crack adds), at about 20 dB.
+fn drifting_comb_with_burst(burst: bool) -> Vec<f64> {
+    let (mut x, phase) = comb_with_sidebands(0.02, 0.7, 0.1, 0.0);
+    if burst {
+        for (v, p) in x.iter_mut().zip(&phase) {
+            let a = (p - 0.3).rem_euclid(1.0);
+            if a < 0.1 {
+                *v += 3.0 * (-a / 0.02).exp() * (TAU * 150.0 * a).sin();
+            }
+        }
+    }
+    x
+}
+
+#[test]
+fn with_two_percent_drift_a_once_per_revolution_burst_is_still_told_apart() {
+    let names = extractor(SynchronousMethod::HarmonicFit).feature_names(&["pinion_y"]);
+    let index = names
+        .iter()
+        .position(|n| n.ends_with("ind.tsa_excess"))
+        .unwrap();
+    let level = |method: SynchronousMethod, burst: bool| {
+        let rows = window_features(&extractor(method), &drifting_comb_with_burst(burst));
+        rows.iter().map(|w| w[index]).sum::<f64>() / rows.len() as f64
+    };
+    let (healthy, cracked) = (
+        level(SynchronousMethod::OrderTracking, false),
+        level(SynchronousMethod::OrderTracking, true),
+    );
+    assert!(
+        cracked > 2.0 * healthy && cracked > 0.05,
+        "order tracking: tsa_excess without the burst {healthy}, with it {cracked}"
+    );
+}
