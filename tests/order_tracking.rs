@@ -177,26 +177,28 @@ fn on_a_constant_speed_record_order_tracking_gives_the_plain_fits_features() {
     let plain = window_features(&extractor(SynchronousMethod::HarmonicFit), &record);
     let tracked = window_features(&extractor(SynchronousMethod::OrderTracking), &record);
     let names = extractor(SynchronousMethod::HarmonicFit).feature_names(&["pinion_y"]);
-    // Compare each feature's window mean, relative to its spread over the windows.
+    // Compare each feature's window mean, relative to its spread over the windows plus 1.5 % of
+    // its value plus 1e-3 (PST coefficients are densities' Legendre coefficients of order 0.1-1,
+    // and a near-zero one such as `acc.pst.c1` moves by 3e-4): the tracked phase's noise and
+    // the resampling move the features a little.
+    let mut worst = (0.0, String::new());
+    let mut over: Vec<String> = Vec::new();
     for (f, name) in names.iter().enumerate() {
         let col = |v: &[Vec<f64>]| v.iter().map(|w| w[f]).collect::<Vec<_>>();
         let (a, b) = (col(&plain), col(&tracked));
         let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
         let spread = (a.iter().map(|v| (v - mean(&a)).powi(2)).sum::<f64>() / a.len() as f64)
             .sqrt()
-            .max(1e-6 * mean(&a).abs())
             .max(1e-12);
-        // Within the windows' own spread plus 1.5 % of the value: the tracked phase's noise
-        // (about 1e-4 rev, a jitter of 0.07 samples) moves the features a little; the largest
-        // changes seen are 0.8 % of NA4 and 0.67 of the spread of `acc.pst.c1` (near 0).
-        let d = (mean(&a) - mean(&b)).abs() / (spread + 0.015 * mean(&a).abs());
-        assert!(
-            d < 1.0,
-            "{name}: {} vs {} ({d:.3} window spreads)",
-            mean(&a),
-            mean(&b)
-        );
+        let d = (mean(&a) - mean(&b)).abs() / (spread + 0.015 * mean(&a).abs() + 1e-3);
+        if d > 0.5 {
+            over.push(format!("{name} {d:.2}"));
+        }
+        if d > worst.0 {
+            worst = (d, format!("{name}: {} vs {}", mean(&a), mean(&b)));
+        }
     }
+    assert!(worst.0 < 1.0, "worst {:.3}: {} {over:?}", worst.0, worst.1);
 }
 
 /// A drifting comb with, optionally, a short burst once per revolution at a fixed shaft angle
@@ -232,5 +234,32 @@ fn with_two_percent_drift_a_once_per_revolution_burst_is_still_told_apart() {
     assert!(
         cracked > 2.0 * healthy && cracked > 0.05,
         "order tracking: tsa_excess without the burst {healthy}, with it {cracked}"
+    );
+}
+
+#[test]
+fn with_two_percent_drift_simulated_healthy_and_cracked_records_are_still_told_apart() {
+    let drift = SpeedProfile::Sinusoidal {
+        relative_amplitude: 0.02,
+        period_s: 0.7,
+        phase_rad: 0.0,
+    };
+    let ex = extractor(SynchronousMethod::OrderTracking);
+    let names = ex.feature_names(&["pinion_y"]);
+    let index = names
+        .iter()
+        .position(|n| n.ends_with("ind.tsa_excess"))
+        .unwrap();
+    let level = |depth: f64, seed: u64| {
+        let rows = window_features(&ex, &simulated(depth, drift, seed));
+        rows.iter().map(|w| w[index]).sum::<f64>() / rows.len() as f64
+    };
+    let healthy: Vec<f64> = (1..=2).map(|s| level(0.0, s)).collect();
+    let cracked: Vec<f64> = (1..=2).map(|s| level(3.1, s)).collect();
+    let worst_healthy = healthy.iter().cloned().fold(f64::MIN, f64::max);
+    let least_cracked = cracked.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(
+        least_cracked > 0.03 && least_cracked > 2.0 * worst_healthy,
+        "tsa_excess healthy {healthy:?} vs cracked {cracked:?}"
     );
 }

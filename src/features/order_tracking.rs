@@ -7,13 +7,17 @@
 //! from the record itself (the mesh lines are the strongest periodic content of a gearbox
 //! signal; the mesh phase is `teeth` times the shaft phase):
 //!
-//! 1. resample the record at uniform steps of the current phase estimate (at first the given
-//!    speed's straight line) with a band-limited interpolator ([`interpolate`]);
-//! 2. in that angle domain, band-pass the strongest of the first mesh harmonics to +-0.5 order by
-//!    FFT masking, take the analytic signal's unwrapped phase, divide by the harmonic's order and
-//!    subtract the uniform angle: what is left is the estimate's error, which corrects it;
-//! 3. repeat (up to [`MAX_PASSES`]) until the correction is below [`CONVERGED_REV`]; the
-//!    first pass's band is narrower than the smeared line, the later ones see it sharp.
+//! 1. a coarse estimate ([`coarse_phase`]): the speed of each two-revolution segment from the
+//!    power of its mesh harmonics, integrated;
+//! 2. resample the record at uniform steps of the current phase estimate with a band-limited
+//!    interpolator ([`interpolate`]);
+//! 3. in that angle domain, band-pass every mesh line to +-0.5 order by FFT masking, take each
+//!    analytic signal's unwrapped phase over its order less the uniform angle, and average them
+//!    weighted by their phase-noise variance: what is left is the estimate's error, which
+//!    corrects it (one line alone is too noisy: in a 20 dB bearing acceleration the fundamental
+//!    is buried, and the strongest line's phase error is still 1e-3 revolution, a third of a
+//!    cycle at the 300th order the average keeps);
+//! 4. repeat 2-3 (up to [`MAX_PASSES`]) until the correction is below [`CONVERGED_REV`].
 //!
 //! The last resampled record holds the same number of samples at uniform angle; read at the
 //! record's rate it is a constant-speed record at the mean speed, so the synchronous fit
@@ -28,14 +32,18 @@ use rustfft::FftPlanner;
 
 use super::synchronous::{synchronous_part_in_place, SynchronousFit, MAX_HARMONIC_FRACTION};
 
-/// Most tracking passes (each: one resampling, one forward and one inverse FFT).
+/// Most refining passes (each: one resampling, one forward FFT and one inverse per mesh line).
 pub const MAX_PASSES: usize = 3;
 
 /// RMS phase correction (revolutions) below which the estimate is taken as converged.
 pub const CONVERGED_REV: f64 = 1e-5;
 
-/// Mesh harmonics searched for the strongest line.
-const SEARCHED_MESH_HARMONICS: usize = 10;
+/// Length of the segments of the first, coarse speed estimate, in revolutions (short enough
+/// that a +-2 % fluctuation with a 0.5 s period moves the speed by about 1 % within one).
+const SEGMENT_REVOLUTIONS: f64 = 2.0;
+
+/// Relative range searched around the given speed by the coarse estimate.
+const COARSE_SEARCH: f64 = 0.05;
 
 /// Half-width of the band kept around the mesh line, in shaft orders: wide enough for the
 /// residual drift, narrow enough to exclude the once-per-revolution sidebands a crack puts at
@@ -154,22 +162,29 @@ pub fn track_shaft_phase(
     {
         return None;
     }
-    let mut phase: Vec<f64> = (0..n).map(|i| i as f64 * step_rev).collect();
+    let mut phase = coarse_phase(x, sample_rate_hz, shaft_speed_hz, teeth);
     let mut planner = FftPlanner::new();
-    let (forward, inverse) = (planner.plan_fft_forward(n), planner.plan_fft_inverse(n));
+    // Zero-padded to twice the length, so a band signal does not wrap from the record's end to
+    // its start (which would bend the phase at both ends).
+    let size = 2 * n;
+    let (forward, inverse) = (
+        planner.plan_fft_forward(size),
+        planner.plan_fft_inverse(size),
+    );
     let mut resampled = vec![0.0; n];
-    let mut buf = vec![Complex::new(0.0, 0.0); n];
+    let mut buf = vec![Complex::new(0.0, 0.0); size];
+    let mut band = vec![Complex::new(0.0, 0.0); size];
     let mut passes = 0;
     while passes < MAX_PASSES {
         passes += 1;
         let step = resample_uniform(x, &phase, &mut resampled)?;
+        let mean = resampled.iter().sum::<f64>() / n as f64;
+        buf.fill(Complex::new(0.0, 0.0));
         buf.iter_mut()
             .zip(&resampled)
-            .for_each(|(c, &v)| *c = Complex::new(v, 0.0));
+            .for_each(|(c, &v)| *c = Complex::new(v - mean, 0.0));
         forward.process(&mut buf);
-        let order = mask_strongest_mesh_line(&mut buf, n as f64 * step, teeth)?;
-        inverse.process(&mut buf);
-        let correction = phase_error_rev(&buf, step, order);
+        let correction = mesh_phase_correction(&buf, &mut band, &*inverse, n, step, teeth)?;
         let rms = (correction.iter().map(|e| e * e).sum::<f64>() / n as f64).sqrt();
         apply_correction(&mut phase, &correction, step);
         check_monotone(&phase)?;
@@ -178,6 +193,119 @@ pub fn track_shaft_phase(
         }
     }
     Some((phase, passes))
+}
+
+/// A first phase estimate (revolutions per sample) from short segments: in each (two
+/// revolutions, half overlapping), the speed whose mesh harmonics hold the most power
+/// ([`segment_speed`]); the speeds are joined linearly between segment centres and integrated.
+/// It gets the drift to about 1e-4 of the speed, which puts every mesh line of the first
+/// resampled record inside its +-0.5 order band.
+pub fn coarse_phase(x: &[f64], sample_rate_hz: f64, shaft_speed_hz: f64, teeth: u32) -> Vec<f64> {
+    let n = x.len();
+    let per_rev = sample_rate_hz / shaft_speed_hz;
+    let len = ((SEGMENT_REVOLUTIONS * per_rev) as usize).min(n).max(16);
+    let hop = (len / 2).max(1);
+    let size = (4 * len).next_power_of_two();
+    let fft = FftPlanner::new().plan_fft_forward(size);
+    let mut buf = vec![Complex::new(0.0, 0.0); size];
+    let (mut centres, mut speeds) = (Vec::new(), Vec::new());
+    let mut start = 0;
+    loop {
+        let seg = &x[start..start + len];
+        let mean = seg.iter().sum::<f64>() / len as f64;
+        buf.fill(Complex::new(0.0, 0.0));
+        for (i, v) in seg.iter().enumerate() {
+            let w = 0.5 - 0.5 * (TAU * i as f64 / (len - 1) as f64).cos();
+            buf[i] = Complex::new((v - mean) * w, 0.0);
+        }
+        fft.process(&mut buf);
+        let power: Vec<f64> = buf[..size / 2].iter().map(|c| c.norm_sqr()).collect();
+        let bin_hz = sample_rate_hz / size as f64;
+        centres.push(start as f64 + 0.5 * (len - 1) as f64);
+        speeds.push(segment_speed(
+            &power,
+            bin_hz,
+            sample_rate_hz,
+            shaft_speed_hz,
+            teeth,
+        ));
+        if start + len >= n {
+            break;
+        }
+        start = (start + hop).min(n - len);
+    }
+    integrate_speeds(&centres, &speeds, n, sample_rate_hz)
+}
+
+/// The speed within [`COARSE_SEARCH`] of `shaft_speed_hz` whose mesh harmonics (up to
+/// [`MAX_HARMONIC_FRACTION`] of the rate) hold the most power in one segment's spectrum: a grid
+/// of 401 candidates, refined by a parabola through the best three.
+fn segment_speed(
+    power: &[f64],
+    bin_hz: f64,
+    sample_rate_hz: f64,
+    shaft_speed_hz: f64,
+    teeth: u32,
+) -> f64 {
+    let score = |speed: f64| -> f64 {
+        (1..)
+            .map(|h| (h * teeth as usize) as f64 * speed)
+            .take_while(|&f| f <= MAX_HARMONIC_FRACTION * sample_rate_hz)
+            .map(|f| {
+                power
+                    .get((f / bin_hz).round() as usize)
+                    .copied()
+                    .unwrap_or(0.0)
+            })
+            .sum()
+    };
+    const GRID: usize = 401;
+    let step = 2.0 * COARSE_SEARCH * shaft_speed_hz / (GRID - 1) as f64;
+    let candidate = |k: usize| shaft_speed_hz * (1.0 - COARSE_SEARCH) + k as f64 * step;
+    let scores: Vec<f64> = (0..GRID).map(|k| score(candidate(k))).collect();
+    let k = (0..GRID)
+        .max_by(|&a, &b| scores[a].total_cmp(&scores[b]))
+        .unwrap_or(GRID / 2);
+    let mut speed = candidate(k);
+    if k > 0 && k + 1 < GRID {
+        let (a, b, c) = (scores[k - 1], scores[k], scores[k + 1]);
+        let curvature = a - 2.0 * b + c;
+        if curvature < 0.0 {
+            speed += 0.5 * (a - c) / curvature * step;
+        }
+    }
+    speed
+}
+
+/// Phase (revolutions) at each of `n` samples from speeds at segment centres (sample
+/// positions): linear between centres, constant beyond the first and last, integrated by the
+/// trapezoid rule from 0.
+fn integrate_speeds(centres: &[f64], speeds: &[f64], n: usize, sample_rate_hz: f64) -> Vec<f64> {
+    let last = centres.len() - 1;
+    let mut j = 0;
+    let (mut phase, mut previous) = (0.0, 0.0);
+    (0..n)
+        .map(|i| {
+            let t = i as f64;
+            while j < last && centres[j + 1] <= t {
+                j += 1;
+            }
+            let f = if t <= centres[0] {
+                speeds[0]
+            } else if j == last {
+                speeds[last]
+            } else {
+                let u = (t - centres[j]) / (centres[j + 1] - centres[j]);
+                speeds[j] + u * (speeds[j + 1] - speeds[j])
+            };
+            let rate = f / sample_rate_hz;
+            if i > 0 {
+                phase += 0.5 * (previous + rate);
+            }
+            previous = rate;
+            phase
+        })
+        .collect()
 }
 
 /// Resamples `x` at `n` uniform steps of `phase` from its first to its last value; returns the
@@ -200,38 +328,6 @@ fn resample_uniform(x: &[f64], phase: &[f64], out: &mut [f64]) -> Option<f64> {
         *y = interpolate(x, t);
     }
     Some(step)
-}
-
-/// Keeps only the band of +-0.5 order around the strongest of the first mesh harmonics (positive
-/// frequencies: the inverse transform is then the analytic band signal); returns its order.
-/// `revolutions` is what the `n` bins of the spectrum span.
-fn mask_strongest_mesh_line(
-    spectrum: &mut [Complex<f64>],
-    revolutions: f64,
-    teeth: u32,
-) -> Option<f64> {
-    let n = spectrum.len();
-    let max_order = MAX_HARMONIC_FRACTION * n as f64 / revolutions;
-    let band = |order: f64| {
-        let lo = ((order - BAND_HALF_WIDTH_ORDERS) * revolutions)
-            .ceil()
-            .max(1.0) as usize;
-        let hi = (((order + BAND_HALF_WIDTH_ORDERS) * revolutions).floor() as usize).min(n / 2);
-        lo..=hi
-    };
-    let order = (1..=SEARCHED_MESH_HARMONICS)
-        .map(|h| (h * teeth as usize) as f64)
-        .take_while(|&o| o + BAND_HALF_WIDTH_ORDERS < max_order)
-        .map(|o| (o, band(o).map(|b| spectrum[b].norm_sqr()).sum::<f64>()))
-        .max_by(|a, b| a.1.total_cmp(&b.1))?
-        .0;
-    let keep = band(order);
-    for (b, c) in spectrum.iter_mut().enumerate() {
-        if !keep.contains(&b) {
-            *c = Complex::new(0.0, 0.0);
-        }
-    }
-    Some(order)
 }
 
 /// Error of the uniform angle grid (revolutions per output sample `step`), from the analytic band
@@ -301,6 +397,73 @@ pub fn tracked_synchronous_part_in_place(
         passes,
     })
 }
+
+/// The correction of the current angle grid from the mesh lines of the resampled record's
+/// spectrum (zero-padded: `spectrum.len()` bins for `n` samples of `step` revolutions). Each
+/// mesh line below [`MAX_HARMONIC_FRACTION`] of the rate is cut out with a raised-cosine band of
+/// +-0.5 order (its kernel is real, even and short, so the phase stays unbiased up to the
+/// record's ends for a line at the band's centre) and gives one correction
+/// ([`phase_error_rev`]); they are averaged with weights `power h^2`, the inverse of each one's
+/// phase-noise variance in revolutions under white noise. Lines below 1 % of the largest weight
+/// are skipped (cost, not accuracy).
+fn mesh_phase_correction(
+    spectrum: &[Complex<f64>],
+    band: &mut [Complex<f64>],
+    inverse: &dyn rustfft::Fft<f64>,
+    n: usize,
+    step: f64,
+    teeth: u32,
+) -> Option<Vec<f64>> {
+    let size = spectrum.len();
+    let revolutions = size as f64 * step;
+    let max_order = MAX_HARMONIC_FRACTION / step;
+    let half_width = BAND_HALF_WIDTH_ORDERS;
+    let window = |order: f64, b: usize| {
+        let d = (b as f64 / revolutions - order) / half_width;
+        if d.abs() < 1.0 {
+            0.5 + 0.5 * (PI * d).cos()
+        } else {
+            0.0
+        }
+    };
+    let bins = |order: f64| {
+        let lo = ((order - half_width) * revolutions).ceil().max(1.0) as usize;
+        let hi = (((order + half_width) * revolutions).floor() as usize).min(size / 2);
+        lo..=hi
+    };
+    let lines: Vec<(f64, f64)> = (1..)
+        .map(|h| (h, (h * teeth as usize) as f64))
+        .take_while(|&(_, o)| o + half_width < max_order)
+        .map(|(h, o)| {
+            let power: f64 = bins(o).map(|b| spectrum[b].norm_sqr() * window(o, b)).sum();
+            (o, power * (h * h) as f64)
+        })
+        .collect();
+    let strongest = lines.iter().map(|l| l.1).fold(0.0, f64::max);
+    if strongest <= 0.0 || !strongest.is_finite() {
+        return None;
+    }
+    let mut total = vec![0.0; n];
+    let mut weights = 0.0;
+    for &(order, weight) in lines
+        .iter()
+        .filter(|l| l.1 >= LINE_WEIGHT_FLOOR * strongest)
+    {
+        band.fill(Complex::new(0.0, 0.0));
+        for b in bins(order) {
+            band[b] = spectrum[b] * window(order, b);
+        }
+        inverse.process(band);
+        let e = phase_error_rev(&band[..n], step, order);
+        total.iter_mut().zip(&e).for_each(|(t, v)| *t += weight * v);
+        weights += weight;
+    }
+    total.iter_mut().for_each(|t| *t /= weights);
+    Some(total)
+}
+
+/// Mesh lines weighing less than this fraction of the strongest are skipped.
+const LINE_WEIGHT_FLOOR: f64 = 0.01;
 
 #[cfg(test)]
 mod tests {
