@@ -11,6 +11,7 @@ pub mod integrator;
 pub mod model;
 pub mod params;
 pub mod simulate;
+pub mod speed_profile;
 
 pub use description::{GearboxDescription, ResolvedGearbox};
 pub use gearbox::GearboxSpec;
@@ -20,6 +21,7 @@ pub use simulate::{
     simulate, Channel, ConstantStiffness, MeshEvents, OperatingPoint, SimulationConfig,
     SimulationOutput, StiffnessProfile,
 };
+pub use speed_profile::{NominalRotation, SpeedProfile};
 
 /// Why a simulation cannot run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -14,6 +14,8 @@
 //!   for the synchronous average when the speed is not given exactly.
 //! - [`synchronous`]: optional time-synchronous averaging of a whole record over the pinion's
 //!   revolutions before windowing (noise that does not repeat with the shaft is removed).
+//! - [`order_tracking`]: the same average for a record whose speed drifts: the shaft phase
+//!   from the mesh lines, the record resampled at uniform shaft angle.
 //! - [`indicators`]: FM0, FM4, NA4, energy ratio and sideband level.
 //! - [`extractor`]: [`FeatureConfig`] -> [`FeatureExtractor`], one window in, one named
 //!   feature vector out.
@@ -22,6 +24,7 @@ pub mod extractor;
 pub mod indicators;
 pub mod kde;
 pub mod legendre;
+pub mod order_tracking;
 pub mod phase_space;
 pub mod speed;
 pub mod statistics;
@@ -30,7 +33,7 @@ pub mod window;
 
 pub use extractor::{
     ChannelNoise, ExtractScratch, FeatureConfig, FeatureDescriptor, FeatureExtractor, FeatureSet,
-    FeatureSets,
+    FeatureSets, SynchronousMethod,
 };
 pub use window::{split_windows, FeatureError, SampleRate, Window};
 
