@@ -436,26 +436,31 @@ fn run_job(
             ))),
         }
     }));
-    let final_state = match trained {
+    let ending = match trained {
         // A cancel wins over whatever training returned after it.
-        _ if cancel.load(Ordering::Relaxed) => stop(jobs, id, JobState::Cancelled, None),
+        _ if cancel.load(Ordering::Relaxed) => Ending::new(JobState::Cancelled, None),
         Ok(Ok((outcome, gate))) => finish_trained(state, id, model, outcome, gate),
-        Ok(Err(LearnError::Cancelled)) => stop(jobs, id, JobState::Cancelled, None),
-        Ok(Err(e)) => stop(jobs, id, JobState::Failed, Some(e.to_string())),
+        Ok(Err(LearnError::Cancelled)) => Ending::new(JobState::Cancelled, None),
+        Ok(Err(e)) => Ending::new(JobState::Failed, Some(e.to_string())),
         Err(_) => {
             tracing::error!(job = %id, "training panicked");
             let error = "training panicked; see the server log".to_string();
-            stop(jobs, id, JobState::Failed, Some(error))
+            Ending::new(JobState::Failed, Some(error))
         }
     };
+    // Counted before the final state is published: a client that sees the state and then reads
+    // /metrics finds the job counted.
+    state.metrics.observe_job(ending.state.name());
     jobs.update(id, |job| {
+        job.status.state = ending.state;
+        job.status.error = ending.error.clone();
+        job.status.activated = ending.activated;
         job.status.finished_at = Some(now_rfc3339());
         job.status.elapsed_s = job.started.elapsed().as_secs_f64();
         job.status.cancel_requested = job.cancel.load(Ordering::Relaxed);
     });
     jobs.persist(id);
-    state.metrics.observe_job(final_state.name());
-    tracing::info!(job = %id, state = final_state.name(), "retrain job finished");
+    tracing::info!(job = %id, state = ending.state.name(), "retrain job finished");
 }
 
 /// Scores the trained model (and the target's active one, if any) on fresh runs of its recipe.
@@ -491,13 +496,21 @@ fn gate(
     Ok(policy.judge(runs.len(), new, old))
 }
 
-/// Ends a job that produced no model.
-fn stop(jobs: &JobRunner, id: &str, state: JobState, error: Option<String>) -> JobState {
-    jobs.update(id, |job| {
-        job.status.state = state;
-        job.status.error = error;
-    });
-    state
+/// How a job ended, published in one update when everything else is done.
+struct Ending {
+    state: JobState,
+    error: Option<String>,
+    activated: bool,
+}
+
+impl Ending {
+    fn new(state: JobState, error: Option<String>) -> Self {
+        Self {
+            state,
+            error,
+            activated: false,
+        }
+    }
 }
 
 /// Saves the trained model as a new version of `target` and activates it if it passes the gate.
@@ -507,7 +520,7 @@ fn finish_trained(
     target: &ModelName,
     outcome: TrainOutcome,
     gate: GateReport,
-) -> JobState {
+) -> Ending {
     let jobs = &state.jobs;
     let TrainOutcome { model, report } = outcome;
     let accuracy = model.held_out_accuracy();
@@ -524,47 +537,33 @@ fn finish_trained(
     });
     if let Err(e) = state.store.registry(target).save(&model) {
         tracing::error!(job = %id, error = %e, "cannot save the trained model");
-        jobs.update(id, |job| {
-            job.status.state = JobState::Failed;
-            job.status.error = Some(format!("the trained model could not be saved: {e}"));
-        });
-        return JobState::Failed;
+        let error = format!("the trained model could not be saved: {e}");
+        return Ending::new(JobState::Failed, Some(error));
     }
     jobs.update(id, |job| job.status.model_version = Some(version.clone()));
     if !passed {
-        jobs.update(id, |job| {
-            job.status.state = JobState::Rejected;
-            job.status.error = Some(format!(
-                "the gate refused it ({failed}); the model is saved as version {version} of \
-                 `{target}` but not activated (POST /admin/models/{version}/activate?model={target} \
-                 to use it anyway)"
-            ));
-        });
-        return JobState::Rejected;
+        let error = format!(
+            "the gate refused it ({failed}); the model is saved as version {version} of \
+             `{target}` but not activated (POST /admin/models/{version}/activate?model={target} \
+             to use it anyway)"
+        );
+        return Ending::new(JobState::Rejected, Some(error));
     }
     // Shutdown cancels the job; a model finished after that is saved but not switched to.
     if state.is_draining() {
-        jobs.update(id, |job| {
-            job.status.state = JobState::Cancelled;
-            job.status.error = Some("the server shut down before activation".into());
-        });
-        return JobState::Cancelled;
+        let error = "the server shut down before activation".to_string();
+        return Ending::new(JobState::Cancelled, Some(error));
     }
     match state.activate_trained(target, model) {
-        Ok(()) => {
-            jobs.update(id, |job| {
-                job.status.state = JobState::Succeeded;
-                job.status.activated = true;
-            });
-            JobState::Succeeded
-        }
+        Ok(()) => Ending {
+            state: JobState::Succeeded,
+            error: None,
+            activated: true,
+        },
         Err(e) => {
             tracing::error!(job = %id, error = %e, "cannot activate the trained model");
-            jobs.update(id, |job| {
-                job.status.state = JobState::Failed;
-                job.status.error = Some(format!("the trained model could not be activated: {e}"));
-            });
-            JobState::Failed
+            let error = format!("the trained model could not be activated: {e}");
+            Ending::new(JobState::Failed, Some(error))
         }
     }
 }
