@@ -32,9 +32,6 @@ pub const MIN_REVOLUTIONS: f64 = 1.2;
 /// Highest harmonic frequency fitted, as a fraction of the sample rate.
 pub const MAX_HARMONIC_FRACTION: f64 = 0.45;
 
-/// Samples between exact re-evaluations of the rotating phasors (bounds their rounding drift).
-const REANCHOR_SAMPLES: usize = 512;
-
 /// What the synchronous fit of one channel found.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SynchronousFit {
@@ -66,7 +63,8 @@ pub fn synchronous_part_in_place(x: &mut [f64], period_samples: f64) -> Option<S
     }
     let w = TAU / period_samples;
     let harmonics = ((MAX_HARMONIC_FRACTION * period_samples).floor() as usize).max(1);
-    let b = harmonic_projections(x, w, harmonics);
+    let mut chirp = ChirpZ::new(period_samples, n, harmonics);
+    let b = chirp.harmonic_projections(x);
     let dirichlet = dirichlet_sums(n, w, 2 * harmonics);
     let c = solve_toeplitz_cg(&dirichlet, &b, harmonics);
     let energy: f64 = {
@@ -74,7 +72,7 @@ pub fn synchronous_part_in_place(x: &mut [f64], period_samples: f64) -> Option<S
         x.iter().map(|v| (v - mean) * (v - mean)).sum()
     };
     let mut residual = 0.0;
-    synthesise(&c, w, harmonics, n, |t, v| {
+    chirp.synthesise(&c, |t, v| {
         let r = x[t] - v;
         residual += r * r;
         x[t] = v;
@@ -123,8 +121,8 @@ pub fn refine_shaft_speed(x: &[f64], sample_rate_hz: f64, shaft_speed_hz: f64, t
         })
         .collect();
     buf.resize(size, Complex::new(0.0, 0.0));
-    rustfft::FftPlanner::new()
-        .plan_fft_forward(size)
+    PLANNER
+        .with(|p| p.borrow_mut().plan_fft_forward(size))
         .process(&mut buf);
     let bin_hz = sample_rate_hz / size as f64;
     let power: Vec<f64> = buf[..size / 2].iter().map(|c| c.norm_sqr()).collect();
@@ -186,70 +184,144 @@ fn conj(a: Cx) -> Cx {
     (a.0, -a.1)
 }
 
-/// Phasor `exp(i k w t)` for k = 1..=K at sample t, and the per-sample rotations, advanced in
-/// independent lanes (the inner loops vectorise) and re-anchored every [`REANCHOR_SAMPLES`].
-struct Phasors {
-    w: f64,
-    re: Vec<f64>,
-    im: Vec<f64>,
-    rot_re: Vec<f64>,
-    rot_im: Vec<f64>,
+/// The harmonic sums of the fit by the chirp-z transform (Bluestein 1970): with
+/// `k t = (k^2 + t^2 - (k - t)^2) / 2`, both `b_k = sum_t x[t] exp(-i k w t)` (k = 0..=K) and
+/// `y[t] = sum_k c_k exp(i k w t)` (t < n) are a chirp times a convolution with the chirp
+/// `exp(i w m^2 / 2)`, which three FFTs of a length L >= n + K compute exactly for any period,
+/// whole or fractional (a 1 s record at 30 Hz: 5 FFTs of 20,480 points instead of 2 x 300
+/// rotations of 20,000 samples). The chirp's phase `pi m^2 / P` is reduced modulo 2 pi on the
+/// exact integer `m^2` before its sine and cosine, so it keeps full precision for any record.
+struct ChirpZ {
+    n: usize,
+    harmonics: usize,
+    /// `exp(i pi m^2 / P)` for m = 0..n.
+    chirp: Vec<Complex<f64>>,
+    /// Spectrum of the kernel `chirp(j)`, j in -(n - 1)..=K, over L (the 1 / L of the
+    /// inverse FFT folded in).
+    kernel: Vec<Complex<f64>>,
+    forward: std::sync::Arc<dyn rustfft::Fft<f64>>,
+    inverse: std::sync::Arc<dyn rustfft::Fft<f64>>,
+    buf: Vec<Complex<f64>>,
+    scratch: Vec<Complex<f64>>,
 }
 
-impl Phasors {
-    fn new(w: f64, harmonics: usize) -> Self {
-        let (rot_im, rot_re) = (1..=harmonics).map(|k| (k as f64 * w).sin_cos()).unzip();
+impl ChirpZ {
+    fn new(period_samples: f64, n: usize, harmonics: usize) -> Self {
+        let len = fast_fft_len(n + harmonics);
+        let (forward, inverse) = PLANNER.with(|p| {
+            let mut p = p.borrow_mut();
+            (p.plan_fft_forward(len), p.plan_fft_inverse(len))
+        });
+        let two_periods = 2.0 * period_samples;
+        let chirp: Vec<Complex<f64>> = (0..n)
+            .map(|m| {
+                // m^2 < 2^53 for any accepted record, so it and its remainder are exact.
+                let phase = PI * ((m as f64 * m as f64) % two_periods) / period_samples;
+                let (s, c) = phase.sin_cos();
+                Complex::new(c, s)
+            })
+            .collect();
+        let mut kernel = vec![Complex::new(0.0, 0.0); len];
+        kernel[..=harmonics].copy_from_slice(&chirp[..=harmonics]);
+        for m in 1..n {
+            kernel[len - m] = chirp[m];
+        }
+        let scratch_len = forward
+            .get_inplace_scratch_len()
+            .max(inverse.get_inplace_scratch_len());
+        let mut scratch = vec![Complex::new(0.0, 0.0); scratch_len];
+        forward.process_with_scratch(&mut kernel, &mut scratch);
+        let scale = 1.0 / len as f64;
+        kernel.iter_mut().for_each(|c| *c *= scale);
         Self {
-            w,
-            re: vec![1.0; harmonics],
-            im: vec![0.0; harmonics],
-            rot_re,
-            rot_im,
+            n,
+            harmonics,
+            chirp,
+            kernel,
+            forward,
+            inverse,
+            buf: vec![Complex::new(0.0, 0.0); len],
+            scratch,
         }
     }
 
-    /// Sets the phasors to their exact values at sample t.
-    fn anchor(&mut self, t: usize) {
-        for (k, (re, im)) in self.re.iter_mut().zip(self.im.iter_mut()).enumerate() {
-            // Reduce the phase before sin_cos so large t keeps full precision.
-            let phase = ((k + 1) as f64 * self.w * t as f64) % TAU;
-            (*im, *re) = phase.sin_cos();
+    /// `b_k = sum_t x[t] exp(-i k w t)` for k = -K..=K, stored at index k + K.
+    fn harmonic_projections(&mut self, x: &[f64]) -> Vec<Cx> {
+        let (n, harmonics) = (self.n, self.harmonics);
+        // b_k = conj(chirp(k)) sum_t [x_t conj(chirp(t))] chirp(k - t).
+        self.buf.fill(Complex::new(0.0, 0.0));
+        for ((b, &v), c) in self.buf.iter_mut().zip(x).zip(&self.chirp) {
+            *b = c.conj() * v;
         }
+        self.forward
+            .process_with_scratch(&mut self.buf, &mut self.scratch);
+        for (b, k) in self.buf.iter_mut().zip(&self.kernel) {
+            *b *= *k;
+        }
+        self.inverse
+            .process_with_scratch(&mut self.buf, &mut self.scratch);
+        let mut b = vec![(0.0, 0.0); 2 * harmonics + 1];
+        b[harmonics] = (x[..n].iter().sum(), 0.0);
+        for k in 1..=harmonics {
+            let v = self.chirp[k].conj() * self.buf[k];
+            b[harmonics + k] = (v.re, v.im);
+            b[harmonics - k] = (v.re, -v.im);
+        }
+        b
     }
 
-    fn advance(&mut self) {
-        for k in 0..self.re.len() {
-            let (re, im) = (self.re[k], self.im[k]);
-            self.re[k] = re * self.rot_re[k] - im * self.rot_im[k];
-            self.im[k] = re * self.rot_im[k] + im * self.rot_re[k];
+    /// Calls `sink(t, value)` with the fitted series `c0 + 2 Re sum_k c_k exp(i k w t)` (a real
+    /// signal: c_{-k} = conj c_k) at every sample t < n of the record.
+    fn synthesise(&mut self, c: &[Cx], mut sink: impl FnMut(usize, f64)) {
+        let (n, harmonics) = (self.n, self.harmonics);
+        let len = self.buf.len();
+        // conj(y_t) = conj(chirp(t)) sum_k [conj(c_k) conj(chirp(k))] chirp(t - k), j = t - k in
+        // -K..n: the projection kernel reversed, whose spectrum is the kernel's at -f.
+        self.buf.fill(Complex::new(0.0, 0.0));
+        for k in 1..=harmonics {
+            let ck = Complex::new(c[harmonics + k].0, -c[harmonics + k].1);
+            self.buf[k] = ck * self.chirp[k].conj();
+        }
+        self.forward
+            .process_with_scratch(&mut self.buf, &mut self.scratch);
+        for (f, b) in self.buf.iter_mut().enumerate() {
+            *b *= self.kernel[(len - f) % len];
+        }
+        self.inverse
+            .process_with_scratch(&mut self.buf, &mut self.scratch);
+        let c0 = c[harmonics].0;
+        for t in 0..n {
+            // y_t = conj of the convolution times chirp(t); only its real part is needed.
+            let v = (self.buf[t] * self.chirp[t].conj()).re;
+            sink(t, c0 + 2.0 * v);
         }
     }
 }
 
-/// `b_k = sum_t x[t] exp(-i k w t)` for k = -K..=K, stored at index k + K.
-fn harmonic_projections(x: &[f64], w: f64, harmonics: usize) -> Vec<Cx> {
-    let mut ph = Phasors::new(w, harmonics);
-    let (mut acc_re, mut acc_im) = (vec![0.0; harmonics], vec![0.0; harmonics]);
-    let mut sum = 0.0;
-    for (t, &v) in x.iter().enumerate() {
-        if t % REANCHOR_SAMPLES == 0 {
-            ph.anchor(t);
+thread_local! {
+    /// FFT plans by length, reused by every fit on this thread (planning costs more than a
+    /// transform of a few thousand points).
+    static PLANNER: std::cell::RefCell<rustfft::FftPlanner<f64>> =
+        std::cell::RefCell::new(rustfft::FftPlanner::new());
+}
+
+/// The smallest length >= `min` whose only prime factors are 2, 3 and 5 (rustfft's fast sizes).
+fn fast_fft_len(min: usize) -> usize {
+    let mut best = min.next_power_of_two();
+    let mut p5 = 1;
+    while p5 < best {
+        let mut p35 = p5;
+        while p35 < best {
+            let mut v = p35;
+            while v < min {
+                v *= 2;
+            }
+            best = best.min(v);
+            p35 *= 3;
         }
-        sum += v;
-        for k in 0..harmonics {
-            acc_re[k] += v * ph.re[k];
-            acc_im[k] -= v * ph.im[k];
-        }
-        ph.advance();
+        p5 *= 5;
     }
-    let mut b = vec![(0.0, 0.0); 2 * harmonics + 1];
-    b[harmonics] = (sum, 0.0);
-    for k in 0..harmonics {
-        let bk = (acc_re[k], acc_im[k]);
-        b[harmonics + k + 1] = bk;
-        b[harmonics - k - 1] = conj(bk);
-    }
-    b
+    best
 }
 
 /// `D(m) = sum_{t < n} exp(i m w t)` for m = 0..=max_m, in closed form.
@@ -376,28 +448,6 @@ fn solve_toeplitz_cg(dirichlet: &[Cx], b: &[Cx], harmonics: usize) -> Vec<Cx> {
         }
     }
     c
-}
-
-/// Calls `sink(t, value)` with the fitted series at every sample t < n of the record.
-fn synthesise(c: &[Cx], w: f64, harmonics: usize, n: usize, mut sink: impl FnMut(usize, f64)) {
-    let c0 = c[harmonics].0;
-    // x[t] = c0 + 2 Re sum_k c_k exp(i k w t) for a real signal (c_{-k} = conj c_k).
-    let (ck_re, ck_im): (Vec<f64>, Vec<f64>) = c[harmonics + 1..]
-        .iter()
-        .map(|v| (2.0 * v.0, 2.0 * v.1))
-        .unzip();
-    let mut ph = Phasors::new(w, harmonics);
-    for t in 0..n {
-        if t % REANCHOR_SAMPLES == 0 {
-            ph.anchor(t);
-        }
-        let mut v = c0;
-        for k in 0..harmonics {
-            v += ck_re[k] * ph.re[k] - ck_im[k] * ph.im[k];
-        }
-        sink(t, v);
-        ph.advance();
-    }
 }
 
 #[cfg(test)]

@@ -7,6 +7,7 @@
 //! of a batch once the request has timed out or its client has gone. The model is taken once,
 //! before the work starts: a swap during the request does not affect it.
 
+use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 use axum::body::Body;
@@ -17,11 +18,29 @@ use axum::Json;
 
 use super::models::ModelQuery;
 use super::{body, AppError, AppState};
-use crate::learn::{DiagnoseBody, DiagnoseReply, DiagnoseResponse};
+use crate::learn::{DiagnoseBody, DiagnoseReply, DiagnoseResponse, DiagnosisModel};
 
 /// The routes of this module.
 pub fn routes() -> Vec<(&'static str, MethodRouter<Arc<AppState>>)> {
     vec![("/diagnose", post(diagnose))]
+}
+
+/// The work of one request on its worker thread, body bytes to reply: parse, then diagnose
+/// (`benches/diagnose.rs` times this, plus the reply's serialisation, as the server time).
+pub fn diagnose_bytes(
+    model: &DiagnosisModel,
+    bytes: &[u8],
+    cancel: &AtomicBool,
+) -> Result<DiagnoseReply, AppError> {
+    // serde reads a struct from a JSON array too (fields by position): only an object is a
+    // record or a batch.
+    if bytes.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'[') {
+        return Err(AppError::InvalidShape(serde::de::Error::custom(
+            "the body must be a JSON object: one record, or {\"records\": [...]}",
+        )));
+    }
+    let request: DiagnoseBody = body::from_slice(bytes)?;
+    Ok(model.diagnose_body_until(&request, cancel)?)
 }
 
 async fn diagnose(
@@ -55,18 +74,10 @@ async fn diagnose(
         });
     };
     let bytes = body::read(request_body, limit).await?;
-    // serde reads a struct from a JSON array too (fields by position): only an object is a
-    // record or a batch.
-    if bytes.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'[') {
-        return Err(AppError::InvalidShape(serde::de::Error::custom(
-            "the body must be a JSON object: one record, or {\"records\": [...]}",
-        )));
-    }
     let reply = admission
         .run_cancellable(move |cancel| {
             let _reservation = reservation;
-            let request: DiagnoseBody = body::from_slice(&bytes)?;
-            Ok::<_, AppError>(active.model.diagnose_body_until(&request, cancel)?)
+            diagnose_bytes(&active.model, &bytes, cancel)
         })
         .await??;
     let mut count = |r: &DiagnoseResponse| {

@@ -1,0 +1,127 @@
+//! Server time of `POST /diagnose`, bytes in to JSON out, and its stages, for the default model.
+//!
+//! Run with `cargo bench --bench diagnose`. Two requests: a 1 s record and a single 0.05 s
+//! window, both of two channels at 20 kHz, simulated at 30 Hz with a 3.1 mm crack at 20 dB
+//! and written as `POST /simulate` writes them. `diagnose_request/*` is the handler's worker-
+//! thread work ([`diagnose_bytes`]) plus the reply's serialisation; the stage benches split it:
+//! `parse` (JSON to a request), `prepare` (the contract's checks and conversion), `average`
+//! (speed refinement and the synchronous fit of every channel), `window_features` (every
+//! window's features), `predict` (every window through the SVMs) and `serialise` (the reply to
+//! JSON). Targets (issue 14): <= 3 ms for the 1 s record, <= 0.3 ms for the window.
+
+use std::hint::black_box;
+use std::sync::atomic::AtomicBool;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use gearbox_diag::features::{ExtractScratch, SampleRate, Window};
+use gearbox_diag::learn::scenario::{plan_runs, record_request, simulate_runs};
+use gearbox_diag::learn::{default_model, DiagnoseBody, DiagnosisModel, TrainingConfig};
+use gearbox_diag::service::body;
+use gearbox_diag::service::diagnose::diagnose_bytes;
+
+/// A `POST /diagnose` body of `duration_s` from the default recipe's simulator settings.
+fn body_of(model: &DiagnosisModel, duration_s: f64) -> Vec<u8> {
+    let mut config = TrainingConfig::from_toml(include_str!("../models/default.toml")).unwrap();
+    config.record_s = duration_s;
+    config.runs_per_class = 4;
+    config.svm.folds = 2;
+    config.selection.folds = 2;
+    let config = config.check().unwrap();
+    let mut run = plan_runs(&config)
+        .into_iter()
+        .find(|r| r.crack_depth_mm == 3.1)
+        .unwrap();
+    run.operating_point.input_speed_hz = 30.0;
+    run.snr_db = Some(20.0);
+    let records = simulate_runs(
+        &config,
+        std::slice::from_ref(&run),
+        &|_| {},
+        &AtomicBool::new(false),
+    )
+    .unwrap();
+    let request = record_request(&config, &run, &records[0], model.input_contract());
+    serde_json::to_vec(&request).unwrap()
+}
+
+fn request_stages(c: &mut Criterion, model: &DiagnosisModel, name: &str, bytes: &[u8]) {
+    let cancel = AtomicBool::new(false);
+    let mut group = c.benchmark_group(format!("diagnose_request/{name}"));
+    group.bench_function("bytes_to_json", |b| {
+        b.iter(|| {
+            let reply = diagnose_bytes(model, black_box(bytes), &cancel).unwrap();
+            serde_json::to_vec(&reply).unwrap()
+        })
+    });
+    group.bench_function("parse", |b| {
+        b.iter(|| body::from_slice::<DiagnoseBody>(black_box(bytes)).unwrap())
+    });
+    let DiagnoseBody::Single(request) = body::from_slice::<DiagnoseBody>(bytes).unwrap() else {
+        unreachable!("one record")
+    };
+    let contract = model.input_contract();
+    let teeth = model.payload().feature_config.pinion_teeth;
+    group.bench_function("prepare", |b| {
+        b.iter(|| contract.prepare(black_box(&request), teeth).unwrap())
+    });
+    let prepared = contract.prepare(&request, teeth).unwrap();
+    let rate = SampleRate::from_option(contract.sample_rate_hz).unwrap();
+    group.bench_function("average", |b| {
+        b.iter(|| {
+            let mut record = prepared.clone();
+            model.prepare_record(black_box(&mut record), rate)
+        })
+    });
+    let mut record = prepared.clone();
+    let noise = model.prepare_record(&mut record, rate);
+    let names: Vec<String> = contract.channels.iter().map(|c| c.name.clone()).collect();
+    let n = contract.window_samples;
+    let (mut scratch, mut all) = (ExtractScratch::default(), Vec::new());
+    let mut features = |record: &gearbox_diag::learn::diagnosis::contract::PreparedRecord| {
+        (0..record.windows)
+            .map(|w| {
+                let slices: Vec<(&str, &[f64])> = names
+                    .iter()
+                    .zip(&record.channels)
+                    .map(|(name, s)| (name.as_str(), &s[w * n..(w + 1) * n]))
+                    .collect();
+                let window = Window::new(&slices, rate, 1).unwrap();
+                model.selected_features_in_record(
+                    &window,
+                    record.shaft_speed_hz,
+                    &noise,
+                    &mut scratch,
+                    &mut all,
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    let selected = features(&record);
+    group.bench_function("window_features", |b| {
+        b.iter(|| features(black_box(&record)))
+    });
+    group.bench_function("predict", |b| {
+        b.iter(|| {
+            selected
+                .iter()
+                .map(|f| model.predict_features(black_box(f)))
+                .collect::<Vec<_>>()
+        })
+    });
+    let reply = diagnose_bytes(model, bytes, &cancel).unwrap();
+    group.bench_function("serialise", |b| {
+        b.iter(|| serde_json::to_vec(black_box(&reply)).unwrap())
+    });
+    group.finish();
+}
+
+fn diagnose_request(c: &mut Criterion) {
+    let model = default_model();
+    let record = body_of(&model, 1.0);
+    let window = body_of(&model, 0.05);
+    request_stages(c, &model, "record_1s", &record);
+    request_stages(c, &model, "window_0.05s", &window);
+}
+
+criterion_group!(benches, diagnose_request);
+criterion_main!(benches);
