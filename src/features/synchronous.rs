@@ -112,20 +112,27 @@ pub fn refine_shaft_speed(x: &[f64], sample_rate_hz: f64, shaft_speed_hz: f64, t
     }
     let size = (4 * n).next_power_of_two();
     let mean = x.iter().sum::<f64>() / n as f64;
-    let mut buf: Vec<Complex<f64>> = x
-        .iter()
-        .enumerate()
-        .map(|(t, v)| {
-            let hann = 0.5 - 0.5 * (TAU * t as f64 / (n - 1) as f64).cos();
-            Complex::new((v - mean) * hann, 0.0)
-        })
-        .collect();
-    buf.resize(size, Complex::new(0.0, 0.0));
-    PLANNER
-        .with(|p| p.borrow_mut().plan_fft_forward(size))
-        .process(&mut buf);
+    let power = REFINE_SCRATCH.with(|cell| {
+        let RefineScratch { hann, buf, power } = &mut *cell.borrow_mut();
+        if hann.len() != n {
+            hann.clear();
+            hann.extend((0..n).map(|t| 0.5 - 0.5 * (TAU * t as f64 / (n - 1) as f64).cos()));
+        }
+        buf.clear();
+        buf.extend(
+            x.iter()
+                .zip(hann.iter())
+                .map(|(v, w)| Complex::new((v - mean) * w, 0.0)),
+        );
+        buf.resize(size, Complex::new(0.0, 0.0));
+        PLANNER
+            .with(|p| p.borrow_mut().plan_fft_forward(size))
+            .process(buf);
+        power.clear();
+        power.extend(buf[..size / 2].iter().map(|c| c.norm_sqr()));
+        std::mem::take(power)
+    });
     let bin_hz = sample_rate_hz / size as f64;
-    let power: Vec<f64> = buf[..size / 2].iter().map(|c| c.norm_sqr()).collect();
     let mut band = Vec::new();
     // The strongest bin within `half_hz` of `f`: (frequency by a parabola through the log
     // power, its power over the band's median); None on the band's edge (a skirt, not a line).
@@ -163,6 +170,8 @@ pub fn refine_shaft_speed(x: &[f64], sample_rate_hz: f64, shaft_speed_hz: f64, t
             Some((f / h, prominence))
         })
         .max_by(|a, b| a.1.total_cmp(&b.1));
+    // The power buffer goes back for the next record on this thread.
+    REFINE_SCRATCH.with(|cell| cell.borrow_mut().power = power);
     match best {
         // A given speed that agrees with the lines to within the line estimate's own scatter
         // (a few 1e-6 at 5 dB SNR over 1 s) is kept: it is the better of the two.
@@ -215,8 +224,12 @@ impl ChirpZ {
         let two_periods = 2.0 * period_samples;
         let chirp: Vec<Complex<f64>> = (0..n)
             .map(|m| {
-                // m^2 < 2^53 for any accepted record, so it and its remainder are exact.
-                let phase = PI * ((m as f64 * m as f64) % two_periods) / period_samples;
+                // m^2 < 2^53 for any accepted record, so it is exact, and so is its remainder
+                // after whole multiples of 2 P, taken by one fused multiply-add (a quotient off
+                // by one only shifts the phase by 2 pi).
+                let square = m as f64 * m as f64;
+                let remainder = (-(square / two_periods).floor()).mul_add(two_periods, square);
+                let phase = PI * remainder / period_samples;
                 let (s, c) = phase.sin_cos();
                 Complex::new(c, s)
             })
@@ -303,6 +316,20 @@ thread_local! {
     /// transform of a few thousand points).
     static PLANNER: std::cell::RefCell<rustfft::FftPlanner<f64>> =
         std::cell::RefCell::new(rustfft::FftPlanner::new());
+}
+
+/// Buffers of [`refine_shaft_speed`] kept per thread: the Hann window of the last record
+/// length, the zero-padded spectrum and its power (megabytes for a 1 s record, which fresh
+/// allocations paid for in page faults on every request).
+#[derive(Default)]
+struct RefineScratch {
+    hann: Vec<f64>,
+    buf: Vec<Complex<f64>>,
+    power: Vec<f64>,
+}
+
+thread_local! {
+    static REFINE_SCRATCH: std::cell::RefCell<RefineScratch> = Default::default();
 }
 
 /// The smallest length >= `min` whose only prime factors are 2, 3 and 5 (rustfft's fast sizes).
