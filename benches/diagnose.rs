@@ -4,7 +4,7 @@
 //! window, both of two channels at 20 kHz, simulated at 30 Hz with a 3.1 mm crack at 20 dB
 //! and written as `POST /simulate` writes them. `diagnose_request/*` is the handler's worker-
 //! thread work ([`diagnose_bytes`]) plus the reply's serialisation; the stage benches split it:
-//! `parse` (JSON to a request; `parse_derived` the derived serde_json parse it replaced), `prepare` (the contract's checks and conversion), `average`
+//! `parse` (JSON to a request), `prepare` (the contract's checks and conversion), `average`
 //! (speed refinement and the synchronous fit of every channel), `window_features` (every
 //! window's features), `predict` (every window through the SVMs) and `serialise` (the reply to
 //! JSON). Targets (issue 14): <= 3 ms for the 1 s record, <= 0.3 ms for the window.
@@ -14,7 +14,6 @@ use std::sync::atomic::AtomicBool;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use gearbox_diag::features::{ExtractScratch, SampleRate, Window};
-use gearbox_diag::learn::diagnosis::body_json::parse_body;
 use gearbox_diag::learn::scenario::{plan_runs, record_request, simulate_runs};
 use gearbox_diag::learn::{default_model, DiagnoseBody, DiagnosisModel, TrainingConfig};
 use gearbox_diag::service::body;
@@ -55,10 +54,6 @@ fn request_stages(c: &mut Criterion, model: &DiagnosisModel, name: &str, bytes: 
         })
     });
     group.bench_function("parse", |b| {
-        b.iter(|| parse_body(black_box(bytes)).unwrap())
-    });
-    // The derived serde_json parse (float_roundtrip) the fast path stands in for.
-    group.bench_function("parse_derived", |b| {
         b.iter(|| body::from_slice::<DiagnoseBody>(black_box(bytes)).unwrap())
     });
     let DiagnoseBody::Single(request) = body::from_slice::<DiagnoseBody>(bytes).unwrap() else {

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use crate::learn::{default_model, DiagnosisModel};
+use crate::learn::{default_model, DiagnoseBody, DiagnosisModel};
 use crate::model_io::ModelFileIo;
 
 /// Arguments of `diagnose`.
@@ -38,8 +38,8 @@ pub fn run(args: &DiagnoseArgs) -> Result<(), String> {
         text = std::fs::read(&args.input)
             .map_err(|e| format!("cannot read {}: {e}", args.input.display()))?;
     }
-    let body = crate::learn::diagnosis::body_json::parse_body(&text)
-        .map_err(|e| format!("invalid request: {e}"))?;
+    let body: DiagnoseBody =
+        serde_json::from_slice(&text).map_err(|e| format!("invalid request: {e}"))?;
     let reply = model.diagnose_body(&body).map_err(|e| e.to_string())?;
     let mut out = std::io::BufWriter::new(std::io::stdout().lock());
     let written = if args.pretty {

@@ -18,8 +18,7 @@ use axum::Json;
 
 use super::models::ModelQuery;
 use super::{body, AppError, AppState};
-use crate::learn::diagnosis::body_json::parse_body;
-use crate::learn::{DiagnoseReply, DiagnoseResponse, DiagnosisModel};
+use crate::learn::{DiagnoseBody, DiagnoseReply, DiagnoseResponse, DiagnosisModel};
 
 /// The routes of this module.
 pub fn routes() -> Vec<(&'static str, MethodRouter<Arc<AppState>>)> {
@@ -40,10 +39,7 @@ pub fn diagnose_bytes(
             "the body must be a JSON object: one record, or {\"records\": [...]}",
         )));
     }
-    if bytes.iter().all(u8::is_ascii_whitespace) {
-        return Err(AppError::EmptyBody);
-    }
-    let request = parse_body(bytes).map_err(AppError::from_json)?;
+    let request: DiagnoseBody = body::from_slice(bytes)?;
     Ok(model.diagnose_body_until(&request, cancel)?)
 }
 

@@ -1,7 +1,6 @@
 //! Diagnosis: everything `POST /diagnose` does, parse to apply, in four files.
 //!
 //! - [`request`]: the body (one record or a batch) and [`DiagnoseError`], why one is refused;
-//! - [`body_json`]: the body parsed from JSON, the samples by a fast exact path;
 //! - [`contract`]: the model's [`InputContract`], checked once against a request, which comes
 //!   out as a [`PreparedRecord`](contract::PreparedRecord) (channels in order, units converted,
 //!   resampled, at least one window);
@@ -15,7 +14,6 @@
 //!
 //! [`DiagnosisModel`]: crate::learn::DiagnosisModel
 
-pub mod body_json;
 pub mod contract;
 pub mod diagnose;
 pub mod plausibility;
