@@ -98,6 +98,7 @@ paths:
         - {name: sample_rate_hz, in: query, schema: {type: number}, description: 'Output sample rate, Hz (default the model''s).'}
         - {name: channels, in: query, schema: {type: string, example: 'pinion_y,gear_y'}, description: 'Comma-separated sensor locations: pinion_y, gear_y.'}
         - {name: quantity, in: query, schema: {$ref: '#/components/schemas/Quantity'}}
+        - $ref: '#/components/parameters/ModelName'
       responses:
         '200':
           description: A record in the /diagnose request shape.
@@ -105,6 +106,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/DiagnoseRequest'}
         '400': {$ref: '#/components/responses/BadRequest'}
+        '404': {$ref: '#/components/responses/UnknownModel'}
         '422': {$ref: '#/components/responses/Unprocessable'}
         '429': {$ref: '#/components/responses/Overloaded'}
         '503': {$ref: '#/components/responses/Unavailable'}
@@ -112,6 +114,8 @@ paths:
       tags: [diagnosis]
       operationId: simulatePost
       summary: A synthetic record for given operating conditions (JSON body, optional)
+      parameters:
+        - $ref: '#/components/parameters/ModelName'
       requestBody:
         required: false
         content:
@@ -125,6 +129,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/DiagnoseRequest'}
         '400': {$ref: '#/components/responses/BadRequest'}
+        '404': {$ref: '#/components/responses/UnknownModel'}
         '408': {$ref: '#/components/responses/BodyTimeout'}
         '413': {$ref: '#/components/responses/TooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
@@ -686,6 +691,55 @@ components:
         quantity:
           allOf: [{$ref: '#/components/schemas/Quantity'}]
           nullable: true
+        gearbox:
+          allOf: [{$ref: '#/components/schemas/GearboxDescription'}]
+          nullable: true
+          description: The gearbox to simulate (JSON body only); default the model's gearbox, else Table 1's.
+        model: {type: string, pattern: '^[A-Za-z0-9_-]{1,64}$', description: 'The served model whose contract and gearbox fill in what the request leaves out (default `default`); also `?model=`.'}
+    GearboxDescription:
+      type: object
+      additionalProperties: false
+      description: 'A plant''s spur gearbox in drawing units (see gearboxes/ and the README''s "Your own gearbox"). Every field is optional; the defaults are the paper''s Table 1. Masses and inertias not given are derived as solid steel discs for a pair other than Table 1''s, damping values from damping_ratio; everything else not given is Table 1''s. Refused with 422: undercut, contact ratio below 1.1, a tip thinner than 0.2 modules, interference, values outside the design ranges below.'
+      properties:
+        name: {type: string, default: table1}
+        pair:
+          type: object
+          additionalProperties: false
+          properties:
+            pinion_teeth: {type: integer, minimum: 1, maximum: 200, default: 19}
+            gear_teeth: {type: integer, minimum: 1, maximum: 1000, default: 48}
+            module_mm: {type: number, minimum: 0.2, maximum: 50}
+            pressure_angle_deg: {type: number, exclusiveMinimum: 0, maximum: 45, default: 20}
+            face_width_mm: {type: number, minimum: 0.5, maximum: 2000}
+            addendum_coefficient: {type: number, exclusiveMinimum: 0, default: 1}
+            dedendum_coefficient: {type: number, exclusiveMinimum: 0, default: 1.25}
+        material:
+          type: object
+          additionalProperties: false
+          properties:
+            youngs_modulus_gpa: {type: number, minimum: 1, maximum: 1000}
+            poisson_ratio: {type: number}
+        bodies:
+          type: object
+          additionalProperties: false
+          description: 'The 6-DOF parameters (SI units, names as in the simulator''s parameters); each is a number or null (derived or assumed).'
+          properties:
+            pinion_mass_kg: {type: [number, 'null']}
+            gear_mass_kg: {type: [number, 'null']}
+            pinion_inertia_kg_m2: {type: [number, 'null']}
+            gear_inertia_kg_m2: {type: [number, 'null']}
+            motor_inertia_kg_m2: {type: [number, 'null']}
+            load_inertia_kg_m2: {type: [number, 'null']}
+            input_coupling_stiffness_nm_per_rad: {type: [number, 'null']}
+            output_coupling_stiffness_nm_per_rad: {type: [number, 'null']}
+            input_coupling_damping_nms_per_rad: {type: [number, 'null']}
+            output_coupling_damping_nms_per_rad: {type: [number, 'null']}
+            pinion_bearing_stiffness_n_per_m: {type: [number, 'null']}
+            gear_bearing_stiffness_n_per_m: {type: [number, 'null']}
+            pinion_bearing_damping_ns_per_m: {type: [number, 'null']}
+            gear_bearing_damping_ns_per_m: {type: [number, 'null']}
+            mesh_damping_s: {type: [number, 'null']}
+            damping_ratio: {type: [number, 'null'], minimum: 0, maximum: 1}
     SpeedProfile:
       description: >-
         constant; ramp (constant through the transient, then linear from speed_hz at the record's
@@ -777,6 +831,9 @@ components:
               type: array
               items: {type: string}
             training: {type: object}
+            gearbox:
+              type: [object, 'null']
+              description: 'The simulated gearbox resolved: pair and material in SI units, the 6-DOF parameters, provenance (each parameter given, derived or assumed_table1), contact_ratio, max_crack_depth_mm, mesh_order. Null for a model learnt from recordings.'
             metrics: {type: object}
     JobStatus:
       type: object
@@ -960,6 +1017,7 @@ components:
             properties:
               name: {type: string}
               crack_depth_mm: {type: [number, 'null'], description: 'Absent or null: a fault of unknown extent (recordings only).'}
+              crack_depth_fraction: {type: [number, 'null'], description: 'The depth as a fraction (0 to 1) of the deepest root crack the gearbox''s pinion takes, instead of crack_depth_mm.'}
         runs_per_class: {type: integer, minimum: 0}
         held_out_fraction: {type: number}
         operating: {type: object}
@@ -970,6 +1028,10 @@ components:
         sample_rate_hz: {type: number}
         min_internal_rate_hz: {type: number}
         params: {type: string, enum: [table1, plausible_damping]}
+        gearbox:
+          allOf: [{$ref: '#/components/schemas/GearboxDescription'}]
+          nullable: true
+          description: The plant's gearbox (default Table 1's pair with `params`); its pinion's tooth count becomes features.pinion_teeth.
         sensors:
           type: array
           items:

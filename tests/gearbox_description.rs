@@ -177,7 +177,23 @@ fn physical_limits_are_refused_with_their_reason() {
     let e = with(&|d| d.material.poisson_ratio = 0.7);
     assert!(matches!(e, DescriptionError::Gear { .. }), "{e}");
     let e = with(&|d| d.pair.face_width_mm = f64::NAN);
-    assert!(matches!(e, DescriptionError::Gear { .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            DescriptionError::OutOfRange {
+                field: "pair.face_width_mm",
+                ..
+            }
+        ),
+        "{e}"
+    );
+    // Sizes no industrial spur pair has, refused before any table is built for them.
+    let e = with(&|d| d.pair.pinion_teeth = 100_000);
+    assert!(e.to_string().contains("pair.pinion_teeth = 100000"), "{e}");
+    let e = with(&|d| d.pair.module_mm = 1e6);
+    assert!(e.to_string().contains("pair.module_mm"), "{e}");
+    let e = with(&|d| d.material.youngs_modulus_gpa = 1e12);
+    assert!(e.to_string().contains("youngs_modulus_gpa"), "{e}");
 }
 
 #[test]

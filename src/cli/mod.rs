@@ -112,18 +112,21 @@ pub fn run(cli: Cli) -> Result<(), String> {
 pub(crate) fn load_gearbox(file: Option<&Path>) -> Result<ResolvedGearbox, String> {
     let description = match file {
         None => GearboxDescription::default(),
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-            let parsed = if path.extension().is_some_and(|e| e == "json") {
-                serde_json::from_str(&text).map_err(|e| e.to_string())
-            } else {
-                toml::from_str(&text).map_err(|e| e.to_string())
-            };
-            parsed.map_err(|e| format!("{}: {e}", path.display()))?
-        }
+        Some(path) => read_description(path)?,
     };
     description.resolve().map_err(|e| e.to_string())
+}
+
+/// A gearbox description file, parsed but not yet checked (`.json` as JSON, else TOML).
+pub(crate) fn read_description(path: &Path) -> Result<GearboxDescription, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let parsed = if path.extension().is_some_and(|e| e == "json") {
+        serde_json::from_str(&text).map_err(|e| e.to_string())
+    } else {
+        toml::from_str(&text).map_err(|e| e.to_string())
+    };
+    parsed.map_err(|e| format!("{}: {e}", path.display()))
 }
 
 /// Runs `gearbox FILE`: the resolved description as JSON on standard output.

@@ -1,6 +1,6 @@
 //! `gearbox-diag train`: a training configuration in, a model file and a JSON report out.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::Mutex;
 
@@ -34,6 +34,7 @@ pub(crate) fn read_config(path: Option<&PathBuf>) -> Result<CheckedConfig, Strin
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+            let text = with_gearbox_file_inlined(&text, p)?;
             let mut config =
                 TrainingConfig::from_toml(&text).map_err(|e| format!("{}: {e}", p.display()))?;
             // A recordings manifest is named relative to the configuration file.
@@ -45,6 +46,21 @@ pub(crate) fn read_config(path: Option<&PathBuf>) -> Result<CheckedConfig, Strin
         None => TrainingConfig::default(),
     };
     config.check().map_err(|e| e.to_string())
+}
+
+/// The configuration text with `gearbox = "FILE"` (a description file, relative to the
+/// configuration's folder) replaced by the file's description; other texts as they are.
+fn with_gearbox_file_inlined(text: &str, config_path: &Path) -> Result<String, String> {
+    let mut table: toml::Table =
+        toml::from_str(text).map_err(|e| format!("{}: {e}", config_path.display()))?;
+    let Some(toml::Value::String(file)) = table.get("gearbox") else {
+        return Ok(text.to_owned());
+    };
+    let path = config_path.parent().unwrap_or(Path::new("")).join(file);
+    let description = super::read_description(&path)?;
+    let value = toml::Value::try_from(&description).map_err(|e| e.to_string())?;
+    table.insert("gearbox".to_owned(), value);
+    toml::to_string(&table).map_err(|e| e.to_string())
 }
 
 /// A progress callback that drives one indicatif bar per stage (or nothing when quiet).
@@ -144,4 +160,34 @@ pub fn run(args: &TrainArgs) -> Result<(), String> {
         report_path.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_recipe_names_its_gearbox_file_relative_to_itself() {
+        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/industrial-23-87.toml");
+        let config = read_config(Some(&path)).unwrap();
+        let gearbox = config.gearbox.as_ref().expect("the description is inlined");
+        assert_eq!(gearbox.name, "industrial-23-87");
+        assert_eq!(config.features.pinion_teeth, 23);
+        let max_mm = config.resolved_gearbox().unwrap().max_crack_depth_mm;
+        let depth = config.classes[1].crack_depth_mm.unwrap();
+        assert!((depth - 0.25 * max_mm).abs() < 1e-12);
+        // Everything else is the default recipe's.
+        assert_eq!(
+            config.features.sets,
+            TrainingConfig::default().features.sets
+        );
+
+        let dir = std::env::temp_dir().join(format!("gearbox-recipe-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let recipe = dir.join("r.toml");
+        std::fs::write(&recipe, "gearbox = \"missing.toml\"\n").unwrap();
+        let e = read_config(Some(&recipe)).unwrap_err();
+        assert!(e.contains("missing.toml"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -28,6 +28,18 @@ pub const MIN_CONTACT_RATIO: f64 = 1.1;
 /// ratio checks keep about 0.6 m; the check guards long addenda near those limits.
 pub const MIN_TIP_THICKNESS_MODULES: f64 = 0.2;
 
+/// Design ranges a description must fall in, beyond the geometric model's own checks: (field,
+/// least, most, unit). Spur pairs outside them are not industrial gearboxes, and a pinion of
+/// thousands of teeth would make the stiffness table (16 samples per tooth at least) and a
+/// simulation cost without bound.
+pub const DESIGN_RANGES: [(&str, f64, f64, &str); 5] = [
+    ("pair.pinion_teeth", 1.0, 200.0, "teeth"),
+    ("pair.gear_teeth", 1.0, 1000.0, "teeth"),
+    ("pair.module_mm", 0.2, 50.0, "mm"),
+    ("pair.face_width_mm", 0.5, 2000.0, "mm"),
+    ("material.youngs_modulus_gpa", 1.0, 1000.0, "GPa"),
+];
+
 /// Density of steel, kg/m^3, for bodies derived from the geometry.
 pub const STEEL_DENSITY_KG_PER_M3: f64 = 7850.0;
 
@@ -284,6 +296,22 @@ pub enum DescriptionError {
         /// The check that failed.
         source: Box<DynamicsError>,
     },
+    /// A value outside [`DESIGN_RANGES`].
+    #[error("gearbox `{name}`: {field} = {value} is outside [{min}, {max}] {unit}")]
+    OutOfRange {
+        /// The description's name.
+        name: String,
+        /// The field, dotted.
+        field: &'static str,
+        /// The value given.
+        value: f64,
+        /// Least accepted.
+        min: f64,
+        /// Most accepted.
+        max: f64,
+        /// Its unit.
+        unit: &'static str,
+    },
     /// The damping ratio is not in [0, 1].
     #[error("gearbox `{name}`: damping_ratio {value} is outside [0, 1]")]
     DampingRatio {
@@ -328,6 +356,7 @@ impl GearboxDescription {
     /// The pair, through the geometric model's checks and the design limits above them. Undercut
     /// comes first: too few teeth also cause interference, and undercut is the reason to give.
     fn checked_pair(&self) -> Result<GearPair, DescriptionError> {
+        self.check_design_ranges()?;
         let pair = self.pair.to_pair();
         for member in [Member::Pinion, Member::Gear] {
             self.check_undercut(&pair, member)?;
@@ -353,6 +382,30 @@ impl GearboxDescription {
             }
         }
         Ok(pair)
+    }
+
+    /// Every value of [`DESIGN_RANGES`] within its range (NaN is outside every range).
+    fn check_design_ranges(&self) -> Result<(), DescriptionError> {
+        let values = [
+            f64::from(self.pair.pinion_teeth),
+            f64::from(self.pair.gear_teeth),
+            self.pair.module_mm,
+            self.pair.face_width_mm,
+            self.material.youngs_modulus_gpa,
+        ];
+        for ((field, min, max, unit), value) in DESIGN_RANGES.into_iter().zip(values) {
+            if !(min..=max).contains(&value) {
+                return Err(DescriptionError::OutOfRange {
+                    name: self.name.clone(),
+                    field,
+                    value,
+                    min,
+                    max,
+                    unit,
+                });
+            }
+        }
+        Ok(())
     }
 
     /// The generating rack's straight flank reaches `addendum_coefficient` modules below the

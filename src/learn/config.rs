@@ -15,10 +15,9 @@ use serde::{Deserialize, Serialize};
 
 use super::diagnosis::contract::MAX_SAMPLES_PER_CHANNEL;
 use super::LearnError;
-use crate::dynamics::{Channel, ParamPreset};
+use crate::dynamics::{Channel, GearboxDescription, ParamPreset, ResolvedGearbox};
 use crate::features::phase_space::{PhaseSpaceMethod, Quantity};
 use crate::features::FeatureConfig;
-use crate::gear::{Crack, GearPair};
 
 /// One class of the classifier: a name and the crack depth its runs are simulated with.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -32,6 +31,11 @@ pub struct ClassSpec {
     /// what it is). Files written before this was optional always hold a number.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub crack_depth_mm: Option<f64>,
+    /// The depth as a fraction of the deepest root crack the pair takes (0 to 1, exclusive of
+    /// 1), instead of `crack_depth_mm`: the same recipe then fits any gearbox. Turned into
+    /// `crack_depth_mm` by [`TrainingConfig::check`], so a model file holds millimetres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crack_depth_fraction: Option<f64>,
 }
 
 impl ClassSpec {
@@ -45,6 +49,7 @@ impl ClassSpec {
         Self {
             name,
             crack_depth_mm: Some(crack_depth_mm),
+            crack_depth_fraction: None,
         }
     }
 
@@ -326,9 +331,15 @@ pub struct TrainingConfig {
     /// Lowest internal rate of the integrator, Hz (see `SimulationConfig::min_internal_rate_hz`).
     #[serde(default = "shipped::min_internal_rate_hz")]
     pub min_internal_rate_hz: f64,
-    /// Physical parameter set.
+    /// Physical parameter set of Table 1's gearbox; ignored when `gearbox` is given (its
+    /// description holds the damping).
     #[serde(default = "shipped::params")]
     pub params: ParamPreset,
+    /// The plant's gearbox (`None`, the default: the paper's 19/48 pair with `params`). Its
+    /// pinion's tooth count becomes `features.pinion_teeth`, its pair bounds the class depths,
+    /// and every run is simulated with its pair, material and 6-DOF parameters.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gearbox: Option<GearboxDescription>,
     /// The sensors, i.e. the request channels of the input contract.
     #[serde(default = "shipped::sensors")]
     pub sensors: Vec<SensorSpec>,
@@ -500,9 +511,59 @@ impl TrainingConfig {
     /// Checks every value once (the checks below, in this order, the first failure reported
     /// with a message naming the field) and returns the configuration as [`CheckedConfig`],
     /// the only form training takes.
-    pub fn check(self) -> Result<CheckedConfig, LearnError> {
+    pub fn check(mut self) -> Result<CheckedConfig, LearnError> {
+        if self.recordings.is_none() {
+            self.normalise_gearbox()?;
+        }
         self.validate()?;
         Ok(CheckedConfig(self))
+    }
+
+    /// The gearbox the runs are simulated with: the description, resolved, or Table 1's pair
+    /// with `params`.
+    pub fn resolved_gearbox(&self) -> Result<ResolvedGearbox, LearnError> {
+        match &self.gearbox {
+            Some(description) => description
+                .resolve()
+                .map_err(|e| LearnError::Config(format!("`gearbox`: {e}"))),
+            None => {
+                let mut table1 = GearboxDescription::default()
+                    .resolve()
+                    .map_err(|e| LearnError::Config(format!("`gearbox`: {e}")))?;
+                table1.params = self.params.params();
+                Ok(table1)
+            }
+        }
+    }
+
+    /// What follows from the gearbox: the feature recipe's tooth count, and class depths given
+    /// as a fraction of the pair's deepest crack turned into millimetres.
+    fn normalise_gearbox(&mut self) -> Result<(), LearnError> {
+        let gearbox = self.resolved_gearbox()?;
+        if self.gearbox.is_some() {
+            self.features.pinion_teeth = gearbox.mesh_order;
+        }
+        for c in &mut self.classes {
+            let Some(fraction) = c.crack_depth_fraction else {
+                continue;
+            };
+            if c.crack_depth_mm.is_some() {
+                return Err(LearnError::Config(format!(
+                    "`classes`: class `{}` gives both crack_depth_mm and crack_depth_fraction; \
+                     give one",
+                    c.name
+                )));
+            }
+            if !(0.0..1.0).contains(&fraction) {
+                return Err(LearnError::Config(format!(
+                    "`classes`: class `{}`: crack_depth_fraction {fraction} is outside [0, 1)",
+                    c.name
+                )));
+            }
+            c.crack_depth_mm = Some(fraction * gearbox.max_crack_depth_mm);
+            c.crack_depth_fraction = None;
+        }
+        Ok(())
     }
 
     /// The checks of [`TrainingConfig::check`].
@@ -515,7 +576,14 @@ impl TrainingConfig {
         if let Some(source) = &self.recordings {
             return self.validate_recorded(source);
         }
-        let max_depth_mm = Crack::max_depth_m(&GearPair::default(), Crack::DEFAULT_ANGLE_RAD) * 1e3;
+        let gearbox = self.resolved_gearbox()?;
+        if gearbox.mesh_order != self.features.pinion_teeth {
+            return Err(LearnError::Config(format!(
+                "`features.pinion_teeth`: {} differs from the gearbox's pinion ({} teeth)",
+                self.features.pinion_teeth, gearbox.mesh_order
+            )));
+        }
+        let max_depth_mm = gearbox.max_crack_depth_mm;
         self.check_classes(max_depth_mm)?;
         self.check_runs()?;
         self.check_variation()?;
@@ -544,6 +612,15 @@ impl TrainingConfig {
             }
             if self.classes[..i].iter().any(|o| o.name == c.name) {
                 return bad("classes", format!("class name `{}` is used twice", c.name));
+            }
+            if c.crack_depth_fraction.is_some() {
+                return bad(
+                    "classes",
+                    format!(
+                        "class `{}`: crack_depth_fraction is read by check()",
+                        c.name
+                    ),
+                );
             }
             let Some(depth_mm) = c.crack_depth_mm else {
                 return bad(

@@ -20,6 +20,7 @@ use super::model_file::{
     FORMAT_VERSION,
 };
 use super::probe::{fingerprint_mismatch, probe_window, PROBE_SHAFT_HZ};
+use crate::dynamics::ResolvedGearbox;
 use crate::features::synchronous::MIN_REVOLUTIONS;
 use crate::features::{
     ChannelNoise, ExtractScratch, FeatureConfig, FeatureExtractor, FeatureSet, FeatureSets, Window,
@@ -55,6 +56,10 @@ pub struct ModelMetadata {
     pub selected_features: Vec<String>,
     /// Training configuration and chosen hyperparameters.
     pub training: TrainingSummary,
+    /// The simulated gearbox, resolved (pair, material, 6-DOF parameters with the source of
+    /// each, contact ratio, deepest crack, mesh order); `None` for a model learnt from
+    /// recordings, whose gearbox the recipe does not describe.
+    pub gearbox: Option<ResolvedGearbox>,
     /// Evaluation metrics.
     pub metrics: ModelMetrics,
 }
@@ -206,6 +211,10 @@ impl DiagnosisModel {
             feature_config: p.feature_config.clone(),
             selected_features: p.selected_features.clone(),
             training: p.training.clone(),
+            gearbox: match p.training.config.recordings {
+                Some(_) => None,
+                None => p.training.config.resolved_gearbox().ok(),
+            },
             metrics: p.metrics.clone(),
         }
     }

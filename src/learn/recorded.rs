@@ -171,6 +171,7 @@ fn label_classes(
             } else {
                 source.crack_depth_mm.get(name).copied()
             },
+            crack_depth_fraction: None,
         })
         .collect())
 }

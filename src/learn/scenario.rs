@@ -27,7 +27,9 @@ use super::diagnosis::contract::{quantity_name, si_unit, InputContract};
 use super::diagnosis::request::{ChannelRecord, DiagnoseRequest};
 use super::LearnError;
 use crate::dynamics::daq::{add_white_noise, AntiAliasFilter};
-use crate::dynamics::{GearboxSpec, OperatingPoint, SimulationConfig, SpeedProfile};
+use crate::dynamics::{
+    GearboxSpec, OperatingPoint, ResolvedGearbox, SimulationConfig, SpeedProfile,
+};
 use crate::features::{ExtractScratch, FeatureExtractor, SampleRate};
 use crate::gear::MeshStiffnessTable;
 
@@ -145,19 +147,29 @@ pub struct Record {
     pub samples: Vec<Vec<f64>>,
 }
 
+/// The gearbox of a recipe with a root crack of `crack_depth_mm` on its pinion (0: healthy).
+fn cracked(gearbox: &ResolvedGearbox, crack_depth_mm: f64) -> GearboxSpec {
+    GearboxSpec {
+        pair: gearbox.pair.clone(),
+        material: gearbox.material,
+        crack_depth_mm,
+        ..GearboxSpec::default()
+    }
+}
+
 /// Mesh stiffness tables, one per distinct crack depth, built once and shared by the runs.
 pub struct StiffnessTables(HashMap<u64, MeshStiffnessTable>);
 
 impl StiffnessTables {
     /// Builds the tables the runs need (in parallel).
-    pub fn for_runs(runs: &[RunSpec]) -> Result<Self, LearnError> {
+    pub fn for_runs(gearbox: &ResolvedGearbox, runs: &[RunSpec]) -> Result<Self, LearnError> {
         let mut depths: Vec<f64> = runs.iter().map(|r| r.crack_depth_mm).collect();
         depths.sort_by(f64::total_cmp);
         depths.dedup();
         let tables = depths
             .par_iter()
             .map(|&d| {
-                GearboxSpec::with_crack_mm(d)
+                cracked(gearbox, d)
                     .stiffness_table(MeshStiffnessTable::DEFAULT_POINTS_PER_REVOLUTION)
                     .map(|t| (d.to_bits(), t))
                     .map_err(|source| LearnError::Simulation {
@@ -178,7 +190,11 @@ impl StiffnessTables {
 }
 
 /// The simulator configuration of one run (clean: noise is added afterwards).
-pub fn simulation_config(config: &TrainingConfig, run: &RunSpec) -> SimulationConfig {
+pub fn simulation_config(
+    config: &TrainingConfig,
+    gearbox: &ResolvedGearbox,
+    run: &RunSpec,
+) -> SimulationConfig {
     SimulationConfig {
         operating_point: run.operating_point,
         speed_profile: run.speed_profile,
@@ -192,7 +208,7 @@ pub fn simulation_config(config: &TrainingConfig, run: &RunSpec) -> SimulationCo
         seed: run.seed,
         initial_perturbation: config.variation.initial_perturbation,
         channels: config.sensors.iter().map(|s| s.signal).collect(),
-        params: config.params.params(),
+        params: gearbox.params,
         ..SimulationConfig::default()
     }
 }
@@ -200,11 +216,12 @@ pub fn simulation_config(config: &TrainingConfig, run: &RunSpec) -> SimulationCo
 /// Simulates one run's clean record.
 pub fn simulate_run(
     config: &TrainingConfig,
+    gearbox: &ResolvedGearbox,
     run: &RunSpec,
     tables: &StiffnessTables,
 ) -> Result<Record, LearnError> {
-    let sim = simulation_config(config, run);
-    let out = GearboxSpec::with_crack_mm(run.crack_depth_mm)
+    let sim = simulation_config(config, gearbox, run);
+    let out = cracked(gearbox, run.crack_depth_mm)
         .simulate(tables.get(run.crack_depth_mm), &sim, &mut |_| {})
         .map_err(|source| LearnError::Simulation {
             run: run.id,
@@ -231,14 +248,15 @@ pub fn simulate_runs(
     progress: &(dyn Fn(f64) + Sync),
     cancel: &AtomicBool,
 ) -> Result<Vec<Record>, LearnError> {
-    let tables = StiffnessTables::for_runs(runs)?;
+    let gearbox = config.resolved_gearbox()?;
+    let tables = StiffnessTables::for_runs(&gearbox, runs)?;
     let done = AtomicUsize::new(0);
     runs.par_iter()
         .map(|run| {
             if cancel.load(Ordering::Relaxed) {
                 return Err(LearnError::Cancelled);
             }
-            let mut record = simulate_run(config, run, &tables)?;
+            let mut record = simulate_run(config, &gearbox, run, &tables)?;
             if let Some(snr) = run.snr_db {
                 add_noise(&mut record, snr, run.seed);
             }

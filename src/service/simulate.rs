@@ -19,9 +19,12 @@ use axum::routing::{get, MethodRouter};
 use axum::Json;
 use serde::{Deserialize, Deserializer};
 
+use super::models::ModelQuery;
 use super::{body, AppError, AppState};
+use crate::dynamics::description::DescriptionError;
 use crate::dynamics::{
-    Channel, DynamicsError, GearboxSpec, OperatingPoint, SimulationConfig, SpeedProfile,
+    Channel, DynamicsError, GearboxDescription, GearboxSpec, OperatingPoint, ResolvedGearbox,
+    SimulationConfig, SpeedProfile,
 };
 use crate::features::phase_space::Quantity;
 use crate::gear::MeshStiffnessTable;
@@ -79,6 +82,15 @@ pub enum SimulateError {
     /// The simulator refused the configuration or failed.
     #[error(transparent)]
     Dynamics(#[from] DynamicsError),
+    /// The response is not finite everywhere (parameters far outside any real gearbox).
+    #[error(
+        "the simulated response is not finite: the gearbox's parameters (bodies) are far outside \
+         any real gearbox; check their units"
+    )]
+    NotFinite,
+    /// The request's gearbox description was refused.
+    #[error(transparent)]
+    Gearbox(#[from] DescriptionError),
 }
 
 /// Stiffness tables kept (each is 32,775 doubles for Table 1, about 256 KiB).
@@ -114,6 +126,11 @@ pub struct SimulateRequest {
     pub channels: Option<Vec<String>>,
     /// What the sensors measure (default: what the active model needs).
     pub quantity: Option<Quantity>,
+    /// The gearbox to simulate (default: the model's, else Table 1's); JSON only.
+    pub gearbox: Option<GearboxDescription>,
+    /// The served model whose contract and gearbox fill in what the request leaves out
+    /// (default: `default`); also `?model=` on a POST.
+    pub model: Option<String>,
 }
 
 impl Default for SimulateRequest {
@@ -131,6 +148,8 @@ impl Default for SimulateRequest {
             sample_rate_hz: None,
             channels: None,
             quantity: None,
+            gearbox: None,
+            model: None,
         }
     }
 }
@@ -153,15 +172,18 @@ fn names<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Vec<String>>, D::Erro
     }))
 }
 
-/// Mesh stiffness tables of recently simulated crack depths (building one takes ~70 ms).
+/// Mesh stiffness tables of recently simulated gearboxes and crack depths (building one takes
+/// ~70 ms).
 #[derive(Debug, Default)]
 pub struct StiffnessCache {
-    tables: Mutex<Vec<(u64, Arc<MeshStiffnessTable>)>>,
+    tables: Mutex<Vec<(String, Arc<MeshStiffnessTable>)>>,
 }
 
 impl StiffnessCache {
     fn get(&self, spec: &GearboxSpec) -> Result<Arc<MeshStiffnessTable>, DynamicsError> {
-        let key = spec.crack_depth_mm.to_bits();
+        // The spec's whole content (pair, material, crack) is the key: a table is only reused
+        // for the same gearbox.
+        let key = serde_json::to_string(spec).unwrap_or_default();
         let lock = || self.tables.lock().unwrap_or_else(|p| p.into_inner());
         if let Some((_, table)) = lock().iter().find(|(k, _)| *k == key) {
             return Ok(table.clone());
@@ -191,6 +213,7 @@ async fn simulate_get(
 
 async fn simulate_post(
     State(state): State<Arc<AppState>>,
+    Query(query): Query<ModelQuery>,
     headers: HeaderMap,
     request_body: Body,
 ) -> Result<Json<DiagnoseRequest>, AppError> {
@@ -209,6 +232,10 @@ async fn simulate_post(
         }
         serde_json::from_value(value).map_err(AppError::from_json)?
     };
+    let request = SimulateRequest {
+        model: request.model.or(query.model),
+        ..request
+    };
     run(state, request).await
 }
 
@@ -216,36 +243,78 @@ async fn run(
     state: Arc<AppState>,
     request: SimulateRequest,
 ) -> Result<Json<DiagnoseRequest>, AppError> {
-    let contract = state.default_model().model.input_contract().clone();
+    let active = state.requested_model(request.model.as_deref())?;
+    let contract = active.model.input_contract().clone();
+    // The request's gearbox, else the one the active model was trained for.
+    let description = match &request.gearbox {
+        Some(description) => Some(description.clone()),
+        None => active.model.payload().training.config.gearbox.clone(),
+    };
+    let gearbox = description
+        .unwrap_or_default()
+        .resolve()
+        .map_err(SimulateError::from)?;
+    let params = match (
+        &request.gearbox,
+        &active.model.payload().training.config.gearbox,
+    ) {
+        (None, None) => None,
+        _ => Some(gearbox.params),
+    };
     let max_duration_s = state.limits.simulate_max_duration_s;
     let worker_state = state.clone();
     let record = state
         .simulation
         .run("simulation workers", move || {
-            simulate(&worker_state.stiffness, &request, &contract, max_duration_s)
+            let target = Target {
+                gearbox: &gearbox,
+                params,
+                contract: &contract,
+            };
+            simulate(&worker_state.stiffness, &request, &target, max_duration_s)
         })
         .await??;
     Ok(Json(record))
+}
+
+/// What a simulation plays: the gearbox, its 6-DOF parameters where they are not the
+/// simulator's defaults, and the contract that fills in the sensors and the sampling.
+struct Target<'a> {
+    gearbox: &'a ResolvedGearbox,
+    params: Option<crate::dynamics::SystemParams>,
+    contract: &'a InputContract,
 }
 
 /// Checks the request, simulates, and packs the sensors into a /diagnose record.
 fn simulate(
     cache: &StiffnessCache,
     request: &SimulateRequest,
-    contract: &InputContract,
+    target: &Target,
     max_duration_s: f64,
 ) -> Result<DiagnoseRequest, SimulateError> {
+    let contract = target.contract;
     let (names, quantity) = sensors(request, contract)?;
     let channels: Vec<Channel> = names
         .iter()
         .map(|name| simulator_channel(name, quantity))
         .collect();
-    let config = simulation_config(request, contract, channels.clone(), max_duration_s)?;
-    let spec = GearboxSpec::with_crack_mm(request.crack_depth_mm);
+    let mut config = simulation_config(request, contract, channels.clone(), max_duration_s)?;
+    if let Some(params) = target.params {
+        config.params = params;
+    }
+    let spec = GearboxSpec {
+        pair: target.gearbox.pair.clone(),
+        material: target.gearbox.material,
+        crack_depth_mm: request.crack_depth_mm,
+        ..GearboxSpec::default()
+    };
     config.validate(spec.pair.pinion_teeth as usize)?;
     check_cost(&config)?;
     let table = cache.get(&spec)?;
     let output = spec.simulate(&table, &config, &mut |_| {})?;
+    if !output.samples.iter().flatten().all(|x| x.is_finite()) {
+        return Err(SimulateError::NotFinite);
+    }
     let channels = names
         .iter()
         .zip(&channels)

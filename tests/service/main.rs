@@ -8,6 +8,7 @@
 //! - `auth`: the admin token's scheme and the rate limit on wrong tokens;
 //! - `admin`: the token, retraining, jobs, the registry, activation, named models, hot swap;
 //! - `datasets`: uploads of labelled recordings and a model trained on them;
+//! - `gearbox`: a described gearbox through /simulate, a retrain with it, GET /model;
 //! - `disk`: the model directory at startup: corrupt bundled files, copied versions, stale temps;
 //! - `lifecycle`: startup, readiness, shutdown and drain, admission (503 at the caps);
 //! - `plausible`: values no sensor reports, glitch spikes, a seeded sweep of odd records;
@@ -21,6 +22,7 @@ mod contract;
 mod datasets;
 mod diagnose;
 mod disk;
+mod gearbox;
 mod lifecycle;
 mod plausible;
 mod speed;
