@@ -324,10 +324,17 @@ fn intro_md(s: &mut String, r: &EvaluationReport, model: &DiagnosisModel, args: 
     );
     let _ = writeln!(
         s,
-        "Command: `gearbox-diag evaluate{}{} --out {}`{}\n",
+        "Command: `gearbox-diag evaluate{}{}{}{} --out {}{}`\n",
         args.model
             .as_ref()
             .map(|m| format!(" --model {}", m.display()))
+            .unwrap_or_default(),
+        args.config
+            .as_ref()
+            .map(|c| format!(" --config {}", c.display()))
+            .unwrap_or_default(),
+        args.seed
+            .map(|n| format!(" --seed {n}"))
             .unwrap_or_default(),
         args.runs_per_class
             .map(|n| format!(" --runs-per-class {n}"))
@@ -355,6 +362,26 @@ fn intro_md(s: &mut String, r: &EvaluationReport, model: &DiagnosisModel, args: 
         t.train_windows,
         t.config.seed
     );
+    if let Some(g) = model.metadata().gearbox {
+        let pair = &g.pair;
+        let _ = writeln!(
+            s,
+            "Gearbox: `{}`, {}/{} teeth, module {} mm, {:.1} degrees, face {} mm, contact ratio {:.3}, deepest root crack {:.2} mm (class depths: {}).\n",
+            g.name,
+            pair.pinion_teeth,
+            pair.gear_teeth,
+            pair.module_m * 1e3,
+            pair.pressure_angle_rad.to_degrees(),
+            pair.face_width_m * 1e3,
+            g.contact_ratio,
+            g.max_crack_depth_mm,
+            p.classes
+                .iter()
+                .map(|c| format!("{:.2} mm", c.crack_depth_mm.unwrap_or(0.0)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     let _ = writeln!(
         s,
         "Fresh test runs: {} per class, seed {}, records of {} s ({} windows of {} s), speed and load drawn from the training ranges {:?} Hz and {:?} N m unless said otherwise. \"window\" figures score every 0.05 s window alone, \"record\" figures combine a record's windows (normalised geometric mean of the probabilities, as `POST /diagnose` does).\n",

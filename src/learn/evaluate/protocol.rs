@@ -64,8 +64,9 @@ pub struct EvaluationConfig {
     pub snr_db: Vec<f64>,
     /// Depth runs at uniform depths over `depth_range_mm`.
     pub depth_runs: usize,
-    /// Range of the depth runs, mm.
-    pub depth_range_mm: [f64; 2],
+    /// Range of the depth runs, mm (`None`: the range the model's depth regressor was trained
+    /// on, so a larger pair is tested on its own depths).
+    pub depth_range_mm: Option<[f64; 2]>,
     /// Folds of the split comparison.
     pub folds: usize,
     /// Length of the paper-protocol run per class, s.
@@ -84,7 +85,7 @@ impl Default for EvaluationConfig {
             record_s: 1.0,
             snr_db: vec![30.0, 20.0, 18.5, 15.0, 10.0, 5.0, 0.0],
             depth_runs: 30,
-            depth_range_mm: [0.5, 3.5],
+            depth_range_mm: None,
             folds: 10,
             paper_record_s: 2.0,
             per_set_models: true,
@@ -892,7 +893,8 @@ fn depth_report(
     c.runs_per_class = 0;
     c.depth.enabled = true;
     c.depth.extra_runs = eval.depth_runs;
-    c.depth.depth_range_mm = eval.depth_range_mm;
+    let range_mm = eval.depth_range_mm.unwrap_or(trained.depth.depth_range_mm);
+    c.depth.depth_range_mm = range_mm;
     let runs = plan_runs(&c);
     let records = simulate_runs(&c, &runs, &|_| {}, cancel)?;
     let data = extract_dataset(&c, &runs, &records, &|_| {}, cancel)?;
@@ -924,7 +926,7 @@ fn depth_report(
     }
     let n = by_run.len().max(1) as f64;
     Ok(DepthReport {
-        range_mm: eval.depth_range_mm,
+        range_mm,
         runs: by_run.len(),
         window_mae_mm: window_mae,
         record_mae_mm: rec_err / n,
