@@ -177,11 +177,17 @@ fn speed_errors_table(s: &mut String, rows: &[SpeedErrorRow]) {
         header.join(" | "),
         "---|".repeat(header.len())
     );
-    for condition in SpeedCondition::ALL {
-        let of: Vec<&SpeedErrorRow> = rows.iter().filter(|r| r.condition == condition).collect();
-        if of.is_empty() {
-            continue;
+    let mut groups: Vec<(f64, SpeedCondition)> = Vec::new();
+    for r in rows {
+        if !groups.contains(&(r.drift, r.condition)) {
+            groups.push((r.drift, r.condition));
         }
+    }
+    for (drift, condition) in groups {
+        let of: Vec<&SpeedErrorRow> = rows
+            .iter()
+            .filter(|r| r.condition == condition && r.drift == drift)
+            .collect();
         let cells: Vec<String> = SPEED_ERROR_SNR_DB
             .iter()
             .map(|&snr| match of.iter().find(|r| r.snr_db == snr) {
@@ -195,18 +201,22 @@ fn speed_errors_table(s: &mut String, rows: &[SpeedErrorRow]) {
             })
             .collect();
         let error = of.iter().fold(0.0_f64, |m, r| m.max(r.max_speed_error));
-        let _ = writeln!(
-            s,
-            "| {} | {} | {error:.1e} |",
-            condition.label(),
-            cells.join(" | ")
-        );
+        let label = match (drift > 0.0, condition) {
+            (false, c) => c.label(),
+            (true, SpeedCondition::True) => {
+                format!(
+                    "drift +-{:.0} % within the record, mean speed given",
+                    100.0 * drift
+                )
+            }
+            (true, c) => format!(
+                "drift +-{:.0} % within the record, {}",
+                100.0 * drift,
+                c.label()
+            ),
+        };
+        let _ = writeln!(s, "| {label} | {} | {error:.1e} |", cells.join(" | "));
     }
-    let _ = writeln!(
-        s,
-        "| drift +-2 % within the record | not measured yet: the simulator has no speed \
-         profile | | | | |"
-    );
 }
 
 /// Section 8: the speed omitted or given off.

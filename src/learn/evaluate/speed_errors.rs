@@ -5,19 +5,21 @@
 //! speed stage ([`crate::learn::diagnosis::speed`]) is what is measured: the speed omitted, or
 //! given +1, +3, +5, -5 and +10 % off, beside the true speed, each at clean, 20, 10 and 5 dB.
 //! The figure is healthy-vs-cracked accuracy per record; a refused record counts as wrong.
-//! (Drift of the speed within a record is a [`SpeedCondition`] still to come, once the
-//! simulator drifts.)
+//! The same runs are simulated once more with the speed drifting +-[`DRIFT`] within the record
+//! (one sinusoidal period per record, a phase of its own per run) and diagnosed with the mean
+//! speed given and omitted.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::dynamics::SpeedProfile;
 use crate::learn::config::TrainingConfig;
 use crate::learn::dataset::RunSpec;
 use crate::learn::diagnosis::Verdict;
 use crate::learn::model::DiagnosisModel;
-use crate::learn::scenario::{add_noise, record_request, Record};
+use crate::learn::scenario::{add_noise, record_request, simulate_runs, Record};
 use crate::learn::LearnError;
 
 /// How the speed of a test record is sent.
@@ -62,6 +64,9 @@ impl SpeedCondition {
     }
 }
 
+/// Relative amplitude of the drift rows' speed fluctuation (+-2 %, issue 14).
+pub const DRIFT: f64 = 0.02;
+
 /// SNRs of section 8, dB (`None`: clean).
 pub const SPEED_ERROR_SNR_DB: [Option<f64>; 4] = [None, Some(20.0), Some(10.0), Some(5.0)];
 
@@ -82,6 +87,9 @@ pub struct SpeedErrorRow {
     pub healthy_called_cracked: usize,
     /// Largest relative error of the speed used, over the records answered.
     pub max_speed_error: f64,
+    /// Relative amplitude of the speed's fluctuation within each record (0: constant speed).
+    #[serde(default)]
+    pub drift: f64,
 }
 
 impl SpeedErrorRow {
@@ -91,12 +99,62 @@ impl SpeedErrorRow {
     }
 }
 
-/// Section 8 on the fresh runs (`config` is the test configuration they were made with).
+/// Section 8 on the fresh runs (`config` is the test configuration they were made with): every
+/// condition at constant speed, then the mean speed given and omitted with the speed drifting.
 pub fn speed_error_rows(
     model: &DiagnosisModel,
     config: &TrainingConfig,
     runs: &[RunSpec],
     records: &[Record],
+    cancel: &AtomicBool,
+) -> Result<Vec<SpeedErrorRow>, LearnError> {
+    let mut rows = rows_at(
+        model,
+        config,
+        runs,
+        records,
+        &SpeedCondition::ALL,
+        0.0,
+        cancel,
+    )?;
+    let drifted = drifted_runs(config, runs);
+    let drifted_records = simulate_runs(config, &drifted, &|_| {}, cancel)?;
+    let conditions = [SpeedCondition::True, SpeedCondition::Omitted];
+    rows.extend(rows_at(
+        model,
+        config,
+        &drifted,
+        &drifted_records,
+        &conditions,
+        DRIFT,
+        cancel,
+    )?);
+    Ok(rows)
+}
+
+/// The runs with the speed fluctuating +-[`DRIFT`] over one period per record.
+fn drifted_runs(config: &TrainingConfig, runs: &[RunSpec]) -> Vec<RunSpec> {
+    let record_s = config.windows_per_record() as f64 * config.window_s;
+    runs.iter()
+        .map(|r| RunSpec {
+            speed_profile: SpeedProfile::Sinusoidal {
+                relative_amplitude: DRIFT,
+                period_s: record_s,
+                phase_rad: (r.seed % 6283) as f64 * 1e-3,
+            },
+            ..r.clone()
+        })
+        .collect()
+}
+
+/// The rows of `conditions` at every SNR of section 8.
+fn rows_at(
+    model: &DiagnosisModel,
+    config: &TrainingConfig,
+    runs: &[RunSpec],
+    records: &[Record],
+    conditions: &[SpeedCondition],
+    drift: f64,
     cancel: &AtomicBool,
 ) -> Result<Vec<SpeedErrorRow>, LearnError> {
     let mut rows = Vec::new();
@@ -112,11 +170,13 @@ pub fn speed_error_rows(
                 r
             })
             .collect();
-        for condition in SpeedCondition::ALL {
+        for &condition in conditions {
             if cancel.load(Ordering::Relaxed) {
                 return Err(LearnError::Cancelled);
             }
-            rows.push(row(model, config, runs, &noisy, condition, snr));
+            let mut row = row(model, config, runs, &noisy, condition, snr);
+            row.drift = drift;
+            rows.push(row);
         }
     }
     Ok(rows)
@@ -161,5 +221,6 @@ fn row(
             .filter(|(t, v, _)| !t && *v == Some(true))
             .count(),
         max_speed_error: outcomes.iter().fold(0.0, |m, (_, _, e)| m.max(*e)),
+        drift: 0.0,
     }
 }
