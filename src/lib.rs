@@ -21,7 +21,8 @@
 //!   active model atomically (axum, tokio; nothing below it knows HTTP).
 //! - [`atomic_file`]: the one way files are written (temp, fsync, rename), for the CLI and the
 //!   service alike; nothing below them touches the file system. [`model_io`]: a model file read
-//!   from and written to a path, through it.
+//!   from and written to a path, through it. [`shard_io`]: the simulated runs of one dataset
+//!   shard as Parquet (`generate`, `train --dataset`).
 //! - [`cli`]: the command line (`stiffness`, `simulate`, ...), the I/O edge for scripts.
 pub mod atomic_file;
 pub mod cli;
@@ -32,3 +33,4 @@ pub mod learn;
 pub mod model_io;
 pub mod recordings;
 pub mod service;
+pub mod shard_io;

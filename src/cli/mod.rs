@@ -7,6 +7,7 @@ mod diagnose;
 mod evaluate;
 mod evaluate_groups;
 mod evaluate_novelty;
+mod generate;
 mod markdown;
 mod plot;
 mod serve;
@@ -80,6 +81,9 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// Train a diagnosis model from a configuration (simulate, features, SVMs) and save it.
     Train(train::TrainArgs),
+    /// Simulate one shard of a configuration's runs and write it as Parquet (for
+    /// `train --dataset`; a Kubernetes Indexed Job runs one shard per pod).
+    Generate(generate::GenerateArgs),
     /// Diagnose a request JSON (the body of POST /diagnose) and print the response JSON.
     Diagnose(diagnose::DiagnoseArgs),
     /// Evaluate a model on fresh runs (fair vs paper split, noise, operating points, depth, feature sets),
@@ -102,6 +106,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Command::Simulate(args) => simulate::run(&args),
         Command::Serve(config) => serve::run(config),
         Command::Train(args) => train::run(&args),
+        Command::Generate(args) => generate::run(&args),
         Command::Diagnose(args) => diagnose::run(&args),
         Command::Evaluate(args) => evaluate::run(&args),
     }

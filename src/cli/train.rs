@@ -7,7 +7,9 @@ use std::sync::Mutex;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::learn::{train, CheckedConfig, Progress, Stage, TrainingConfig};
+use crate::learn::scenario::plan_runs;
+use crate::learn::train::{restamped, train_on_records, StageTimings, TrainOutcome};
+use crate::learn::{train, CheckedConfig, LearnError, Progress, Stage, TrainingConfig};
 use crate::model_io::ModelFileIo;
 
 /// Arguments of `train`.
@@ -23,6 +25,10 @@ pub struct TrainArgs {
     /// Where to write the training report (JSON); default: next to the model, `.report.json`.
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// Train from the shards `generate` wrote in this folder (of the same configuration)
+    /// instead of simulating here.
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -94,12 +100,58 @@ pub(crate) fn progress_bar(quiet: bool) -> impl Fn(Progress) + Sync {
     }
 }
 
+/// Trains on the records merged from the shards in `dir`.
+fn train_from_shards(
+    config: &CheckedConfig,
+    dir: &Path,
+    progress: &(dyn Fn(Progress) + Sync),
+    cancel: &AtomicBool,
+) -> Result<Result<TrainOutcome, LearnError>, String> {
+    if config.recordings.is_some() {
+        return Err("--dataset: this configuration trains on recordings, not on shards".into());
+    }
+    let started = std::time::Instant::now();
+    progress(Progress {
+        stage: Stage::Reading,
+        fraction: 0.0,
+    });
+    let plan = plan_runs(config);
+    let records = crate::shard_io::read_dataset(dir, config, &plan).map_err(|e| e.to_string())?;
+    let timings = StageTimings::default();
+    Ok(train_on_records(
+        config, &plan, records, progress, cancel, started, timings,
+    ))
+}
+
+/// The outcome with the model's creation time set from `SOURCE_DATE_EPOCH` (seconds), if set:
+/// the same data then gives the same file, byte for byte.
+fn stamped(outcome: TrainOutcome, epoch: Option<String>) -> Result<TrainOutcome, String> {
+    let Some(epoch) = epoch else {
+        return Ok(outcome);
+    };
+    let created = epoch
+        .trim()
+        .parse::<i64>()
+        .ok()
+        .and_then(|s| time::OffsetDateTime::from_unix_timestamp(s).ok())
+        .ok_or_else(|| format!("SOURCE_DATE_EPOCH={epoch:?}: expected seconds since 1970"))?;
+    let model = restamped(outcome.model, created).map_err(|e| e.to_string())?;
+    let mut report = outcome.report;
+    report.model.version = model.version().to_string();
+    Ok(TrainOutcome { model, report })
+}
+
 /// Runs `train`.
 pub fn run(args: &TrainArgs) -> Result<(), String> {
     let config = read_config(args.config.as_ref())?;
     let cancel = AtomicBool::new(false);
     let progress = progress_bar(args.quiet);
-    let outcome = train(&config, &progress, &cancel).map_err(|e| e.to_string())?;
+    let outcome = match &args.dataset {
+        None => train(&config, &progress, &cancel),
+        Some(dir) => train_from_shards(&config, dir, &progress, &cancel)?,
+    }
+    .map_err(|e| e.to_string())?;
+    let outcome = stamped(outcome, std::env::var("SOURCE_DATE_EPOCH").ok())?;
     progress(Progress {
         stage: Stage::Done,
         fraction: 1.0,

@@ -54,6 +54,7 @@ pub mod scaler;
 pub mod scenario;
 pub mod score;
 pub mod selection;
+pub mod shards;
 pub mod svm;
 pub mod train;
 

@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use super::config::{CheckedConfig, RecordingsSource, TrainingConfig};
-use super::dataset::Dataset;
+use super::dataset::{Dataset, RunSpec};
 use super::diagnosis::contract::{si_unit, ContractChannel, InputContract};
 use super::folds::group_k_fold;
 use super::grid::{grid_search, pick, GridPoint, StandardisedFolds};
@@ -34,7 +34,7 @@ use super::model_file::{DepthModel, ModelPayload, TrainingSummary};
 use super::ranking::{fisher_scores, ranked};
 use super::recorded::{read_recordings, recorded_dataset};
 use super::scaler::Standardiser;
-use super::scenario::{extract_dataset, plan_runs, simulate_runs};
+use super::scenario::{extract_dataset, plan_runs, simulate_runs, Record};
 use super::score::score_rows;
 use super::selection::forward_select;
 use super::svm::{fit_regression, OvoClassifier, Platt, SvmHyper};
@@ -173,13 +173,26 @@ pub fn train(
     let runs = plan_runs(config);
     let records = simulate_runs(config, &runs, &report(Stage::Simulating), cancel)?;
     timings.simulating_s = t_start.elapsed().as_secs_f64();
+    train_on_records(config, &runs, records, progress, cancel, t_start, timings)
+}
 
+/// Stages 2 to 5 on simulated records of `runs` (simulated here, or merged from shards made
+/// elsewhere, see [`super::shards`]).
+pub fn train_on_records(
+    config: &CheckedConfig,
+    runs: &[RunSpec],
+    records: Vec<Record>,
+    progress: &(dyn Fn(Progress) + Sync),
+    cancel: &AtomicBool,
+    t_start: Instant,
+    mut timings: StageTimings,
+) -> Result<TrainOutcome, LearnError> {
     let t = Instant::now();
-    let dataset = extract_dataset(config, &runs, &records, &report(Stage::Features), cancel)?;
+    let report = |stage: Stage| move |fraction: f64| progress(Progress { stage, fraction });
+    let dataset = extract_dataset(config, runs, &records, &report(Stage::Features), cancel)?;
     drop(records);
     timings.features_s = t.elapsed().as_secs_f64();
     check_cancel(cancel)?;
-
     fit_model(config, &dataset, progress, cancel, t_start, timings)
 }
 
@@ -787,6 +800,23 @@ fn choose_depth_point(
         gamma_scale: g,
         cv_mae_mm: mae,
     })
+}
+
+/// `model` as if trained at `created`: its creation time and its version (which hashes it) set
+/// again. Two trainings from the same data at the same stamped time are then the same file,
+/// byte for byte (`SOURCE_DATE_EPOCH` in the CLI, as reproducible builds use it).
+pub fn restamped(
+    model: DiagnosisModel,
+    created: time::OffsetDateTime,
+) -> Result<DiagnosisModel, LearnError> {
+    let mut payload = model.payload().clone();
+    payload.created = created
+        .format(&time::format_description::well_known::Rfc3339)
+        .unwrap_or_default();
+    payload.version = String::new();
+    payload.version = version_of(&payload, created);
+    DiagnosisModel::from_payload(payload)
+        .map_err(|e| LearnError::Data(format!("the restamped model is inconsistent: {e}")))
 }
 
 /// `<UTC time>-<first 8 hex of the payload's SHA-256>` (the payload includes the nanosecond

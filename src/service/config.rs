@@ -104,6 +104,17 @@ pub struct ServeConfig {
     /// After SIGTERM, wait at most this long for in-flight requests.
     #[arg(long, env = "GEARBOX_SHUTDOWN_TIMEOUT_S", default_value_t = 30.0)]
     pub shutdown_timeout_s: f64,
+    /// How often the model store's `active` pointers are read, so an activation made through
+    /// another replica on the same store is served here too (0: never; one replica).
+    #[arg(long, env = "GEARBOX_STORE_POLL_S", default_value_t = 1.0)]
+    pub store_poll_s: f64,
+    /// A retrain job's lease in the store lapses this long after its last renewal (every third
+    /// of it); a replica that dies mid-job has its job read as failed after that.
+    #[arg(long, env = "GEARBOX_JOB_LEASE_S", default_value_t = 10.0)]
+    pub job_lease_s: f64,
+    /// This replica's name in the store's retrain lease (default: host name and process id).
+    #[arg(long, env = "GEARBOX_REPLICA_ID")]
+    pub replica_id: Option<String>,
     /// Log line format (the level comes from RUST_LOG, default info).
     #[arg(long, env = "GEARBOX_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
     pub log_format: LogFormat,
@@ -156,6 +167,12 @@ pub struct Limits {
     pub drain_delay: Duration,
     /// How long shutdown waits for in-flight requests.
     pub shutdown_timeout: Duration,
+    /// Period of the store's pointer poll (`None`: off).
+    pub store_poll: Option<Duration>,
+    /// A retrain lease's lifetime after a renewal.
+    pub job_lease: Duration,
+    /// This replica's name.
+    pub replica_id: String,
 }
 
 impl ServeConfig {
@@ -240,7 +257,33 @@ impl ServeConfig {
             train_threads: at_least_one("train-threads", self.train_threads)?,
             drain_delay: seconds("drain-delay-s", self.drain_delay_s, true)?,
             shutdown_timeout: seconds("shutdown-timeout-s", self.shutdown_timeout_s, false)?,
+            store_poll: Some(seconds("store-poll-s", self.store_poll_s, true)?)
+                .filter(|d| !d.is_zero()),
+            job_lease: seconds("job-lease-s", self.job_lease_s, false)?,
+            replica_id: self.replica_name()?,
         })
+    }
+
+    /// `--replica-id`, checked, or the host name and process id.
+    fn replica_name(&self) -> Result<String, String> {
+        let name = match self.replica_id.as_deref().filter(|n| !n.is_empty()) {
+            Some(name) => name.to_string(),
+            None => {
+                let host = std::fs::read_to_string("/etc/hostname")
+                    .ok()
+                    .map(|h| h.trim().to_string())
+                    .filter(|h| !h.is_empty())
+                    .unwrap_or_else(|| "replica".into());
+                format!("{host}-{}", std::process::id())
+            }
+        };
+        if name.len() <= 128 && name.chars().all(|c| c.is_ascii_graphic()) {
+            Ok(name)
+        } else {
+            Err(format!(
+                "--replica-id {name:?}: expected at most 128 printable ASCII characters"
+            ))
+        }
     }
 
     /// The admin token, if the admin API is on (an empty token counts as none).

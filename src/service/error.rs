@@ -18,6 +18,7 @@ use tower_http::request_id::RequestId;
 use super::admin::RetrainError;
 use super::admission::WorkerError;
 use super::datasets::DatasetError;
+use super::job_lease::LeaseError;
 use super::jobs::JobError;
 use super::models::{BadModelName, UnknownModel};
 use super::registry::RegistryError;
@@ -323,6 +324,8 @@ fn job_kind(e: &JobError) -> Kind {
         JobError::Busy { .. } | JobError::Finished { .. } => Kind::Conflict,
         JobError::Unknown(_) => Kind::NotFound,
         JobError::Thread(_) => Kind::Internal,
+        JobError::Lease(LeaseError::Io { source, .. }) => storage_kind(source.kind()),
+        JobError::Lease(_) => Kind::Conflict,
     }
 }
 

@@ -43,6 +43,32 @@ impl JobHistory {
         }
     }
 
+    /// Job `id`'s record, if it is there and parses (`id` must be a UUID: it becomes a path).
+    pub fn read<T: DeserializeOwned>(&self, id: &str) -> Option<T> {
+        uuid::Uuid::parse_str(id).ok()?;
+        let bytes = fs::read(self.dir.join(format!("{id}.json"))).ok()?;
+        serde_json::from_slice(&bytes).ok()
+    }
+
+    /// Every record that parses, in no order, changing nothing (other replicas' jobs too).
+    pub fn read_all<T: DeserializeOwned>(&self) -> Vec<T> {
+        let Ok(entries) = fs::read_dir(&self.dir) else {
+            return Vec::new();
+        };
+        entries
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().and_then(|e| e.to_str()) == Some("json"))
+            .filter_map(|p| fs::read(p).ok())
+            .filter_map(|b| serde_json::from_slice(&b).ok())
+            .collect()
+    }
+
+    /// The `jobs/` folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
     /// The newest [`KEPT`] records by `submitted_at` (RFC 3339 UTC, which sorts as text),
     /// oldest first; older ones and unreadable files are removed.
     pub fn load<T: DeserializeOwned>(&self, submitted_at: impl Fn(&T) -> &str) -> Vec<T> {

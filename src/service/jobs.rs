@@ -24,6 +24,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::job_history::JobHistory;
+use super::job_lease::{JobLease, LeaseError};
 use super::models::ModelName;
 use super::AppState;
 use crate::learn::gate::{GatePolicy, GateReport, GateRuns};
@@ -85,6 +86,9 @@ pub enum JobError {
     /// The OS would not start the job's thread.
     #[error("cannot start the retrain thread: {0}")]
     Thread(std::io::Error),
+    /// The store's retrain lease could not be read or written.
+    #[error(transparent)]
+    Lease(LeaseError),
 }
 
 /// States a job ends in, as /metrics labels them.
@@ -178,6 +182,8 @@ struct Job {
     status: JobStatus,
     started: Instant,
     cancel: Arc<AtomicBool>,
+    /// Set by the heartbeat when the store's lease was lost (the job is cancelled, and fails).
+    lease_lost: Arc<AtomicBool>,
 }
 
 impl Job {
@@ -199,6 +205,9 @@ pub struct JobRunner {
     gate: GatePolicy,
     /// Where job records survive a restart (none without a writable model directory).
     history: Option<JobHistory>,
+    /// The store's retrain lease (with the history: replicas on one store run one job).
+    lease: Option<JobLease>,
+    persisting: Mutex<()>,
 }
 
 fn now_rfc3339() -> String {
@@ -209,18 +218,39 @@ fn now_rfc3339() -> String {
 
 impl JobRunner {
     /// A table holding the jobs of `history` (if any); jobs train on `train_threads` threads
-    /// and must pass `gate`.
-    pub fn new(train_threads: usize, gate: GatePolicy, history: Option<JobHistory>) -> Self {
+    /// and must pass `gate`, and hold `lease` while they run. A record left `running` is
+    /// another replica's job while its lease is live (it is then read from the store, not kept
+    /// here), else one a crash cut: it reads failed.
+    pub fn new(
+        train_threads: usize,
+        gate: GatePolicy,
+        history: Option<JobHistory>,
+        lease: Option<JobLease>,
+    ) -> Self {
         let past: Vec<JobStatus> = history
             .as_ref()
             .map(|h| h.load(|s: &JobStatus| &s.submitted_at))
             .unwrap_or_default();
+        let elsewhere = lease
+            .as_ref()
+            .and_then(JobLease::live_job)
+            .filter(|held| Some(held.replica.as_str()) != lease.as_ref().map(JobLease::replica))
+            .map(|held| held.job);
         let jobs = past
             .into_iter()
-            .map(|status| Job {
-                status: interrupted(status),
-                started: Instant::now(),
-                cancel: Arc::new(AtomicBool::new(false)),
+            .filter(|status| Some(&status.id) != elsewhere.as_ref())
+            .map(|status| {
+                let was_running = status.state == JobState::Running;
+                let status = interrupted(status);
+                if let (true, Some(history)) = (was_running, &history) {
+                    history.save(&status.id, &status);
+                }
+                Job {
+                    status,
+                    started: Instant::now(),
+                    cancel: Arc::new(AtomicBool::new(false)),
+                    lease_lost: Arc::new(AtomicBool::new(false)),
+                }
             })
             .collect();
         Self {
@@ -228,6 +258,8 @@ impl JobRunner {
             train_threads,
             gate,
             history,
+            lease,
+            persisting: Mutex::new(()),
         }
     }
 
@@ -236,6 +268,9 @@ impl JobRunner {
         let Some(history) = &self.history else {
             return;
         };
+        // Snapshot and write as one step: the heartbeat's and the ending's writes cannot cross,
+        // so the last record written is the newest state.
+        let _one_writer = self.persisting.lock().unwrap_or_else(|p| p.into_inner());
         let status = self
             .lock()
             .iter()
@@ -289,7 +324,15 @@ impl JobRunner {
             });
         }
         let id = uuid::Uuid::new_v4().to_string();
+        if let Some(lease) = &self.lease {
+            lease.acquire(&id).map_err(|e| match e {
+                LeaseError::Held { job, .. } => JobError::Busy { id: job },
+                e => JobError::Lease(e),
+            })?;
+        }
         let cancel = Arc::new(AtomicBool::new(false));
+        let cancel_flag = cancel.clone();
+        let lease_lost = Arc::new(AtomicBool::new(false));
         let job = Job {
             status: JobStatus {
                 id: id.clone(),
@@ -314,15 +357,36 @@ impl JobRunner {
             },
             started: Instant::now(),
             cancel: cancel.clone(),
+            lease_lost: lease_lost.clone(),
         };
         let status = job.snapshot();
         let thread_state = state.clone();
         let thread_id = id.clone();
         let threads = self.train_threads;
-        std::thread::Builder::new()
+        let heartbeat = self
+            .lease
+            .clone()
+            .map(|lease| (lease, state.clone(), id.clone(), cancel.clone(), lease_lost));
+        let spawned = std::thread::Builder::new()
             .name("retrain".into())
-            .spawn(move || run_job(&thread_state, &thread_id, &model, &config, &cancel, threads))
-            .map_err(JobError::Thread)?;
+            .spawn(move || run_job(&thread_state, &thread_id, &model, &config, &cancel, threads));
+        if let Err(e) = spawned {
+            if let Some(lease) = &self.lease {
+                lease.release(&id);
+            }
+            return Err(JobError::Thread(e));
+        }
+        if let Some((lease, state, beat_id, cancel, lost)) = heartbeat {
+            // Without its heartbeat the lease lapses and other replicas read the job as failed:
+            // a job that cannot renew must not run on.
+            let spawned = std::thread::Builder::new()
+                .name("retrain-lease".into())
+                .spawn(move || heartbeat_loop(&state, &lease, &beat_id, &cancel, &lost));
+            if let Err(e) = spawned {
+                tracing::error!(job = %id, error = %e, "cannot start the lease heartbeat; cancelling");
+                cancel_flag.store(true, Ordering::Relaxed);
+            }
+        }
         jobs.push_back(job);
         if let Some(history) = &self.history {
             history.save(&status.id, &status);
@@ -342,36 +406,94 @@ impl JobRunner {
         Ok(status)
     }
 
-    /// The job's status; 404 for an unknown id.
+    /// The job's status (this replica's, or another's from the store); 404 for an unknown id.
     pub fn get(&self, id: &str) -> Result<JobStatus, JobError> {
-        self.lock()
+        let local = self
+            .lock()
             .iter()
             .find(|j| j.status.id == id)
-            .map(Job::snapshot)
+            .map(Job::snapshot);
+        local
+            .or_else(|| self.remote(id))
             .ok_or_else(|| JobError::Unknown(id.to_string()))
     }
 
-    /// Every kept job, newest first.
+    /// Every kept job of the store, this replica's and the others', newest first.
     pub fn list(&self) -> Vec<JobStatus> {
-        self.lock().iter().rev().map(Job::snapshot).collect()
+        let mut all: Vec<JobStatus> = self.lock().iter().map(Job::snapshot).collect();
+        if let Some(history) = &self.history {
+            let stored: Vec<JobStatus> = history.read_all();
+            for status in stored {
+                if !all.iter().any(|j| j.id == status.id) {
+                    all.push(self.resolve_remote(status));
+                }
+            }
+        }
+        all.sort_by(|a, b| b.submitted_at.cmp(&a.submitted_at));
+        all.truncate(KEPT_JOBS);
+        all
     }
 
-    /// Asks a running job to stop; 404 for an unknown id, 409 if it has finished.
+    /// A job another replica ran or runs, from its record in the store.
+    fn remote(&self, id: &str) -> Option<JobStatus> {
+        let status = self.history.as_ref()?.read::<JobStatus>(id)?;
+        Some(self.resolve_remote(status))
+    }
+
+    /// A stored record as it stands: one left `running` whose lease is gone was cut (its replica
+    /// died or stalled past the lease); that verdict is written back, so every replica agrees.
+    fn resolve_remote(&self, status: JobStatus) -> JobStatus {
+        let (Some(history), Some(lease)) = (&self.history, &self.lease) else {
+            return status;
+        };
+        if status.state != JobState::Running || lease.live_job().is_some_and(|l| l.job == status.id)
+        {
+            return status;
+        }
+        // An owner that ended wrote its final record before releasing the lease: read again.
+        let Some(again) = history.read::<JobStatus>(&status.id) else {
+            return status;
+        };
+        if again.state != JobState::Running {
+            return again;
+        }
+        let lapsed = lapsed(again, lease.ttl().as_secs_f64());
+        history.save(&lapsed.id, &lapsed);
+        lapsed
+    }
+
+    /// Asks a running job to stop (on this replica, or on the one running it through the store);
+    /// 404 for an unknown id, 409 if it has finished.
     pub fn cancel(&self, id: &str) -> Result<JobStatus, JobError> {
-        let jobs = self.lock();
-        let job = jobs
-            .iter()
-            .find(|j| j.status.id == id)
+        {
+            let jobs = self.lock();
+            if let Some(job) = jobs.iter().find(|j| j.status.id == id) {
+                if job.status.state != JobState::Running {
+                    return Err(JobError::Finished {
+                        id: id.to_string(),
+                        state: job.status.state,
+                    });
+                }
+                job.cancel.store(true, Ordering::Relaxed);
+                tracing::info!(job = %id, "retrain job cancellation requested");
+                return Ok(job.snapshot());
+            }
+        }
+        let mut status = self
+            .remote(id)
             .ok_or_else(|| JobError::Unknown(id.to_string()))?;
-        if job.status.state != JobState::Running {
+        if status.state != JobState::Running {
             return Err(JobError::Finished {
                 id: id.to_string(),
-                state: job.status.state,
+                state: status.state,
             });
         }
-        job.cancel.store(true, Ordering::Relaxed);
-        tracing::info!(job = %id, "retrain job cancellation requested");
-        Ok(job.snapshot())
+        if let Some(lease) = &self.lease {
+            lease.request_cancel(id).map_err(JobError::Lease)?;
+        }
+        tracing::info!(job = %id, "retrain job cancellation requested for another replica");
+        status.cancel_requested = true;
+        Ok(status)
     }
 
     /// Cancels the running job, if any (at shutdown).
@@ -383,6 +505,13 @@ impl JobRunner {
         {
             job.cancel.store(true, Ordering::Relaxed);
         }
+    }
+
+    fn lease_lost(&self, id: &str) -> bool {
+        self.lock()
+            .iter()
+            .find(|j| j.status.id == id)
+            .is_some_and(|j| j.lease_lost.load(Ordering::Relaxed))
     }
 
     fn update(&self, id: &str, f: impl FnOnce(&mut Job)) {
@@ -402,6 +531,60 @@ fn interrupted(mut status: JobStatus) -> JobStatus {
         );
     }
     status
+}
+
+/// A record whose replica stopped renewing its lease: failed, and nothing of it was activated.
+fn lapsed(mut status: JobStatus, ttl_s: f64) -> JobStatus {
+    status.state = JobState::Failed;
+    status.finished_at = Some(now_rfc3339());
+    status.error = Some(format!(
+        "the replica running the job stopped renewing its retrain lease (killed, or stalled \
+         for more than {ttl_s} s); nothing was activated"
+    ));
+    status
+}
+
+/// Renews the job's lease every third of its ttl while the job runs, publishes its progress to
+/// the store (for the other replicas) and picks up a cancel asked through another replica. A
+/// lost lease cancels the job, which then fails.
+fn heartbeat_loop(
+    state: &Arc<AppState>,
+    lease: &JobLease,
+    id: &str,
+    cancel: &AtomicBool,
+    lost: &AtomicBool,
+) {
+    let period = lease.ttl() / 3;
+    let step = std::time::Duration::from_millis(20).min(period);
+    let running = || {
+        state
+            .jobs
+            .get(id)
+            .is_ok_and(|s| s.state == JobState::Running)
+    };
+    loop {
+        let due = Instant::now() + period;
+        while Instant::now() < due {
+            if !running() {
+                return;
+            }
+            std::thread::sleep(step);
+        }
+        match lease.renew(id) {
+            Ok(()) => {}
+            Err(LeaseError::Lost { .. }) => {
+                tracing::error!(job = %id, "the retrain lease was lost; cancelling the job");
+                lost.store(true, Ordering::Relaxed);
+                cancel.store(true, Ordering::Relaxed);
+                return;
+            }
+            Err(e) => tracing::warn!(job = %id, error = %e, "cannot renew the retrain lease"),
+        }
+        if lease.cancel_requested(id) {
+            cancel.store(true, Ordering::Relaxed);
+        }
+        state.jobs.persist(id);
+    }
 }
 
 /// The job thread: trains, then saves, gates and maybe activates.
@@ -437,6 +620,11 @@ fn run_job(
         }
     }));
     let ending = match trained {
+        _ if jobs.lease_lost(id) => {
+            let ttl_s = jobs.lease.as_ref().map_or(0.0, |l| l.ttl().as_secs_f64());
+            let error = LeaseError::Lost { ttl_s }.to_string() + "; nothing was activated";
+            Ending::new(JobState::Failed, Some(error))
+        }
         // A cancel wins over whatever training returned after it.
         _ if cancel.load(Ordering::Relaxed) => Ending::new(JobState::Cancelled, None),
         Ok(Ok((outcome, gate))) => finish_trained(state, id, model, outcome, gate),
@@ -459,7 +647,11 @@ fn run_job(
         job.status.elapsed_s = job.started.elapsed().as_secs_f64();
         job.status.cancel_requested = job.cancel.load(Ordering::Relaxed);
     });
+    // The final record first, then the lease: a replica that finds the lease gone reads it.
     jobs.persist(id);
+    if let Some(lease) = &jobs.lease {
+        lease.release(id);
+    }
     tracing::info!(job = %id, state = ending.state.name(), "retrain job finished");
 }
 

@@ -31,6 +31,7 @@ pub mod diagnose;
 pub mod error;
 pub mod head_errors;
 pub mod job_history;
+pub mod job_lease;
 pub mod jobs;
 pub mod metrics;
 pub mod models;
@@ -40,6 +41,7 @@ pub mod shutdown;
 pub mod simulate;
 pub mod startup;
 pub mod state;
+pub mod store_sync;
 pub mod upload;
 
 use std::future::Future;
@@ -152,6 +154,10 @@ pub async fn run(
         tokio::time::sleep(drain_delay).await;
         tracing::info!("closed the listener; finishing in-flight requests");
     };
+    let poll = state
+        .limits
+        .store_poll
+        .map(|period| tokio::spawn(store_sync::poll(state.clone(), period)));
     let server = connections::serve(
         listener,
         app(state.clone()),
@@ -164,7 +170,7 @@ pub async fn run(
         }
         tokio::time::sleep(drain_delay + shutdown_timeout).await;
     };
-    tokio::select! {
+    let outcome = tokio::select! {
         () = server => {
             tracing::info!("all requests finished; stopped");
             Ok(())
@@ -181,5 +187,9 @@ pub async fn run(
                 ),
             ))
         }
+    };
+    if let Some(poll) = poll {
+        poll.abort();
     }
+    outcome
 }

@@ -16,6 +16,7 @@ use super::auth::{AdminToken, AuthFailures};
 use super::config::{Limits, ServeConfig};
 use super::datasets::DatasetStore;
 use super::job_history::JobHistory;
+use super::job_lease::JobLease;
 use super::jobs::JobRunner;
 use super::metrics::{Gauges, Metrics};
 use super::models::{ActiveModel, ModelName, ModelSource, ModelStore, ModelTable, UnknownModel};
@@ -104,6 +105,10 @@ impl AppState {
                 limits.train_threads,
                 limits.gate,
                 admin.then(|| JobHistory::new(&config.model_dir)),
+                admin.then(|| {
+                    let jobs_dir = JobHistory::new(&config.model_dir).dir().to_path_buf();
+                    JobLease::new(&jobs_dir, &limits.replica_id, limits.job_lease)
+                }),
             ),
             limits,
             models: ArcSwap::from_pointee(models),
@@ -201,6 +206,33 @@ impl AppState {
         registry.set_active(version)?;
         self.swap_in(name, model, ModelSource::Registry);
         Ok(())
+    }
+
+    /// Serves the version `name`'s pointer in the store names, unless it is served already (an
+    /// activation made through another replica); the version if it swapped.
+    pub fn adopt_stored(&self, name: &ModelName) -> Result<Option<String>, RegistryError> {
+        let registry = self.store.registry(name);
+        let served = |version: &str| {
+            self.models
+                .load()
+                .get(name)
+                .is_some_and(|m| m.source == ModelSource::Registry && m.model.version() == version)
+        };
+        // A cheap look first: most polls find nothing to do and take no lock.
+        match registry.active_version()? {
+            Some(version) if !served(&version) => {}
+            _ => return Ok(None),
+        }
+        let _one_at_a_time = self.lock_activation();
+        let Some(version) = registry.active_version()? else {
+            return Ok(None);
+        };
+        if served(&version) {
+            return Ok(None);
+        }
+        let model = registry.load(&version)?;
+        self.swap_in(name, model, ModelSource::Registry);
+        Ok(Some(version))
     }
 
     /// True once shutdown has begun.

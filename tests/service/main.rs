@@ -25,5 +25,6 @@ mod disk;
 mod gearbox;
 mod lifecycle;
 mod plausible;
+mod replicas;
 mod speed;
 mod support;
