@@ -37,9 +37,23 @@ pub fn sync_dir(dir: &Path) -> io::Result<()> {
     fs::File::open(dir)?.sync_all()
 }
 
+/// A temporary file older than this was left by a killed writer (a write takes seconds); a
+/// younger one may be another process's write in progress (replicas share a model store).
+pub const STALE_TEMP_AGE: std::time::Duration = std::time::Duration::from_secs(600);
+
+/// True if `path` was last modified longer than `age` ago.
+pub fn older_than(path: &Path, age: std::time::Duration) -> bool {
+    fs::metadata(path)
+        .and_then(|m| m.modified())
+        .ok()
+        .and_then(|t| t.elapsed().ok())
+        .is_some_and(|elapsed| elapsed >= age)
+}
+
 /// Removes the temporary files a killed writer left directly in `dir` (names made by this
-/// module), and returns how many it removed. A missing directory holds none.
-pub fn sweep_stale_temps(dir: &Path) -> io::Result<usize> {
+/// module, last modified at least `min_age` ago), and returns how many it removed. A missing
+/// directory holds none.
+pub fn sweep_stale_temps(dir: &Path, min_age: std::time::Duration) -> io::Result<usize> {
     let entries = match fs::read_dir(dir) {
         Ok(entries) => entries,
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(0),
@@ -50,7 +64,8 @@ pub fn sweep_stale_temps(dir: &Path) -> io::Result<usize> {
         let entry = entry?;
         let name = entry.file_name();
         let name = name.to_string_lossy();
-        if is_temp_name(&name) && entry.file_type()?.is_file() {
+        if is_temp_name(&name) && entry.file_type()?.is_file() && older_than(&entry.path(), min_age)
+        {
             fs::remove_file(entry.path())?;
             removed += 1;
         }
@@ -100,6 +115,7 @@ fn temp_name(file_name: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::time::Duration;
 
     fn scratch(name: &str) -> PathBuf {
         let dir = std::env::temp_dir().join(format!(
@@ -140,9 +156,14 @@ mod tests {
         fs::write(dir.join(temp_name("model.bin")), b"half").unwrap();
         fs::write(dir.join("model.bin"), b"whole").unwrap();
         fs::write(dir.join(".hidden"), b"keep").unwrap();
-        assert_eq!(sweep_stale_temps(&dir).unwrap(), 1);
-        assert_eq!(sweep_stale_temps(&dir).unwrap(), 0);
+        // Young: perhaps another process's write in progress.
+        assert_eq!(sweep_stale_temps(&dir, STALE_TEMP_AGE).unwrap(), 0);
+        assert_eq!(sweep_stale_temps(&dir, Duration::ZERO).unwrap(), 1);
+        assert_eq!(sweep_stale_temps(&dir, Duration::ZERO).unwrap(), 0);
         assert!(dir.join("model.bin").exists() && dir.join(".hidden").exists());
-        assert_eq!(sweep_stale_temps(&dir.join("absent")).unwrap(), 0);
+        assert_eq!(
+            sweep_stale_temps(&dir.join("absent"), Duration::ZERO).unwrap(),
+            0
+        );
     }
 }

@@ -204,7 +204,8 @@ impl DatasetStore {
         &self.dir
     }
 
-    /// Removes staging and half-deleted folders left by a crash (at startup).
+    /// Removes staging and half-deleted folders left by a crash (at startup), once untouched
+    /// for [`crate::atomic_file::STALE_TEMP_AGE`]: a younger one may be another replica's upload.
     pub fn remove_stale_uploads(&self) {
         let Ok(entries) = fs::read_dir(&self.dir) else {
             return;
@@ -212,7 +213,9 @@ impl DatasetStore {
         for entry in entries.flatten() {
             let name = entry.file_name();
             let name = name.to_string_lossy();
-            if name.starts_with(STAGING_PREFIX) || name.starts_with(DELETING_PREFIX) {
+            let stale =
+                crate::atomic_file::older_than(&entry.path(), crate::atomic_file::STALE_TEMP_AGE);
+            if stale && (name.starts_with(STAGING_PREFIX) || name.starts_with(DELETING_PREFIX)) {
                 tracing::info!(path = %entry.path().display(), "removing an interrupted upload");
                 let _ = fs::remove_dir_all(entry.path());
             }

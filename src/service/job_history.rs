@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
-use crate::atomic_file::{sweep_stale_temps, write_atomic};
+use crate::atomic_file::{sweep_stale_temps, write_atomic, STALE_TEMP_AGE};
 
 /// Job records kept on disk and in memory.
 pub const KEPT: usize = 50;
@@ -72,7 +72,7 @@ impl JobHistory {
     /// The newest [`KEPT`] records by `submitted_at` (RFC 3339 UTC, which sorts as text),
     /// oldest first; older ones and unreadable files are removed.
     pub fn load<T: DeserializeOwned>(&self, submitted_at: impl Fn(&T) -> &str) -> Vec<T> {
-        let _ = sweep_stale_temps(&self.dir);
+        let _ = sweep_stale_temps(&self.dir, STALE_TEMP_AGE);
         let Ok(entries) = fs::read_dir(&self.dir) else {
             return Vec::new();
         };

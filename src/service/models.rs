@@ -288,7 +288,8 @@ impl ModelStore {
         }
     }
 
-    /// Removes the temporary files a writer killed mid-write left in the registries (the
+    /// Removes the temporary files a writer killed mid-write left in the registries (older
+    /// than [`crate::atomic_file::STALE_TEMP_AGE`]: a younger one may be another replica's write) (the
     /// model directory, `versions/`, `named/*/` and their `versions/`); returns how many.
     /// A directory that cannot be swept is a warning: serving does not depend on it.
     pub fn sweep_stale_temps(&self) -> usize {
@@ -299,7 +300,8 @@ impl ModelStore {
         let mut removed = 0;
         for dir in dirs {
             for d in [dir.join(VERSIONS_DIR), dir] {
-                match crate::atomic_file::sweep_stale_temps(&d) {
+                match crate::atomic_file::sweep_stale_temps(&d, crate::atomic_file::STALE_TEMP_AGE)
+                {
                     Ok(n) => removed += n,
                     Err(e) => {
                         tracing::warn!(dir = %d.display(), error = %e, "cannot sweep stale temporary files")

@@ -40,7 +40,9 @@ pub fn check_model_dir_writable(model_dir: &Path) -> Result<(), UnwritableModelD
     fs::create_dir_all(model_dir).map_err(|e| fail(model_dir, e))?;
     let mut pending: Vec<PathBuf> = vec![model_dir.to_path_buf()];
     while let Some(dir) = pending.pop() {
-        let probe = dir.join(PROBE_FILE);
+        // Named per process: replicas starting together on one store must not remove each
+        // other's probe.
+        let probe = dir.join(format!("{PROBE_FILE}-{}", std::process::id()));
         atomic_file::write_atomic(&probe, b"")
             .and_then(|()| fs::remove_file(&probe))
             .map_err(|e| fail(&dir, e))?;

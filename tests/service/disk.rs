@@ -69,9 +69,19 @@ fn startup_sweeps_temporary_files_and_keeps_everything_else() {
         dir.join("versions").join(".v1.model.tmp-123-1"),
         plant.join(".v2.model.tmp-9-0"),
     ];
+    // Left by a writer killed an hour ago (a young one may be another replica's write).
+    let an_hour_ago = std::time::SystemTime::now() - std::time::Duration::from_secs(3600);
     for t in &temps {
         std::fs::write(t, b"half a file").unwrap();
+        std::fs::File::options()
+            .write(true)
+            .open(t)
+            .unwrap()
+            .set_modified(an_hour_ago)
+            .unwrap();
     }
+    let young = dir.join("versions").join(".v3.model.tmp-77-0");
+    std::fs::write(&young, b"being written by another replica").unwrap();
     let kept = [dir.join(".hidden"), dir.join("versions").join("notes.txt")];
     for k in &kept {
         std::fs::write(k, b"keep").unwrap();
@@ -80,7 +90,7 @@ fn startup_sweeps_temporary_files_and_keeps_everything_else() {
     for t in &temps {
         assert!(!t.exists(), "{} left", t.display());
     }
-    for k in &kept {
+    for k in kept.iter().chain([&young]) {
         assert!(k.exists(), "{} removed", k.display());
     }
     drop(state);
