@@ -26,7 +26,45 @@ tags:
   - name: diagnosis
   - name: operations
   - name: admin
+  - name: dashboard
 paths:
+  /:
+    get:
+      tags: [dashboard]
+      operationId: dashboard
+      summary: The browser dashboard for the plant's engineer (HTML, compiled into the binary)
+      description: Diagnose a CSV or JSON record or a simulated one (verdict, probabilities per window, spectrum with mesh orders, synchronous average), the models and their metrics, and the admin API (token held in the page's memory). Strict Content-Security-Policy; no external resources.
+      responses:
+        '200':
+          description: The page.
+          content:
+            text/html:
+              schema: {type: string}
+        '503': {$ref: '#/components/responses/Unavailable'}
+  /dashboard.js:
+    get:
+      tags: [dashboard]
+      operationId: dashboardScript
+      summary: The dashboard's script
+      responses:
+        '200':
+          description: JavaScript.
+          content:
+            text/javascript:
+              schema: {type: string}
+        '503': {$ref: '#/components/responses/Unavailable'}
+  /dashboard.css:
+    get:
+      tags: [dashboard]
+      operationId: dashboardStyles
+      summary: The dashboard's styles
+      responses:
+        '200':
+          description: CSS.
+          content:
+            text/css:
+              schema: {type: string}
+        '503': {$ref: '#/components/responses/Unavailable'}
   /diagnose:
     post:
       tags: [diagnosis]

@@ -5,6 +5,7 @@
 //! guard -> timeout -> in-flight cap (probes exempt) -> body timeouts -> route. The routes, one module each with its own `routes()` (the
 //! router and the contract test against openapi.yaml are both built from [`routes`]):
 //!
+//! - [`dashboard`]: `GET /`, the browser dashboard (HTML, CSS, JavaScript compiled in).
 //! - [`diagnose`]: `POST /diagnose`, parsing and diagnosis on a worker thread.
 //! - [`simulate`]: `GET|POST /simulate`, a synthetic record in the `/diagnose` request shape.
 //! - [`ops`]: `/health`, `/ready`, `/model`, `/metrics`.
@@ -26,6 +27,7 @@ pub mod auth;
 pub mod body;
 pub mod config;
 pub mod connections;
+pub mod dashboard;
 pub mod datasets;
 pub mod diagnose;
 pub mod error;
@@ -65,7 +67,8 @@ pub use state::{AppState, StartupError};
 /// Every route as (path template, handlers): the router is built from this list and the tests
 /// check it against openapi.yaml, so neither can gain a route the other lacks.
 pub fn routes(state: &Arc<AppState>) -> Vec<(&'static str, MethodRouter<Arc<AppState>>)> {
-    let mut all = diagnose::routes();
+    let mut all = dashboard::routes();
+    all.extend(diagnose::routes());
     all.extend(simulate::routes());
     all.extend(ops::routes());
     all.extend(admin::routes(state));
