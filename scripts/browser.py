@@ -15,6 +15,7 @@ from selenium.webdriver.support import expected_conditions as EC
 from selenium.webdriver.support.ui import WebDriverWait
 
 BASE, TOKEN, REAL, SHOTS = sys.argv[1:5]
+os.makedirs(SHOTS, exist_ok=True)
 failures = []
 
 

@@ -19,6 +19,7 @@ mod admin;
 mod auth;
 mod connections;
 mod contract;
+mod dashboard;
 mod datasets;
 mod diagnose;
 mod disk;
