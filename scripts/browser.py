@@ -102,8 +102,9 @@ try:
     set_value("token", TOKEN)
     by_id("token-go").click()
     wait.until(lambda d: "Recent jobs" in by_id("jobs").text or by_id("problem").is_displayed())
-    check("Versions of default" in by_id("model-versions").text or "registry" in by_id("model-versions").text,
-          "with the token the versions are listed")
+    listed = by_id("model-versions").text
+    check("Every model" in listed and "spectraquest" in listed and ("Versions of default" in listed or "registry" in listed),
+          "with the token every model name and the versions are listed")
     set_value("retrain-body", '{"runs_per_class": 200, "record_s": 1.0}')
     by_id("retrain-go").click()
     wait.until(lambda d: job_state()[0] == "running")

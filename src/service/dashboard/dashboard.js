@@ -387,7 +387,16 @@ async function showVersions(name) {
   const list = await api("GET", "/admin/models", { admin: true });
   const entry = (list.models || []).find((m) => m.model === name);
   const box = $("model-versions");
-  if (!entry) { box.replaceChildren(el("p", {}, `No registry for ${name}.`)); return; }
+  const names = el("table", {}, el("tr", {}, ...["model", "active version", "versions", ""].map((h) => el("th", { class: "label" }, h))));
+  for (const m of list.models || []) {
+    const show = el("button", { type: "button", class: "secondary" }, "Show");
+    show.addEventListener("click", () => { $("model-name").value = m.model; showModel(); });
+    const active = m.active ? (m.active.version || m.active) : (m.fallback ? (m.fallback.version || "fallback") : "—");
+    names.append(el("tr", {}, el("td", { class: "label" }, m.model), el("td", { class: "label" }, typeof active === "string" ? active : JSON.stringify(active)),
+      el("td", { class: "label" }, (m.versions || []).length), el("td", {}, show)));
+  }
+  const all = [el("h3", {}, "Every model"), names];
+  if (!entry) { box.replaceChildren(...all, el("p", {}, `No registry for ${name}.`)); return; }
   const t = el("table", {}, el("tr", {}, el("th", { class: "label" }, "version"), el("th", {}, "held-out accuracy"), el("th", { class: "label" }, "modified"), el("th", {}, "")));
   for (const v of entry.versions || []) {
     const cell = el("td", {});
@@ -402,7 +411,7 @@ async function showVersions(name) {
     } else cell.append(v.error);
     t.append(el("tr", {}, el("td", { class: "label" }, v.version), el("td", {}, v.held_out_accuracy != null ? pct(v.held_out_accuracy) : "—"), el("td", { class: "label" }, v.modified || ""), cell));
   }
-  box.replaceChildren(el("h3", {}, `Versions of ${name}`), t);
+  box.replaceChildren(...all, el("h3", {}, `Versions of ${name}`), t);
 }
 
 // ---- Admin -------------------------------------------------------------------------------------
