@@ -567,7 +567,7 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     Unprocessable:
-      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound or spikes that dominate a record; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines); the detail says what is needed.
+      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound or spikes that dominate a record; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines; `speed-drift` for a record whose speed changes within it); the detail says what is needed.
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
@@ -747,10 +747,10 @@ components:
             pinion_teeth: {type: integer, minimum: 1, maximum: 200, default: 19}
             gear_teeth: {type: integer, minimum: 1, maximum: 1000, default: 48}
             module_mm: {type: number, minimum: 0.2, maximum: 50}
-            pressure_angle_deg: {type: number, exclusiveMinimum: 0, maximum: 45, default: 20}
+            pressure_angle_deg: {type: number, minimum: 0, exclusiveMinimum: true, maximum: 45, default: 20}
             face_width_mm: {type: number, minimum: 0.5, maximum: 2000}
-            addendum_coefficient: {type: number, exclusiveMinimum: 0, default: 1}
-            dedendum_coefficient: {type: number, exclusiveMinimum: 0, default: 1.25}
+            addendum_coefficient: {type: number, minimum: 0, exclusiveMinimum: true, default: 1}
+            dedendum_coefficient: {type: number, minimum: 0, exclusiveMinimum: true, default: 1.25}
         material:
           type: object
           additionalProperties: false
@@ -762,22 +762,22 @@ components:
           additionalProperties: false
           description: 'The 6-DOF parameters (SI units, names as in the simulator''s parameters); each is a number or null (derived or assumed).'
           properties:
-            pinion_mass_kg: {type: [number, 'null']}
-            gear_mass_kg: {type: [number, 'null']}
-            pinion_inertia_kg_m2: {type: [number, 'null']}
-            gear_inertia_kg_m2: {type: [number, 'null']}
-            motor_inertia_kg_m2: {type: [number, 'null']}
-            load_inertia_kg_m2: {type: [number, 'null']}
-            input_coupling_stiffness_nm_per_rad: {type: [number, 'null']}
-            output_coupling_stiffness_nm_per_rad: {type: [number, 'null']}
-            input_coupling_damping_nms_per_rad: {type: [number, 'null']}
-            output_coupling_damping_nms_per_rad: {type: [number, 'null']}
-            pinion_bearing_stiffness_n_per_m: {type: [number, 'null']}
-            gear_bearing_stiffness_n_per_m: {type: [number, 'null']}
-            pinion_bearing_damping_ns_per_m: {type: [number, 'null']}
-            gear_bearing_damping_ns_per_m: {type: [number, 'null']}
-            mesh_damping_s: {type: [number, 'null']}
-            damping_ratio: {type: [number, 'null'], minimum: 0, maximum: 1}
+            pinion_mass_kg: {type: number, nullable: true}
+            gear_mass_kg: {type: number, nullable: true}
+            pinion_inertia_kg_m2: {type: number, nullable: true}
+            gear_inertia_kg_m2: {type: number, nullable: true}
+            motor_inertia_kg_m2: {type: number, nullable: true}
+            load_inertia_kg_m2: {type: number, nullable: true}
+            input_coupling_stiffness_nm_per_rad: {type: number, nullable: true}
+            output_coupling_stiffness_nm_per_rad: {type: number, nullable: true}
+            input_coupling_damping_nms_per_rad: {type: number, nullable: true}
+            output_coupling_damping_nms_per_rad: {type: number, nullable: true}
+            pinion_bearing_stiffness_n_per_m: {type: number, nullable: true}
+            gear_bearing_stiffness_n_per_m: {type: number, nullable: true}
+            pinion_bearing_damping_ns_per_m: {type: number, nullable: true}
+            gear_bearing_damping_ns_per_m: {type: number, nullable: true}
+            mesh_damping_s: {type: number, nullable: true}
+            damping_ratio: {type: number, nullable: true, minimum: 0, maximum: 1}
     SpeedProfile:
       description: >-
         constant; ramp (constant through the transient, then linear from speed_hz at the record's
@@ -863,14 +863,15 @@ components:
                 required: [name]
                 properties:
                   name: {type: string}
-                  crack_depth_mm: {type: [number, 'null'], description: 'Absent for a fault of unknown extent (a measured broken tooth).'}
+                  crack_depth_mm: {type: number, nullable: true, description: 'Absent for a fault of unknown extent (a measured broken tooth).'}
             input_contract: {$ref: '#/components/schemas/InputContract'}
             selected_features:
               type: array
               items: {type: string}
             training: {type: object}
             gearbox:
-              type: [object, 'null']
+              type: object
+              nullable: true
               description: 'The simulated gearbox resolved: pair and material in SI units, the 6-DOF parameters, provenance (each parameter given, derived or assumed_table1), contact_ratio, max_crack_depth_mm, mesh_order. Null for a model learnt from recordings.'
             metrics: {type: object}
     JobStatus:
@@ -1054,8 +1055,8 @@ components:
             required: [name]
             properties:
               name: {type: string}
-              crack_depth_mm: {type: [number, 'null'], description: 'Absent or null: a fault of unknown extent (recordings only).'}
-              crack_depth_fraction: {type: [number, 'null'], description: 'The depth as a fraction (0 to 1) of the deepest root crack the gearbox''s pinion takes, instead of crack_depth_mm.'}
+              crack_depth_mm: {type: number, nullable: true, description: 'Absent or null: a fault of unknown extent (recordings only).'}
+              crack_depth_fraction: {type: number, nullable: true, description: 'The depth as a fraction (0 to 1) of the deepest root crack the gearbox''s pinion takes, instead of crack_depth_mm.'}
         runs_per_class: {type: integer, minimum: 0}
         held_out_fraction: {type: number}
         operating: {type: object}

@@ -179,6 +179,8 @@ pub enum Kind {
     ImplausibleRecord,
     /// 422 `no-mesh-line`: the shaft speed cannot be read from the record's mesh lines.
     NoMeshLine,
+    /// 422 `speed-drift`: the shaft speed changes within the record.
+    SpeedDrift,
     /// 409 `conflict`.
     Conflict,
     /// 507 `insufficient-storage`: the disk or the quota is full.
@@ -201,7 +203,8 @@ impl Kind {
             | Kind::Unprocessable
             | Kind::InvalidRecording
             | Kind::ImplausibleRecord
-            | Kind::NoMeshLine => StatusCode::UNPROCESSABLE_ENTITY,
+            | Kind::NoMeshLine
+            | Kind::SpeedDrift => StatusCode::UNPROCESSABLE_ENTITY,
             Kind::BodyTooLarge => StatusCode::PAYLOAD_TOO_LARGE,
             Kind::BodyTimeout => StatusCode::REQUEST_TIMEOUT,
             Kind::Overloaded | Kind::TooManyAuthFailures => StatusCode::TOO_MANY_REQUESTS,
@@ -237,6 +240,7 @@ impl Kind {
             Kind::InvalidRecording => "invalid-recording",
             Kind::ImplausibleRecord => "implausible-record",
             Kind::NoMeshLine => "no-mesh-line",
+            Kind::SpeedDrift => "speed-drift",
             Kind::Conflict => "conflict",
             Kind::InsufficientStorage => "insufficient-storage",
             Kind::StorageUnavailable => "storage-unavailable",
@@ -296,6 +300,7 @@ fn diagnose_kind(e: &DiagnoseError) -> Kind {
         | DiagnoseError::ImplausibleRecord { .. }
         | DiagnoseError::NonFiniteFeatures { .. } => Kind::ImplausibleRecord,
         DiagnoseError::NoMeshLine { .. } => Kind::NoMeshLine,
+        DiagnoseError::SpeedDrift { .. } => Kind::SpeedDrift,
         DiagnoseError::InRecord { source, .. } => diagnose_kind(source),
         _ => Kind::Unprocessable,
     }

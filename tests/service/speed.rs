@@ -166,3 +166,56 @@ async fn white_noise_has_no_mesh_line_and_is_refused() {
     }
     server.shutdown().await;
 }
+
+/// A 1 s record whose speed follows `profile` about the true speed.
+async fn drifting(server: &Server, profile: Value, crack_depth_mm: f64, seed: u64) -> Value {
+    let r = server
+        .post_json(
+            "/simulate",
+            "/simulate",
+            &json!({"crack_depth_mm": crack_depth_mm, "seed": seed, "snr_db": 20,
+                    "duration_s": 1.0, "speed_hz": TRUE_HZ, "speed_profile": profile}),
+        )
+        .await;
+    assert_eq!(r.status, 200, "{:?}", r.body);
+    r.body
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_record_whose_speed_drifts_is_refused_not_called_cracked() {
+    let server = Server::start(config("speed-drift")).await;
+    // +-2 % over the record (it read every healthy record as cracked) and a 1 % ramp.
+    let profiles = [
+        json!({"kind": "sinusoidal", "relative_amplitude": 0.02, "period_s": 1.2}),
+        json!({"kind": "ramp", "relative_change": 0.01}),
+    ];
+    for (i, profile) in profiles.into_iter().enumerate() {
+        let body = drifting(&server, profile.clone(), 0.0, 40 + i as u64).await;
+        for off in [Some(0.0), None] {
+            let r = server
+                .post_json("/diagnose", "/diagnose", &with_speed(&body, off))
+                .await;
+            assert_eq!(r.status, 422, "{profile}: {}", r.body);
+            assert_eq!(
+                r.body["type"], "urn:gearbox-diag:problem:speed-drift",
+                "{}",
+                r.body
+            );
+            assert!(r.body["detail"].as_str().unwrap().contains("first half"));
+        }
+    }
+    // Steady records, down to 5 dB, healthy or cracked, are not refused.
+    for (depth, snr, seed) in [
+        (0.0, None, 1),
+        (0.0, Some(5.0), 2),
+        (3.1, Some(5.0), 3),
+        (1.3, Some(10.0), 4),
+    ] {
+        let body = record(&server, depth, snr, seed).await;
+        let r = server
+            .post_json("/diagnose", "/diagnose", &with_speed(&body, None))
+            .await;
+        assert_eq!(r.status, 200, "{depth} mm at {snr:?} dB: {}", r.body);
+    }
+    server.shutdown().await;
+}

@@ -14,7 +14,10 @@
 //!   a model that knows no trained range refuses (`MissingShaftSpeed`) rather than guess.
 //!
 //! A record in which no credible comb of mesh lines is found is refused (`NoMeshLine`, 422):
-//! a verdict at an unverified speed could be confidently wrong. A model in per-sample units
+//! a verdict at an unverified speed could be confidently wrong. So is a record whose speed
+//! drifts (`SpeedDrift`, 422): the mesh lines of its two halves, each searched around the
+//! chosen speed, give speeds more than [`MAX_SPEED_DRIFT`] apart (a +-2 % fluctuation made every
+//! healthy record read cracked). Records shorter than 2 x [`MIN_DRIFT_HALF_S`] are not checked. A model in per-sample units
 //! keeps the old rules: the given speed, as given.
 
 use super::contract::PreparedRecord;
@@ -58,6 +61,14 @@ impl ChosenSpeed {
         }
     }
 }
+
+/// Largest relative difference of the speeds of a record's two halves that still counts as one
+/// steady speed. Steady records, clean to 5 dB, differ by 1e-5 or less; a +-2 % sinusoidal
+/// fluctuation over the record gives about 2.5 %, a 1 % ramp 0.5 %.
+pub const MAX_SPEED_DRIFT: f64 = 0.003;
+
+/// Shortest half, seconds, whose speed is checked: with less the estimate of a half is coarse.
+pub const MIN_DRIFT_HALF_S: f64 = 0.25;
 
 fn relative(a: f64, b: f64) -> f64 {
     (a / b - 1.0).abs()
@@ -118,6 +129,17 @@ impl DiagnosisModel {
                 pinion_teeth: teeth,
             });
         }
+        if let Some((first_hz, second_hz)) = search.halves(chosen.hz) {
+            let drift = relative(first_hz, second_hz);
+            if drift > MAX_SPEED_DRIFT {
+                return Err(DiagnoseError::SpeedDrift {
+                    first_hz,
+                    second_hz,
+                    drift_percent: 100.0 * drift,
+                    limit_percent: 100.0 * MAX_SPEED_DRIFT,
+                });
+            }
+        }
         record.warnings.extend(warnings);
         record.shaft_speed_hz = Some(chosen.hz);
         Ok(Some(chosen))
@@ -149,6 +171,28 @@ impl Search<'_> {
             },
             (reason, _) => DiagnoseError::NoMeshLine { reason },
         })
+    }
+
+    /// The refined mesh-line speeds of the record's first and second halves, each searched
+    /// around `around_hz`; `None` for a record too short to check or a half without mesh lines
+    /// (the whole record's search has already judged those).
+    fn halves(&self, around_hz: f64) -> Option<(f64, f64)> {
+        let n = self.channels.iter().map(|c| c.len()).min()?;
+        let half = n / 2;
+        if (half as f64) < MIN_DRIFT_HALF_S * self.fs {
+            return None;
+        }
+        let speed = |from: usize| {
+            let parts: Vec<&[f64]> = self
+                .channels
+                .iter()
+                .map(|c| &c[from..from + half])
+                .collect();
+            estimate_shaft_speed(&parts, self.fs, self.teeth, SpeedPrior::Given(around_hz))
+                .ok()
+                .map(|e| e.shaft_speed_hz)
+        };
+        Some((speed(0)?, speed(half)?))
     }
 
     /// The tachometer's speed, cross-checked against the mesh lines and the given speed.
