@@ -201,7 +201,7 @@ async fn a_record_whose_speed_drifts_is_refused_not_called_cracked() {
                 "{}",
                 r.body
             );
-            assert!(r.body["detail"].as_str().unwrap().contains("first half"));
+            assert!(r.body["detail"].as_str().unwrap().contains("parts give"));
         }
     }
     // Steady records, down to 5 dB, healthy or cracked, are not refused.

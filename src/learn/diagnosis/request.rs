@@ -189,22 +189,25 @@ pub enum DiagnoseError {
         /// What the search found.
         reason: SpeedError,
     },
-    /// The shaft speed changes within the record: its halves' mesh lines give speeds further
-    /// apart than [`super::speed::MAX_SPEED_DRIFT`]. The synchronous average assumes one speed;
-    /// on a drifting record it smears the mesh lines, and a healthy gearbox reads cracked.
+    /// The shaft speed changes within the record: the mesh lines of its parts (up to four, of at
+    /// least [`super::speed::MIN_DRIFT_PART_S`]) give speeds further apart than
+    /// [`super::speed::MAX_SPEED_DRIFT`]. The synchronous average assumes one speed; on a
+    /// drifting record it smears the mesh lines, and a healthy gearbox reads cracked.
     #[error(
-        "the shaft speed changes within the record: the mesh lines of its first half give \
-         {first_hz:.4} Hz, of its second half {second_hz:.4} Hz ({drift_percent:.2} % apart, more \
-         than the {limit_percent} % this model averages over); no verdict is given, since one \
-         from a smeared average could be confidently wrong: send a stretch at a steadier speed, \
-         or a shorter record"
+        "the shaft speed changes within the record: the mesh lines of its {parts} parts give \
+         {lowest_hz:.4} to {highest_hz:.4} Hz ({drift_percent:.2} % apart, more than the \
+         {limit_percent} % this model averages over); no verdict is given, since one from a \
+         smeared average could be confidently wrong: send a stretch at a steadier speed, or a \
+         shorter record"
     )]
     SpeedDrift {
-        /// Speed of the first half, Hz.
-        first_hz: f64,
-        /// Speed of the second half, Hz.
-        second_hz: f64,
-        /// Their difference, % of the second.
+        /// Parts the record was cut into.
+        parts: usize,
+        /// The slowest part's speed, Hz.
+        lowest_hz: f64,
+        /// The fastest part's speed, Hz.
+        highest_hz: f64,
+        /// Their difference, % of the slowest.
         drift_percent: f64,
         /// The limit, %.
         limit_percent: f64,

@@ -15,9 +15,10 @@
 //!
 //! A record in which no credible comb of mesh lines is found is refused (`NoMeshLine`, 422):
 //! a verdict at an unverified speed could be confidently wrong. So is a record whose speed
-//! drifts (`SpeedDrift`, 422): the mesh lines of its two halves, each searched around the
-//! chosen speed, give speeds more than [`MAX_SPEED_DRIFT`] apart (a +-2 % fluctuation made every
-//! healthy record read cracked). Records shorter than 2 x [`MIN_DRIFT_HALF_S`] are not checked. A model in per-sample units
+//! drifts (`SpeedDrift`, 422): the mesh lines of its parts (up to four), each searched around
+//! the chosen speed, give speeds more than [`MAX_SPEED_DRIFT`] apart (a +-2 % fluctuation made
+//! every healthy record read cracked). Records shorter than 2 x [`MIN_DRIFT_PART_S`] are not
+//! checked; a fluctuation faster than the parts (several periods per part) is not seen. A model in per-sample units
 //! keeps the old rules: the given speed, as given.
 
 use super::contract::PreparedRecord;
@@ -62,13 +63,17 @@ impl ChosenSpeed {
     }
 }
 
-/// Largest relative difference of the speeds of a record's two halves that still counts as one
-/// steady speed. Steady records, clean to 5 dB, differ by 1e-5 or less; a +-2 % sinusoidal
-/// fluctuation over the record gives about 2.5 %, a 1 % ramp 0.5 %.
+/// Largest relative difference of the speeds of a record's parts that still counts as one
+/// steady speed. Steady records, clean to 5 dB, differ by about 1e-4 or less; a +-2 % sinusoidal
+/// fluctuation over the record gives 2-3 % between its quarters, a 1 % ramp 0.75 %.
 pub const MAX_SPEED_DRIFT: f64 = 0.003;
 
-/// Shortest half, seconds, whose speed is checked: with less the estimate of a half is coarse.
-pub const MIN_DRIFT_HALF_S: f64 = 0.25;
+/// Shortest part, seconds, whose speed is measured: with less the estimate of a part is coarse.
+pub const MIN_DRIFT_PART_S: f64 = 0.25;
+
+/// At most this many parts (quarters: a sinusoid of one period per record, whatever its phase,
+/// moves between them; halves miss one whose halves balance).
+const MAX_DRIFT_PARTS: usize = 4;
 
 fn relative(a: f64, b: f64) -> f64 {
     (a / b - 1.0).abs()
@@ -129,12 +134,16 @@ impl DiagnosisModel {
                 pinion_teeth: teeth,
             });
         }
-        if let Some((first_hz, second_hz)) = search.halves(chosen.hz) {
-            let drift = relative(first_hz, second_hz);
+        let parts = search.parts(chosen.hz);
+        if parts.len() >= 2 {
+            let lowest_hz = parts.iter().copied().fold(f64::INFINITY, f64::min);
+            let highest_hz = parts.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let drift = highest_hz / lowest_hz - 1.0;
             if drift > MAX_SPEED_DRIFT {
                 return Err(DiagnoseError::SpeedDrift {
-                    first_hz,
-                    second_hz,
+                    parts: parts.len(),
+                    lowest_hz,
+                    highest_hz,
                     drift_percent: 100.0 * drift,
                     limit_percent: 100.0 * MAX_SPEED_DRIFT,
                 });
@@ -173,26 +182,30 @@ impl Search<'_> {
         })
     }
 
-    /// The refined mesh-line speeds of the record's first and second halves, each searched
-    /// around `around_hz`; `None` for a record too short to check or a half without mesh lines
-    /// (the whole record's search has already judged those).
-    fn halves(&self, around_hz: f64) -> Option<(f64, f64)> {
-        let n = self.channels.iter().map(|c| c.len()).min()?;
-        let half = n / 2;
-        if (half as f64) < MIN_DRIFT_HALF_S * self.fs {
-            return None;
+    /// The refined mesh-line speeds of the record's parts (up to [`MAX_DRIFT_PARTS`] of at least
+    /// [`MIN_DRIFT_PART_S`]), each searched around `around_hz`; empty for a record too short to
+    /// cut in two. A part without credible mesh lines is left out (the whole record's search has
+    /// judged the record).
+    fn parts(&self, around_hz: f64) -> Vec<f64> {
+        let n = self.channels.iter().map(|c| c.len()).min().unwrap_or(0);
+        let fit = (n as f64 / (MIN_DRIFT_PART_S * self.fs)).floor() as usize;
+        let count = fit.min(MAX_DRIFT_PARTS);
+        if count < 2 {
+            return Vec::new();
         }
-        let speed = |from: usize| {
-            let parts: Vec<&[f64]> = self
-                .channels
-                .iter()
-                .map(|c| &c[from..from + half])
-                .collect();
-            estimate_shaft_speed(&parts, self.fs, self.teeth, SpeedPrior::Given(around_hz))
-                .ok()
-                .map(|e| e.shaft_speed_hz)
-        };
-        Some((speed(0)?, speed(half)?))
+        let len = n / count;
+        (0..count)
+            .filter_map(|k| {
+                let parts: Vec<&[f64]> = self
+                    .channels
+                    .iter()
+                    .map(|c| &c[k * len..(k + 1) * len])
+                    .collect();
+                estimate_shaft_speed(&parts, self.fs, self.teeth, SpeedPrior::Given(around_hz))
+                    .ok()
+                    .map(|e| e.shaft_speed_hz)
+            })
+            .collect()
     }
 
     /// The tachometer's speed, cross-checked against the mesh lines and the given speed.
