@@ -267,6 +267,7 @@ paths:
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
         '422': {$ref: '#/components/responses/Unprocessable'}
         '503': {$ref: '#/components/responses/Unavailable'}
+        '507': {$ref: '#/components/responses/InsufficientStorage'}
   /admin/jobs:
     get:
       tags: [admin]
@@ -310,11 +311,11 @@ paths:
     delete:
       tags: [admin]
       operationId: cancelJob
-      summary: Ask a running job to stop
+      summary: Ask a running job to stop (on this replica, or on the one running it, through the store)
       security: [{bearerAuth: []}]
       responses:
         '202':
-          description: Cancellation requested; the job ends as `cancelled` shortly.
+          description: Cancellation requested; the job ends as `cancelled` shortly (a job of another replica at that replica's next lease renewal).
           content:
             application/json:
               schema: {$ref: '#/components/schemas/JobStatus'}
@@ -323,6 +324,7 @@ paths:
         '404': {$ref: '#/components/responses/NotFound'}
         '409': {$ref: '#/components/responses/Conflict'}
         '503': {$ref: '#/components/responses/Unavailable'}
+        '507': {$ref: '#/components/responses/InsufficientStorage'}
   /admin/models:
     get:
       tags: [admin]
