@@ -2,6 +2,7 @@
 """The dashboard in headless Chromium; `scripts/browser-test` starts the server and says what
 is checked. Usage: browser.py BASE_URL TOKEN REAL_DATA_DIR SCREENSHOT_DIR. Exits 1 on a failure."""
 
+import json
 import os
 import sys
 import time
@@ -15,6 +16,14 @@ from selenium.webdriver.support import expected_conditions as EC
 from selenium.webdriver.support.ui import WebDriverWait
 
 BASE, TOKEN, REAL, SHOTS = sys.argv[1:5]
+# Two classes, few short runs: trains in seconds; noise bands so the gate scores each.
+TINY = {
+    "seed": 9, "classes": [{"name": "healthy", "crack_depth_mm": 0.0}, {"name": "crack_3.1mm", "crack_depth_mm": 3.1}],
+    "runs_per_class": 6, "held_out_fraction": 0.34, "record_s": 0.1, "transient_s": 0.05,
+    "variation": {"snr_db": [20.0, 10.0], "initial_perturbation": 0.02},
+    "svm": {"folds": 2, "c_grid": [10.0], "gamma_scale_grid": [1.0], "windows_per_run": 2},
+    "selection": {"enabled": False}, "depth": {"enabled": False, "extra_runs": 0}, "report_pairs": [],
+}
 os.makedirs(SHOTS, exist_ok=True)
 failures = []
 
@@ -116,6 +125,21 @@ try:
     check(state == "cancelled", "cancelled from the page: " + text[:100])
     driver.execute_script("document.getElementById('admin').scrollIntoView()")
     driver.save_screenshot(os.path.join(SHOTS, "dashboard-admin.png"))
+
+    # A small model trained to the end: its accuracy against SNR from the job's gate.
+    set_value("retrain-model", "tiny")
+    set_value("retrain-body", json.dumps(TINY))
+    by_id("retrain-go").click()
+    wait.until(lambda d: job_state()[0] not in ("running", None))
+    state, text = job_state()
+    check(state == "succeeded", "a tiny retrain for `tiny` ran to the end: " + text[:120])
+    set_value("model-name", "tiny")
+    by_id("model-name").send_keys(Keys.ENTER)
+    wait.until(lambda d: len(d.find_elements(By.ID, "chart-gate-snr")) > 0 or "no gate scores" in by_id("model-versions").text)
+    paths = driver.find_elements(By.CSS_SELECTOR, "#chart-gate-snr path")
+    check(len(paths) >= 1 and "20 dB" in by_id("model-versions").text, f"accuracy against SNR drawn for the trained model ({len(paths)} series)")
+    driver.execute_script("document.getElementById('models').scrollIntoView()")
+    driver.save_screenshot(os.path.join(SHOTS, "dashboard-models.png"))
     check(TOKEN not in driver.current_url, "the token is not in the URL")
     stored = driver.execute_script("return JSON.stringify(localStorage) + JSON.stringify(sessionStorage) + document.cookie")
     check(TOKEN not in stored, "the token is in no storage or cookie")

@@ -365,8 +365,34 @@ async function showModel(event) {
     } else {
       box.replaceChildren(...parts);
     }
-    if (token) await showVersions(name); else $("model-versions").replaceChildren(el("p", {}, "Type the admin token to list versions and activate one."));
+    if (token) {
+      await showVersions(name);
+      await showGateBySnr(m.version);
+    } else {
+      $("model-versions").replaceChildren(el("p", {}, "Type the admin token to list versions and activate one."));
+    }
   });
+}
+
+/** Accuracy against SNR from the quality gate of the job that trained `version` (its fresh
+ * runs, scored clean and at every SNR band of the recipe, beside the model it replaced). */
+async function showGateBySnr(version) {
+  const list = await api("GET", "/admin/jobs", { admin: true });
+  const job = (list.jobs || []).find((j) => j.model_version === version && j.gate);
+  const box = el("div", { id: "gate-snr" });
+  $("model-versions").append(box);
+  if (!job) {
+    box.append(el("p", {}, "Accuracy against SNR: this version was not trained by a retrain job kept here, so no gate scores are recorded " +
+      "(the shipped models' are in docs/evaluation.md, made by gearbox-diag evaluate)."));
+    return;
+  }
+  const bands = job.gate.challenger.by_snr;
+  const series = [{ name: `this version (${job.gate.runs} gate runs)`, color: "#0969da", xs: bands.map((_, i) => i), ys: bands.map((b) => b.accuracy) }];
+  const champion = job.gate.champion;
+  if (champion) series.push({ name: `the model it replaced (${champion.version})`, color: "#bf8700", xs: champion.by_snr.map((_, i) => i), ys: champion.by_snr.map((b) => b.accuracy) });
+  const chart = el("div", { class: "chart", id: "chart-gate-snr" });
+  box.append(el("h3", {}, "Accuracy against SNR (record accuracy on the quality gate's fresh runs)"), chart);
+  plot(chart, series, { xlabel: "SNR band: " + bands.map((b, i) => `${i} = ${b.name}`).join(", "), ylabel: "accuracy", ymin: 0, ymax: 1, points: true });
 }
 
 function confusionTable(c) {
