@@ -161,14 +161,22 @@ fn cracked(gearbox: &ResolvedGearbox, crack_depth_mm: f64) -> GearboxSpec {
 pub struct StiffnessTables(HashMap<u64, MeshStiffnessTable>);
 
 impl StiffnessTables {
-    /// Builds the tables the runs need (in parallel).
-    pub fn for_runs(gearbox: &ResolvedGearbox, runs: &[RunSpec]) -> Result<Self, LearnError> {
+    /// Builds the tables the runs need (in parallel); a cancel is honoured between tables (a
+    /// job's first seconds are these tables, so a cancel must not wait for all of them).
+    pub fn for_runs(
+        gearbox: &ResolvedGearbox,
+        runs: &[RunSpec],
+        cancel: &AtomicBool,
+    ) -> Result<Self, LearnError> {
         let mut depths: Vec<f64> = runs.iter().map(|r| r.crack_depth_mm).collect();
         depths.sort_by(f64::total_cmp);
         depths.dedup();
         let tables = depths
             .par_iter()
             .map(|&d| {
+                if cancel.load(Ordering::Relaxed) {
+                    return Err(LearnError::Cancelled);
+                }
                 cracked(gearbox, d)
                     .stiffness_table(MeshStiffnessTable::DEFAULT_POINTS_PER_REVOLUTION)
                     .map(|t| (d.to_bits(), t))
@@ -249,7 +257,7 @@ pub fn simulate_runs(
     cancel: &AtomicBool,
 ) -> Result<Vec<Record>, LearnError> {
     let gearbox = config.resolved_gearbox()?;
-    let tables = StiffnessTables::for_runs(&gearbox, runs)?;
+    let tables = StiffnessTables::for_runs(&gearbox, runs, cancel)?;
     let done = AtomicUsize::new(0);
     runs.par_iter()
         .map(|run| {

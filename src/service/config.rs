@@ -112,7 +112,8 @@ pub struct ServeConfig {
     /// of it); a replica that dies mid-job has its job read as failed after that.
     #[arg(long, env = "GEARBOX_JOB_LEASE_S", default_value_t = 10.0)]
     pub job_lease_s: f64,
-    /// This replica's name in the store's retrain lease (default: host name and process id).
+    /// This replica's name in the store's retrain lease, unique among the replicas of a store
+    /// (default: host name and process id).
     #[arg(long, env = "GEARBOX_REPLICA_ID")]
     pub replica_id: Option<String>,
     /// Log line format (the level comes from RUST_LOG, default info).

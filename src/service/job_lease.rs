@@ -133,10 +133,15 @@ impl JobLease {
         self.current().filter(|l| l.is_live(now_unix_ms()))
     }
 
-    /// Takes the lease for `job`: refused while another job's lease is live.
-    pub fn acquire(&self, job: &str) -> Result<(), LeaseError> {
+    /// Takes the lease for `job`: refused while another job's lease is live, unless `stale`
+    /// says that lease is over (this replica's job that has ended and not yet released it).
+    pub fn acquire(
+        &self,
+        job: &str,
+        stale: impl Fn(&LeaseRecord) -> bool,
+    ) -> Result<(), LeaseError> {
         self.locked(|| match self.live_job() {
-            Some(held) if held.job != job => Err(LeaseError::Held {
+            Some(held) if held.job != job && !stale(&held) => Err(LeaseError::Held {
                 job: held.job,
                 replica: held.replica,
             }),
@@ -259,8 +264,8 @@ mod tests {
         let dir = scratch("one");
         let a = JobLease::new(&dir, "a", Duration::from_millis(200));
         let b = JobLease::new(&dir, "b", Duration::from_millis(200));
-        a.acquire("job-1").unwrap();
-        match b.acquire("job-2") {
+        a.acquire("job-1", |_| false).unwrap();
+        match b.acquire("job-2", |_| false) {
             Err(LeaseError::Held { job, replica }) => {
                 assert_eq!((job, replica), ("job-1".into(), "a".into()))
             }
@@ -269,7 +274,7 @@ mod tests {
         a.renew("job-1").unwrap();
         std::thread::sleep(Duration::from_millis(250));
         assert!(a.live_job().is_none());
-        b.acquire("job-2").unwrap();
+        b.acquire("job-2", |_| false).unwrap();
         // The stalled owner finds out at its next renewal.
         assert!(matches!(a.renew("job-1"), Err(LeaseError::Lost { .. })));
         // Releasing a lease one does not hold leaves it.
@@ -277,6 +282,21 @@ mod tests {
         assert_eq!(b.live_job().map(|l| l.job), Some("job-2".into()));
         b.release("job-2");
         assert!(b.current().is_none());
+        fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn an_ended_job_of_this_replica_does_not_hold_the_next_one_off() {
+        let dir = scratch("ended");
+        let a = JobLease::new(&dir, "a", Duration::from_secs(10));
+        a.acquire("job-1", |_| false).unwrap();
+        // job-1 has published its end but not released yet: its replica may start job-2.
+        a.acquire("job-2", |held| held.replica == "a" && held.job == "job-1")
+            .unwrap();
+        assert_eq!(a.live_job().map(|l| l.job), Some("job-2".into()));
+        // job-1's late release leaves job-2's lease.
+        a.release("job-1");
+        assert_eq!(a.live_job().map(|l| l.job), Some("job-2".into()));
         fs::remove_dir_all(dir).unwrap();
     }
 
@@ -289,7 +309,7 @@ mod tests {
                     let dir = dir.clone();
                     s.spawn(move || {
                         JobLease::new(&dir, &format!("r{i}"), Duration::from_secs(10))
-                            .acquire(&format!("job-{i}"))
+                            .acquire(&format!("job-{i}"), |_| false)
                             .is_ok()
                     })
                 })
@@ -313,7 +333,7 @@ mod tests {
             .set_modified(old)
             .unwrap();
         JobLease::new(&dir, "a", Duration::from_secs(10))
-            .acquire("job-1")
+            .acquire("job-1", |_| false)
             .unwrap();
         assert!(!lock.exists());
         fs::remove_dir_all(dir).unwrap();
@@ -324,7 +344,7 @@ mod tests {
         let dir = scratch("cancel");
         let a = JobLease::new(&dir, "a", Duration::from_secs(10));
         let b = JobLease::new(&dir, "b", Duration::from_secs(10));
-        a.acquire("job-1").unwrap();
+        a.acquire("job-1", |_| false).unwrap();
         assert!(!a.cancel_requested("job-1"));
         b.request_cancel("job-1").unwrap();
         assert!(a.cancel_requested("job-1"));

@@ -325,7 +325,11 @@ impl JobRunner {
         }
         let id = uuid::Uuid::new_v4().to_string();
         if let Some(lease) = &self.lease {
-            lease.acquire(&id).map_err(|e| match e {
+            // This replica's lease of a job that has ended here (its end is published before the
+            // lease is released) or of a job of an earlier process under the same replica name
+            // is over: no job of this replica runs.
+            let stale = |held: &super::job_lease::LeaseRecord| held.replica == lease.replica();
+            lease.acquire(&id, stale).map_err(|e| match e {
                 LeaseError::Held { job, .. } => JobError::Busy { id: job },
                 e => JobError::Lease(e),
             })?;
