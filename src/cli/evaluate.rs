@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
 use clap::Args;
+
+use crate::learn::evaluate::novelty::NoveltyProtocol;
 use plotters::prelude::*;
 
 use super::markdown::matrix_md;
@@ -69,7 +71,11 @@ pub struct EvaluateArgs {
 /// Runs `evaluate`.
 pub fn run(args: &EvaluateArgs) -> Result<(), String> {
     if let (Some(path), false) = (&args.recordings, args.novelty_train_groups.is_empty()) {
-        return super::evaluate_novelty::run(args, path);
+        let protocol = NoveltyProtocol {
+            train_groups: args.novelty_train_groups.clone(),
+            false_alarm_rate: args.false_alarm_rate,
+        };
+        return super::evaluate_novelty::run(&protocol, &args.window_samples, &args.out, path);
     }
     if let Some(path) = &args.recordings {
         return run_on_recordings(args, path);

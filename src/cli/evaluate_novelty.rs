@@ -5,32 +5,32 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
-use super::evaluate::EvaluateArgs;
 use super::evaluate_groups::config_for;
 use crate::learn::evaluate::novelty::{evaluate_novelty, NoveltyProtocol, NoveltyReport};
 
-/// Runs the measurement for each window length and writes the report.
-pub fn run(args: &EvaluateArgs, path: &Path) -> Result<(), String> {
-    if !(args.false_alarm_rate > 0.0 && args.false_alarm_rate < 1.0) {
+/// Runs the measurement on the recordings of `path` for each window length (`window_samples`;
+/// empty: the configuration's) and writes the report to `out`.
+pub fn run(
+    protocol: &NoveltyProtocol,
+    window_samples: &[usize],
+    out: &Path,
+    path: &Path,
+) -> Result<(), String> {
+    if !(protocol.false_alarm_rate > 0.0 && protocol.false_alarm_rate < 1.0) {
         return Err(format!(
             "--false-alarm-rate {}: expected a rate in (0, 1)",
-            args.false_alarm_rate
+            protocol.false_alarm_rate
         ));
     }
     let (config, manifest) = config_for(path)?;
-    let out = &args.out;
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-    let protocol = NoveltyProtocol {
-        train_groups: args.novelty_train_groups.clone(),
-        false_alarm_rate: args.false_alarm_rate,
-    };
-    let lengths: Vec<usize> = if args.window_samples.is_empty() {
+    let lengths: Vec<usize> = if window_samples.is_empty() {
         vec![config
             .recordings
             .as_ref()
             .map_or(2048, |s| s.window_samples)]
     } else {
-        args.window_samples.clone()
+        window_samples.to_vec()
     };
     let cancel = AtomicBool::new(false);
     let mut reports = Vec::new();
@@ -40,15 +40,15 @@ pub fn run(args: &EvaluateArgs, path: &Path) -> Result<(), String> {
             s.window_samples = n;
         }
         let report =
-            evaluate_novelty(&c, &manifest, &protocol, &cancel).map_err(|e| e.to_string())?;
+            evaluate_novelty(&c, &manifest, protocol, &cancel).map_err(|e| e.to_string())?;
         reports.push(report);
     }
     let command = format!(
         "gearbox-diag evaluate --recordings {} --novelty-train-groups {} --false-alarm-rate {}{} --out {}",
         path.display(),
-        args.novelty_train_groups.join(","),
-        args.false_alarm_rate,
-        if args.window_samples.is_empty() {
+        protocol.train_groups.join(","),
+        protocol.false_alarm_rate,
+        if window_samples.is_empty() {
             String::new()
         } else {
             format!(

@@ -33,7 +33,7 @@ use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::{mpsc, oneshot, watch, OwnedSemaphorePermit, Semaphore};
 use tower::ServiceExt;
 
-use super::head_errors::ProblemOnParseError;
+use super::head_errors::{ProblemOnParseError, MAX_HEADER_BYTES};
 
 /// The paths a reserve connection may ask (liveness and readiness probes).
 pub const PROBE_PATHS: [&str; 2] = ["/health", "/ready"];
@@ -43,9 +43,6 @@ const RESERVE_HEADER_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// Longest life of a reserve connection (one request, then it closes).
 const RESERVE_LIFETIME: Duration = Duration::from_secs(5);
-
-/// Largest request head (request line and headers); hyper answers 431 beyond.
-pub const MAX_HEADER_BYTES: usize = 64 * 1024;
 
 /// Pause after a failed accept (for example out of file descriptors), so the loop cannot spin.
 const ACCEPT_BACKOFF: Duration = Duration::from_millis(50);

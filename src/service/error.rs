@@ -10,7 +10,6 @@ use axum::extract::Request;
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
-use serde::Serialize;
 
 use axum::extract::multipart::{MultipartError, MultipartRejection};
 use tower_http::request_id::RequestId;
@@ -21,6 +20,7 @@ use super::datasets::DatasetError;
 use super::job_lease::LeaseError;
 use super::jobs::JobError;
 use super::models::{BadModelName, UnknownModel};
+use super::problem::{Problem, TYPE_PREFIX};
 use super::registry::RegistryError;
 use super::simulate::SimulateError;
 use super::upload::UploadError;
@@ -28,9 +28,6 @@ use crate::learn::{DiagnoseError, ModelFileError};
 
 /// Media type of every error body.
 pub const PROBLEM_JSON: &str = "application/problem+json";
-
-/// Prefix of the `type` URI of the problems this service defines (documented in docs/api.md).
-const TYPE_PREFIX: &str = "urn:gearbox-diag:problem:";
 
 /// Everything a handler can fail with: the edge's own failures (content type, body, admission,
 /// token) with typed fields, and each domain error as it came, so its text is written once, by
@@ -440,26 +437,6 @@ impl IntoResponse for AppError {
     }
 }
 
-/// An RFC 9457 problem details object.
-#[derive(Debug, Clone, Serialize)]
-pub struct Problem {
-    /// URI naming the kind of problem (`about:blank` for plain HTTP errors).
-    #[serde(rename = "type")]
-    pub type_uri: String,
-    /// The HTTP reason phrase of the status.
-    pub title: String,
-    /// The HTTP status code.
-    pub status: u16,
-    /// What went wrong with this request, and what would be accepted.
-    pub detail: String,
-    /// The request path this occurrence belongs to.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub instance: Option<String>,
-    /// The request id (also in the `x-request-id` response header), to find the log lines.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub request_id: Option<String>,
-}
-
 /// Middleware: gives every 4xx/5xx response a problem+json body with the path and request id.
 ///
 /// Responses from [`AppError`] carry their [`Problem`] as an extension; anything else (axum's
@@ -503,42 +480,6 @@ pub async fn finalize_problems(request: Request, next: Next) -> Response {
         .insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_JSON));
     parts.headers.remove(header::CONTENT_LENGTH);
     Response::from_parts(parts, Body::from(body))
-}
-
-/// The problem+json body for a refusal the HTTP layer makes before any route sees the request
-/// (see [`super::head_errors`]): 400 a malformed head, 414 a request target too long, 431 a head
-/// too large. `None` for any other status.
-pub fn protocol_problem(status: u16) -> Option<Vec<u8>> {
-    let (slug, detail) = match status {
-        400 => (
-            "malformed-request",
-            "the request line or a header is not valid HTTP/1.1; the connection is closed"
-                .to_string(),
-        ),
-        414 => (
-            "uri-too-long",
-            "the request target is longer than the server accepts; send parameters in a body"
-                .to_string(),
-        ),
-        431 => (
-            "headers-too-large",
-            format!(
-                "the request line and headers exceed {} KiB; the connection is closed",
-                super::connections::MAX_HEADER_BYTES / 1024
-            ),
-        ),
-        _ => return None,
-    };
-    let code = StatusCode::from_u16(status).ok()?;
-    let problem = Problem {
-        type_uri: format!("{TYPE_PREFIX}{slug}"),
-        title: code.canonical_reason().unwrap_or("Error").to_string(),
-        status,
-        detail,
-        instance: None,
-        request_id: None,
-    };
-    serde_json::to_vec(&problem).ok()
 }
 
 fn is_plain_text(headers: &HeaderMap) -> bool {

@@ -14,7 +14,12 @@ use std::task::{ready, Context, Poll};
 
 use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
 
-use super::error::protocol_problem;
+use axum::http::StatusCode;
+
+use super::problem::{Problem, TYPE_PREFIX};
+
+/// Largest request head (request line and headers); hyper answers 431 beyond.
+pub const MAX_HEADER_BYTES: usize = 64 * 1024;
 
 /// A connection whose automatic parse-error responses from hyper are given a problem body.
 #[derive(Debug)]
@@ -174,6 +179,42 @@ impl<T: AsyncWrite + Unpin> AsyncWrite for ProblemOnParseError<T> {
         ready!(self.poll_rewrite(cx))?;
         Pin::new(&mut self.inner).poll_shutdown(cx)
     }
+}
+
+/// The problem+json body for a refusal the HTTP layer makes before any route sees the request
+/// (see the module docs): 400 a malformed head, 414 a request target too long, 431 a head
+/// too large. `None` for any other status.
+pub fn protocol_problem(status: u16) -> Option<Vec<u8>> {
+    let (slug, detail) = match status {
+        400 => (
+            "malformed-request",
+            "the request line or a header is not valid HTTP/1.1; the connection is closed"
+                .to_string(),
+        ),
+        414 => (
+            "uri-too-long",
+            "the request target is longer than the server accepts; send parameters in a body"
+                .to_string(),
+        ),
+        431 => (
+            "headers-too-large",
+            format!(
+                "the request line and headers exceed {} KiB; the connection is closed",
+                MAX_HEADER_BYTES / 1024
+            ),
+        ),
+        _ => return None,
+    };
+    let code = StatusCode::from_u16(status).ok()?;
+    let problem = Problem {
+        type_uri: format!("{TYPE_PREFIX}{slug}"),
+        title: code.canonical_reason().unwrap_or("Error").to_string(),
+        status,
+        detail,
+        instance: None,
+        request_id: None,
+    };
+    serde_json::to_vec(&problem).ok()
 }
 
 #[cfg(test)]

@@ -23,7 +23,7 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use serde::{Deserialize, Serialize};
 
-use crate::atomic_file::write_atomic;
+use crate::atomic_file::{older_than, write_atomic};
 
 /// A `lease.lock` older than this was left by a process killed inside the lock: removed.
 const STALE_LOCK: Duration = Duration::from_secs(5);
@@ -220,7 +220,7 @@ impl JobLease {
             {
                 Ok(_) => break,
                 Err(e) if e.kind() == ErrorKind::AlreadyExists => {
-                    if is_stale(&lock) {
+                    if older_than(&lock, STALE_LOCK) {
                         let _ = fs::remove_file(&lock);
                         continue;
                     }
@@ -236,14 +236,6 @@ impl JobLease {
         let _ = fs::remove_file(&lock);
         result
     }
-}
-
-fn is_stale(lock: &Path) -> bool {
-    fs::metadata(lock)
-        .and_then(|m| m.modified())
-        .ok()
-        .and_then(|t| t.elapsed().ok())
-        .is_some_and(|age| age > STALE_LOCK)
 }
 
 #[cfg(test)]

@@ -511,6 +511,13 @@ impl JobRunner {
         }
     }
 
+    /// True while this replica's job `id` trains (cheap: no snapshot, no store).
+    fn runs(&self, id: &str) -> bool {
+        self.lock()
+            .iter()
+            .any(|j| j.status.id == id && j.status.state == JobState::Running)
+    }
+
     fn lease_lost(&self, id: &str) -> bool {
         self.lock()
             .iter()
@@ -560,12 +567,7 @@ fn heartbeat_loop(
 ) {
     let period = lease.ttl() / 3;
     let step = std::time::Duration::from_millis(20).min(period);
-    let running = || {
-        state
-            .jobs
-            .get(id)
-            .is_ok_and(|s| s.state == JobState::Running)
-    };
+    let running = || state.jobs.runs(id);
     loop {
         let due = Instant::now() + period;
         while Instant::now() < due {

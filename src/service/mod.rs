@@ -15,7 +15,7 @@
 //!
 //! Around them: [`config`] (flags and env), [`state`] (the shared [`AppState`], the models in
 //! service in an `ArcSwap`), [`admission`] (worker pools and the in-flight cap), [`body`] (JSON bodies),
-//! [`error`] (the one mapping to status codes), [`metrics`] (Prometheus text), [`startup`] (the
+//! [`error`] (the one mapping to status codes), [`problem`] (the JSON shape of refusals), [`metrics`] (Prometheus text), [`startup`] (the
 //! model directory is writable before the server is ready) and [`shutdown`].
 //!
 //! [`app`] builds the router (tests drive it with `tower::ServiceExt::oneshot`); [`run`] serves it
@@ -38,6 +38,7 @@ pub mod jobs;
 pub mod metrics;
 pub mod models;
 pub mod ops;
+pub mod problem;
 pub mod registry;
 pub mod shutdown;
 pub mod simulate;
@@ -61,7 +62,8 @@ use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::{DefaultOnResponse, TraceLayer};
 
 pub use config::{LogFormat, ServeConfig};
-pub use error::{AppError, Problem};
+pub use error::AppError;
+pub use problem::Problem;
 pub use state::{AppState, StartupError};
 
 /// Every route as (path template, handlers): the router is built from this list and the tests

@@ -134,14 +134,7 @@ async fn retrain_activates_rolls_back_and_a_failing_job_leaves_the_model_alone()
     assert_eq!(server.active_version().await, trained);
     let model = server.get("/model").await;
     assert_eq!(model.body["source"], "registry");
-    let cancel_late = server
-        .admin(
-            Method::DELETE,
-            "/admin/jobs/{id}",
-            &format!("/admin/jobs/{id}"),
-            None,
-        )
-        .await;
+    let cancel_late = server.cancel_job(&id).await;
     assert_eq!(cancel_late.status, 409);
 
     // On disk: the version file and the pointer.
@@ -191,14 +184,7 @@ async fn retrain_activates_rolls_back_and_a_failing_job_leaves_the_model_alone()
     // A cancelled job never touches the active model.
     let submitted = server.retrain(&tiny_training(13)).await;
     let id = submitted.body["id"].as_str().unwrap().to_string();
-    let cancel = server
-        .admin(
-            Method::DELETE,
-            "/admin/jobs/{id}",
-            &format!("/admin/jobs/{id}"),
-            None,
-        )
-        .await;
+    let cancel = server.cancel_job(&id).await;
     assert_eq!(cancel.status, 202);
     assert_eq!(cancel.body["cancel_requested"], true);
     let done = server.wait_for_job(&id, Duration::from_secs(60)).await;
@@ -483,7 +469,6 @@ async fn retrain_by_name_and_from_a_dataset_touches_only_its_name() {
     assert_eq!(submitted.body["dataset"], dataset.as_str());
     let id = submitted.body["id"].as_str().unwrap().to_string();
     let path = format!("/admin/datasets/{dataset}");
-    let job_path = format!("/admin/jobs/{id}");
     // Five rows make a job that fails within milliseconds, so each step below checks the
     // rule for the state the job was in: a running job's dataset cannot be deleted (409), a
     // running job can be cancelled (202), and whichever way it ended, nothing is served.
@@ -491,9 +476,7 @@ async fn retrain_by_name_and_from_a_dataset_touches_only_its_name() {
         .admin(Method::DELETE, "/admin/datasets/{id}", &path, None)
         .await;
     if busy.status == 409 {
-        let cancel = server
-            .admin(Method::DELETE, "/admin/jobs/{id}", &job_path, None)
-            .await;
+        let cancel = server.cancel_job(&id).await;
         assert!(matches!(cancel.status, 202 | 409), "{}", cancel.body);
         let done = server.wait_for_job(&id, Duration::from_secs(60)).await;
         let expected = if cancel.status == 202 {

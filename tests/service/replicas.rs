@@ -44,17 +44,6 @@ fn long_training() -> Value {
     body
 }
 
-async fn job(server: &Server, id: &str) -> super::support::Reply {
-    server
-        .admin(
-            Method::GET,
-            "/admin/jobs/{id}",
-            &format!("/admin/jobs/{id}"),
-            None,
-        )
-        .await
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_activation_through_one_replica_is_served_by_the_other_within_two_seconds() {
     let (a, b) = two_replicas("replicas-activate", 10.0).await;
@@ -113,7 +102,7 @@ async fn one_job_runs_between_replicas_and_any_replica_shows_and_cancels_it() {
     let busy = b.retrain(&tiny_training(82)).await;
     busy.assert_problem(409, &id);
     // B shows A's job, with its progress as A's heartbeat publishes it.
-    let seen = job(&b, &id).await;
+    let seen = b.job(&id).await;
     assert_eq!(seen.status, 200, "{}", seen.body);
     assert_eq!(seen.body["state"], "running", "{}", seen.body);
     let listed = b
@@ -130,20 +119,13 @@ async fn one_job_runs_between_replicas_and_any_replica_shows_and_cancels_it() {
     );
     // Outlives several lease periods: the heartbeat keeps it.
     tokio::time::sleep(Duration::from_millis(2000)).await;
-    assert_eq!(job(&b, &id).await.body["state"], "running");
-    let cancel = b
-        .admin(
-            Method::DELETE,
-            "/admin/jobs/{id}",
-            &format!("/admin/jobs/{id}"),
-            None,
-        )
-        .await;
+    assert_eq!(b.job(&id).await.body["state"], "running");
+    let cancel = b.cancel_job(&id).await;
     assert_eq!(cancel.status, 202, "{}", cancel.body);
     assert_eq!(cancel.body["cancel_requested"], true);
     let done = a.wait_for_job(&id, Duration::from_secs(60)).await;
     assert_eq!(done["state"], "cancelled", "{done}");
-    assert_eq!(job(&b, &id).await.body["state"], "cancelled");
+    assert_eq!(b.job(&id).await.body["state"], "cancelled");
     // The lease is free again, for either replica.
     let next = b.retrain(&tiny_training(83)).await;
     assert_eq!(next.status, 202, "{}", next.body);
@@ -187,14 +169,14 @@ async fn the_job_of_a_replica_that_died_reads_failed_once_its_lease_lapses() {
             .to_string(),
     )
     .unwrap();
-    let live = job(&server, id).await;
+    let live = server.job(id).await;
     assert_eq!(live.body["state"], "running", "{}", live.body);
     server
         .retrain(&tiny_training(85))
         .await
         .assert_problem(409, id);
     tokio::time::sleep(Duration::from_millis(1200)).await;
-    let lapsed = job(&server, id).await;
+    let lapsed = server.job(id).await;
     assert_eq!(lapsed.body["state"], "failed", "{}", lapsed.body);
     assert!(
         lapsed.body["error"].as_str().unwrap().contains("lease"),

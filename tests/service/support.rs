@@ -199,18 +199,33 @@ impl Server {
             .to_string()
     }
 
+    /// GET /admin/jobs/{id} with the admin token.
+    pub async fn job(&self, id: &str) -> Reply {
+        self.admin(
+            Method::GET,
+            "/admin/jobs/{id}",
+            &format!("/admin/jobs/{id}"),
+            None,
+        )
+        .await
+    }
+
+    /// DELETE /admin/jobs/{id} with the admin token.
+    pub async fn cancel_job(&self, id: &str) -> Reply {
+        self.admin(
+            Method::DELETE,
+            "/admin/jobs/{id}",
+            &format!("/admin/jobs/{id}"),
+            None,
+        )
+        .await
+    }
+
     /// Polls a retrain job until it leaves `running`; panics after `timeout`.
     pub async fn wait_for_job(&self, id: &str, timeout: Duration) -> Value {
         let started = Instant::now();
         loop {
-            let r = self
-                .admin(
-                    Method::GET,
-                    "/admin/jobs/{id}",
-                    &format!("/admin/jobs/{id}"),
-                    None,
-                )
-                .await;
+            let r = self.job(id).await;
             assert_eq!(r.status, 200);
             if r.body["state"] != "running" {
                 return r.body;
