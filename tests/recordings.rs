@@ -332,13 +332,26 @@ fn healthy_only_detection_is_measured_on_unseen_loads() {
     let baseline = report
         .outcomes
         .iter()
-        .find(|o| o.set == "stat16" && o.scorer == "robust_mahalanobis")
+        .find(|o| o.set == "stat16" && o.scorer == "trimmed_mahalanobis")
         .expect("the baseline is always measured");
     assert_eq!(
         baseline.features, 16,
         "rms, kurtosis, crest, peak-to-peak of 4 sensors"
     );
     assert!(baseline.window_auc > 0.95, "{baseline:?}");
+    // The shipped scorer meets issue 16's targets on loads never trained on: <= 1 % false
+    // alarms, >= 99 % of broken-tooth recordings and >= 97 % of their windows.
+    let shipped = report
+        .outcomes
+        .iter()
+        .find(|o| {
+            o.set == "stat16" && o.scorer == "mahalanobis" && o.calibration == "leave_group_out"
+        })
+        .expect("the shipped scorer is measured");
+    assert!(shipped.test_false_alarm_rate <= 0.01, "{shipped:?}");
+    assert_eq!(shipped.healthy_recordings_alarmed, 0, "{shipped:?}");
+    assert_eq!(shipped.recordings_detected, 4, "{shipped:?}");
+    assert!(shipped.window_detection_rate >= 0.97, "{shipped:?}");
 
     let unknown = NoveltyProtocol {
         train_groups: vec!["load_7".into(), "load_0".into()],

@@ -94,7 +94,8 @@ impl KernelExpansion {
         self.coef.is_empty()
     }
 
-    fn from_alpha(x: ArrayView2<'_, f64>, alpha: &[f64], rho: f64, gamma: f64) -> Self {
+    /// The expansion of the rows of `x` whose coefficient is not zero.
+    pub(crate) fn from_alpha(x: ArrayView2<'_, f64>, alpha: &[f64], rho: f64, gamma: f64) -> Self {
         let mut support_vectors = Vec::new();
         let mut coef = Vec::new();
         for (row, &a) in x.outer_iter().zip(alpha) {

@@ -17,7 +17,7 @@ use serde::Serialize;
 use super::groups::{feature_set_columns, group_dataset};
 use crate::learn::config::TrainingConfig;
 use crate::learn::dataset::Dataset;
-use crate::learn::novelty::{roc_auc, threshold_for_rate, OneClassSvm, RobustGaussian};
+use crate::learn::novelty::{robust_standardiser, roc_auc, threshold_for_rate, ScorerKind};
 use crate::learn::LearnError;
 use crate::recordings::Manifest;
 
@@ -41,7 +41,7 @@ pub struct NoveltyProtocol {
 pub struct NoveltyOutcome {
     /// Feature set (`stat16`, `pst`, `statistics`, `all`).
     pub set: String,
-    /// Scorer (`robust_mahalanobis`, `one_class_svm`).
+    /// Scorer ([`ScorerKind::name`]).
     pub scorer: String,
     /// How the threshold was set: `leave_group_out` (each training group scored by a fit on the
     /// others) or `interleaved` (every other window of each training recording scored by a fit
@@ -109,7 +109,7 @@ pub fn evaluate_novelty(
     sets.extend(feature_set_columns(&dataset));
     let mut outcomes = Vec::new();
     for (set, columns) in &sets {
-        for scorer in [Scorer::RobustMahalanobis, Scorer::OneClassSvm] {
+        for scorer in ScorerKind::ALL {
             if cancel.load(Ordering::Relaxed) {
                 return Err(LearnError::Cancelled);
             }
@@ -220,34 +220,20 @@ fn split_rows(dataset: &Dataset, protocol: &NoveltyProtocol) -> Result<Split, Le
 /// A fitted scorer: a raw feature row to its anomaly score.
 type ScoreFn = Box<dyn Fn(&[f64]) -> f64>;
 
-#[derive(Debug, Clone, Copy)]
-enum Scorer {
-    RobustMahalanobis,
-    OneClassSvm,
-}
-
-impl Scorer {
-    fn name(self) -> &'static str {
-        match self {
-            Scorer::RobustMahalanobis => "robust_mahalanobis",
-            Scorer::OneClassSvm => "one_class_svm",
-        }
-    }
-
-    /// Fits on `rows` of `x` and returns the scoring function.
-    fn fit(self, x: &Array2<f64>, rows: &[usize]) -> Result<ScoreFn, LearnError> {
-        let train = x.select(Axis(0), rows);
-        Ok(match self {
-            Scorer::RobustMahalanobis => {
-                let m = RobustGaussian::fit(train.view())?;
-                Box::new(move |r| m.score(r))
-            }
-            Scorer::OneClassSvm => {
-                let m = OneClassSvm::fit(train.view(), OCSVM_NU)?;
-                Box::new(move |r| m.score(r))
-            }
-        })
-    }
+/// Fits `scorer` on `rows` of `x` (standardised by their median and MAD) and returns the
+/// scoring function of a raw row.
+fn fit_scorer(scorer: ScorerKind, x: &Array2<f64>, rows: &[usize]) -> Result<ScoreFn, LearnError> {
+    let train = x.select(Axis(0), rows);
+    let standardiser = robust_standardiser(train.view());
+    let columns: Vec<usize> = (0..x.ncols()).collect();
+    let all: Vec<usize> = (0..train.nrows()).collect();
+    let z = standardiser.transform_rows(train.view(), &all, &columns);
+    let model = scorer.fit(z.view(), OCSVM_NU)?;
+    Ok(Box::new(move |r| {
+        let mut v = r.to_vec();
+        standardiser.apply(&mut v);
+        model.score(&v)
+    }))
 }
 
 fn scores(x: &Array2<f64>, rows: &[usize], score: &dyn Fn(&[f64]) -> f64) -> Vec<f64> {
@@ -279,7 +265,7 @@ impl Calibration {
 
     fn held_out_scores(
         self,
-        scorer: Scorer,
+        scorer: ScorerKind,
         x: &Array2<f64>,
         split: &Split,
     ) -> Result<Vec<f64>, LearnError> {
@@ -297,7 +283,7 @@ impl Calibration {
                         .filter(|&(j, _)| j != k)
                         .flat_map(|(_, r)| r.iter().copied())
                         .collect();
-                    let score = scorer.fit(x, &others)?;
+                    let score = fit_scorer(scorer, x, &others)?;
                     held_out.extend(scores(x, rows, &*score));
                 }
             }
@@ -312,7 +298,7 @@ impl Calibration {
                             .collect()
                     };
                     let (fit, test) = (side(false), side(true));
-                    let score = scorer.fit(x, &fit)?;
+                    let score = fit_scorer(scorer, x, &fit)?;
                     held_out.extend(scores(x, &test, &*score));
                 }
             }
@@ -325,7 +311,7 @@ impl Calibration {
 /// scores the test groups.
 fn measure(
     set: &str,
-    scorer: Scorer,
+    scorer: ScorerKind,
     calibration: Calibration,
     held_out: &[f64],
     x: &Array2<f64>,
@@ -334,7 +320,7 @@ fn measure(
 ) -> Result<NoveltyOutcome, LearnError> {
     let threshold = threshold_for_rate(held_out, protocol.false_alarm_rate);
     let all_train: Vec<usize> = split.train_by_group.concat();
-    let score = scorer.fit(x, &all_train)?;
+    let score = fit_scorer(scorer, x, &all_train)?;
     let healthy = scores(x, &split.test_healthy, &*score);
     let faulty = scores(x, &split.test_faulty, &*score);
     let (mut detected, mut faulty_runs, mut alarmed, mut healthy_runs) = (0, 0, 0, 0);
