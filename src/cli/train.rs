@@ -172,6 +172,11 @@ pub fn run(args: &TrainArgs) -> Result<(), String> {
     std::fs::write(&report_path, json + "\n")
         .map_err(|e| format!("cannot write {}: {e}", report_path.display()))?;
     let r = &outcome.report;
+    if let Some(detector) = outcome.model.healthy_only() {
+        print_healthy_only(r, &detector.summary);
+        eprintln!("wrote {} and {}", args.output.display(), report_path.display());
+        return Ok(());
+    }
     let h = &r.metrics.held_out;
     eprintln!(
         "model {} {}: {} selected of {} features, C = {}, gamma = {:.4} ({} / d)",
@@ -242,4 +247,48 @@ mod tests {
         assert!(e.contains("missing.toml"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
+}
+
+/// The summary lines of a healthy-only model.
+fn print_healthy_only(
+    r: &crate::learn::TrainingReport,
+    s: &crate::learn::model_file::HealthyOnlySummary,
+) {
+    let pct = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{:.2} %", 100.0 * v));
+    eprintln!(
+        "healthy-only model {} {}: {} features, {} scorer, threshold {:.4} for {:.2} % false \
+         alarms per window ({} out-of-fold healthy windows in {} folds: {:.2} % above)",
+        r.model.name,
+        r.model.version,
+        r.selected.len(),
+        s.scorer.name(),
+        s.threshold,
+        100.0 * s.target_false_alarm_rate,
+        s.calibration_windows,
+        s.calibration_folds,
+        100.0 * s.out_of_fold_false_alarm_rate
+    );
+    let h = &s.held_out;
+    eprintln!(
+        "held-out healthy: {} records, {} windows; false alarms {} per window, {} per record",
+        h.healthy_records,
+        h.healthy_windows,
+        pct(h.window_false_alarm_rate),
+        pct(h.record_false_alarm_rate)
+    );
+    for f in &h.faulty {
+        eprintln!(
+            "{} ({} records, never fitted on): detected {:.2} % per window, {:.2} % per record, \
+             window AUC {}",
+            f.class,
+            f.records,
+            100.0 * f.window_detection_rate,
+            100.0 * f.record_detection_rate,
+            f.window_auc.map_or("-".to_owned(), |a| format!("{a:.4}"))
+        );
+    }
+    eprintln!(
+        "time: simulating/reading {:.1} s, features {:.1} s, total {:.1} s",
+        r.timings.simulating_s, r.timings.features_s, r.timings.total_s
+    );
 }

@@ -14,10 +14,11 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::diagnosis::contract::MAX_SAMPLES_PER_CHANNEL;
+use super::novelty::ScorerKind;
 use super::LearnError;
 use crate::dynamics::{Channel, GearboxDescription, ParamPreset, ResolvedGearbox};
 use crate::features::phase_space::{PhaseSpaceMethod, Quantity};
-use crate::features::FeatureConfig;
+use crate::features::{FeatureConfig, FeatureSet};
 
 /// One class of the classifier: a name and the crack depth its runs are simulated with.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -290,6 +291,72 @@ impl Default for DepthConfig {
     }
 }
 
+/// Learning from healthy windows alone (issue 16): a healthy-only model scores how far a
+/// window lies from the healthy ones ([`crate::learn::novelty`]) and alarms above a threshold set
+/// for a target false-alarm rate, instead of classifying cracks. With it, only the healthy
+/// class's training runs (or recordings) are fitted on; the other classes' runs and the held-out
+/// healthy ones only measure the model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HealthyOnlyConfig {
+    /// Target share of healthy windows above the threshold, in (0, 0.5]: the threshold is this
+    /// quantile of out-of-fold healthy scores. A record (its median window score) alarms less
+    /// often; the model reports both rates reached on held-out healthy data.
+    pub false_alarm_rate: f64,
+    /// The scorer.
+    pub scorer: ScorerKind,
+    /// Features used, by their name after the channel (`stat.rms`, `pst.c3`, ...), taken from
+    /// every channel; empty: every feature the `features` sets produce. The default, RMS,
+    /// kurtosis, crest factor and peak-to-peak, separated broken teeth of unseen loads best on
+    /// the SpectraQuest recordings (`docs/evaluation.md`).
+    pub features: Vec<String>,
+    /// Share of training windows the one-class SVM may leave outside, (0, 1].
+    pub nu: f64,
+    /// Folds by run or recording group for the out-of-fold scores that set the threshold.
+    pub folds: usize,
+}
+
+impl Default for HealthyOnlyConfig {
+    fn default() -> Self {
+        Self {
+            false_alarm_rate: 0.01,
+            scorer: ScorerKind::Mahalanobis,
+            features: ["stat.rms", "stat.kurtosis", "stat.crest_factor", "stat.peak_to_peak"]
+                .map(String::from)
+                .to_vec(),
+            nu: 0.02,
+            folds: 5,
+        }
+    }
+}
+
+impl HealthyOnlyConfig {
+    /// The checks of a healthy-only section.
+    fn check(&self) -> Result<(), LearnError> {
+        let bad = |field: &str, why: String| {
+            Err(LearnError::Config(format!("`healthy_only.{field}`: {why}")))
+        };
+        if !(self.false_alarm_rate > 0.0 && self.false_alarm_rate <= 0.5) {
+            return bad(
+                "false_alarm_rate",
+                format!("{} is outside (0, 0.5]", self.false_alarm_rate),
+            );
+        }
+        if !(self.nu > 0.0 && self.nu <= 1.0) {
+            return bad("nu", format!("{} is outside (0, 1]", self.nu));
+        }
+        if !(2..=20).contains(&self.folds) {
+            return bad("folds", format!("{} is outside [2, 20]", self.folds));
+        }
+        for (i, f) in self.features.iter().enumerate() {
+            if f.trim().is_empty() || self.features[..i].contains(f) {
+                return bad("features", format!("`{f}` is empty or repeated"));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Everything one training run needs; every field has a default: the shipped recipe,
 /// `models/default.toml` (see [`TrainingConfig::default`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -365,6 +432,9 @@ pub struct TrainingConfig {
     /// `report_pairs`) are ignored; see [`RecordingsSource`] and `docs/learning.md`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub recordings: Option<RecordingsSource>,
+    /// Learn from healthy windows alone (`None`, the default: classify the classes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub healthy_only: Option<HealthyOnlyConfig>,
 }
 
 /// The shipped recipe, the text of `models/default.toml`: the one source of the defaults.
@@ -512,6 +582,7 @@ impl TrainingConfig {
     /// with a message naming the field) and returns the configuration as [`CheckedConfig`],
     /// the only form training takes.
     pub fn check(mut self) -> Result<CheckedConfig, LearnError> {
+        self.normalise_healthy_only()?;
         if self.recordings.is_none() {
             self.normalise_gearbox()?;
         }
@@ -534,6 +605,37 @@ impl TrainingConfig {
                 Ok(table1)
             }
         }
+    }
+
+    /// A healthy-only recipe that names its features extracts exactly the sets they come from
+    /// (the default names four statistics: no phase-space densities are computed for them).
+    fn normalise_healthy_only(&mut self) -> Result<(), LearnError> {
+        let Some(h) = &self.healthy_only else {
+            return Ok(());
+        };
+        if h.features.is_empty() {
+            return Ok(());
+        }
+        let mut sets = crate::features::FeatureSets {
+            pst: false,
+            statistics: false,
+            indicators: false,
+        };
+        for f in &h.features {
+            match FeatureSet::of_name(&format!("channel.{f}")) {
+                Some(FeatureSet::Pst) => sets.pst = true,
+                Some(FeatureSet::Statistic) => sets.statistics = true,
+                Some(FeatureSet::Indicator) => sets.indicators = true,
+                None => {
+                    return Err(LearnError::Config(format!(
+                        "`healthy_only.features`: `{f}` is not `pst.<name>`, `stat.<name>` or \
+                         `ind.<name>`"
+                    )))
+                }
+            }
+        }
+        self.features.sets = sets;
+        Ok(())
     }
 
     /// What follows from the gearbox: the feature recipe's tooth count, and class depths given
@@ -573,6 +675,9 @@ impl TrainingConfig {
                 "`name`: must be 1 to 100 characters".to_owned(),
             ));
         }
+        if let Some(h) = &self.healthy_only {
+            h.check()?;
+        }
         if let Some(source) = &self.recordings {
             return self.validate_recorded(source);
         }
@@ -591,8 +696,15 @@ impl TrainingConfig {
         self.check_sensors()?;
         self.check_cost()?;
         let train_runs = self.runs_per_class - self.held_out_runs_per_class();
-        self.check_fitting(train_runs)?;
-        self.check_svm_size(train_runs)?;
+        if self.healthy_only.is_some() {
+            // No SVM grid, selection or depth fit: the scorer's own folds follow the runs.
+            self.features
+                .build()
+                .map_err(|e| LearnError::Config(format!("`features`: {e}")))?;
+        } else {
+            self.check_fitting(train_runs)?;
+            self.check_svm_size(train_runs)?;
+        }
         self.check_depth(max_depth_mm)?;
         self.check_report_pairs()
     }
@@ -600,8 +712,12 @@ impl TrainingConfig {
     /// Simulated classes: named once each, distinct depths below the deepest crack, one healthy.
     fn check_classes(&self, max_depth_mm: f64) -> Result<(), LearnError> {
         let bad = |field: &str, why: String| Err(LearnError::Config(format!("`{field}`: {why}")));
-        if self.classes.len() < 2 {
-            return bad("classes", "at least two classes are needed".into());
+        let needed = if self.healthy_only.is_some() { 1 } else { 2 };
+        if self.classes.len() < needed {
+            return bad(
+                "classes",
+                "at least two classes are needed (one for a healthy-only model)".into(),
+            );
         }
         for (i, c) in self.classes.iter().enumerate() {
             if c.name.trim().is_empty() || c.name.len() > 64 {

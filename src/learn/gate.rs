@@ -348,8 +348,10 @@ impl GatePolicy {
             .collect()
     }
 
-    /// The gate of a model trained on recordings: the floor on its held-out accuracy (fresh
-    /// recordings cannot be simulated, and the champion's held-out groups are not these).
+    /// The gate of a model trained on recordings, or of a healthy-only model: the floor on its
+    /// held-out accuracy (fresh recordings cannot be simulated, and the champion's held-out
+    /// groups are not these; a healthy-only model's is the share of held-out healthy windows
+    /// that did not alarm).
     pub fn judge_held_out(self, version: &str, held_out_accuracy: f64) -> GateReport {
         let overall = Tally {
             name: "held-out windows".to_owned(),
@@ -380,8 +382,9 @@ impl GatePolicy {
             passed: failed.is_empty(),
             failed,
             note: Some(
-                "a model trained on recordings is gated by the floor on its held-out windows \
-                 only (no champion comparison)"
+                "a model trained on recordings, or a healthy-only model, is gated by the floor \
+                 on its held-out windows only (no champion comparison; for a healthy-only model \
+                 the held-out healthy windows that did not alarm)"
                     .to_owned(),
             ),
         }

@@ -57,6 +57,7 @@ pub mod selection;
 pub mod shards;
 pub mod svm;
 pub mod train;
+pub mod train_healthy;
 
 pub use config::{
     CheckedConfig, ClassSpec, DepthConfig, OperatingRanges, RecordingsSource, SelectionConfig,

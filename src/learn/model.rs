@@ -16,8 +16,8 @@ use super::config::ClassSpec;
 use super::diagnosis::contract::{InputContract, PreparedRecord};
 use super::metrics::ModelMetrics;
 use super::model_file::{
-    self, DepthModel, ModelFileError, ModelPayload, TrainingSummary, DEFAULT_MODEL_BYTES,
-    FORMAT_VERSION,
+    self, DepthModel, HealthyOnlyModel, HealthyOnlySummary, ModelFileError, ModelPayload,
+    TrainingSummary, DEFAULT_MODEL_BYTES, FORMAT_VERSION,
 };
 use super::probe::{fingerprint_mismatch, probe_window, PROBE_SHAFT_HZ};
 use crate::dynamics::ResolvedGearbox;
@@ -62,6 +62,10 @@ pub struct ModelMetadata {
     pub gearbox: Option<ResolvedGearbox>,
     /// Evaluation metrics.
     pub metrics: ModelMetrics,
+    /// A healthy-only model's threshold, target and reached false-alarm rates, and detection
+    /// rates of the recipe's faulty classes (`None` for a classifier).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub healthy_only: Option<HealthyOnlySummary>,
 }
 
 /// The feature extraction one contract channel needs: only the sets its selected features
@@ -216,6 +220,7 @@ impl DiagnosisModel {
                 None => p.training.config.resolved_gearbox().ok(),
             },
             metrics: p.metrics.clone(),
+            healthy_only: p.healthy_only.as_ref().map(|h| h.summary.clone()),
         }
     }
 
@@ -224,9 +229,20 @@ impl DiagnosisModel {
         &self.payload.input_contract
     }
 
-    /// Window accuracy over all classes on the runs held out from training (the quality gate).
+    /// Window accuracy over all classes on the runs held out from training (the quality gate);
+    /// for a healthy-only model, the share of held-out healthy windows that did not alarm (or
+    /// of the out-of-fold ones, without held-out healthy data).
     pub fn held_out_accuracy(&self) -> f64 {
-        self.payload.metrics.held_out.window_accuracy
+        match self.healthy_only() {
+            Some(h) => {
+                let s = &h.summary;
+                1.0 - s
+                    .held_out
+                    .window_false_alarm_rate
+                    .unwrap_or(s.out_of_fold_false_alarm_rate)
+            }
+            None => self.payload.metrics.held_out.window_accuracy,
+        }
     }
 
     /// The serialised content.
@@ -327,6 +343,17 @@ impl DiagnosisModel {
         v
     }
 
+    /// The detector of a healthy-only model (`None` for a classifier).
+    pub fn healthy_only(&self) -> Option<&HealthyOnlyModel> {
+        self.payload.healthy_only.as_ref()
+    }
+
+    /// Anomaly score of one standardised selected-feature vector (healthy-only models; `None`
+    /// for a classifier).
+    pub fn anomaly_score(&self, x: &[f64]) -> Option<f64> {
+        self.healthy_only().map(|h| h.scorer.score(x))
+    }
+
     /// Whether a standardised feature vector lies outside the training range widened by a
     /// tenth of its span on each side (the model then extrapolates).
     pub fn outside_training_range(&self, x: &[f64]) -> bool {
@@ -338,9 +365,16 @@ impl DiagnosisModel {
             })
     }
 
-    /// Class probabilities and depth of one standardised selected-feature vector.
+    /// Class probabilities and depth of one standardised selected-feature vector. A
+    /// healthy-only model has no classifier: diagnosis asks [`Self::anomaly_score`] instead,
+    /// and evaluation and the gate route around it; here it gives its one class.
     pub fn predict_features(&self, x: &[f64]) -> WindowPrediction {
-        let c = &self.payload.classifier;
+        let Some(c) = &self.payload.classifier else {
+            return WindowPrediction {
+                probabilities: vec![1.0],
+                depth_mm: 0.0,
+            };
+        };
         let (mut kernel, mut decision) = (Vec::new(), Vec::new());
         c.decision_values(x, &mut kernel, &mut decision);
         let mut probabilities = vec![0.0; c.classes];

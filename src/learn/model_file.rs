@@ -27,6 +27,7 @@ use sha2::{Digest, Sha256};
 use super::config::{ClassSpec, TrainingConfig};
 use super::diagnosis::contract::InputContract;
 use super::metrics::ModelMetrics;
+use super::novelty::{NoveltyScorer, ScorerKind};
 use super::scaler::Standardiser;
 use super::svm::{KernelExpansion, OvoClassifier, SvmHyper};
 use crate::features::{FeatureConfig, FeatureSet};
@@ -120,6 +121,74 @@ pub enum DepthModel {
     ClassWeighted,
 }
 
+/// A healthy-only model's detector (issue 16): the scorer of the standardised selected
+/// features, and its threshold with what it was measured to do.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HealthyOnlyModel {
+    /// The fitted scorer (higher is more anomalous).
+    pub scorer: NoveltyScorer,
+    /// Threshold and measured rates, shown by `GET /model`.
+    pub summary: HealthyOnlySummary,
+}
+
+/// A healthy-only model's threshold and the rates it reached.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HealthyOnlySummary {
+    /// Which scorer.
+    pub scorer: ScorerKind,
+    /// A window alarms when its score is above this; a record when its median window score is.
+    pub threshold: f64,
+    /// The configured target share of healthy windows above the threshold.
+    pub target_false_alarm_rate: f64,
+    /// Out-of-fold healthy training windows the threshold is the quantile of.
+    pub calibration_windows: usize,
+    /// Folds (by run or recording group) those scores came from.
+    pub calibration_folds: usize,
+    /// Share of those windows above the threshold (at most the target, by construction).
+    pub out_of_fold_false_alarm_rate: f64,
+    /// Measured on data the model never fitted on.
+    pub held_out: HealthyOnlyHeldOut,
+}
+
+/// A healthy-only model's rates on data it was neither fitted nor calibrated on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HealthyOnlyHeldOut {
+    /// Held-out healthy windows.
+    pub healthy_windows: usize,
+    /// Held-out healthy records (runs or recordings).
+    pub healthy_records: usize,
+    /// Share of them that alarmed (`None` without held-out healthy data).
+    pub window_false_alarm_rate: Option<f64>,
+    /// Share of held-out healthy records that alarmed.
+    pub record_false_alarm_rate: Option<f64>,
+    /// Every faulty class of the recipe (simulated cracks, or fault labels of the recordings),
+    /// all its runs scored: none was fitted on.
+    pub faulty: Vec<FaultDetection>,
+}
+
+/// How often a healthy-only model alarms on one faulty class.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultDetection {
+    /// Class name.
+    pub class: String,
+    /// Its crack depth, mm (if known).
+    pub crack_depth_mm: Option<f64>,
+    /// Windows scored.
+    pub windows: usize,
+    /// Records scored.
+    pub records: usize,
+    /// Share of windows above the threshold.
+    pub window_detection_rate: f64,
+    /// Share of records whose median window score is above the threshold.
+    pub record_detection_rate: f64,
+    /// ROC AUC of these windows against the held-out healthy ones (`None` without those).
+    pub window_auc: Option<f64>,
+}
+
 /// What produced the model, for reproduction and for `GET /model`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainingSummary {
@@ -157,8 +226,12 @@ pub struct ModelPayload {
     pub selected_features: Vec<String>,
     /// Standardisation of the selected features (fitted on training runs only).
     pub scaler: Standardiser,
-    /// One-vs-one SVMs with Platt calibration.
-    pub classifier: OvoClassifier,
+    /// One-vs-one SVMs with Platt calibration (`None` for a healthy-only model).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub classifier: Option<OvoClassifier>,
+    /// The detector of a healthy-only model (`None` for a classifier).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub healthy_only: Option<HealthyOnlyModel>,
     /// Crack-depth estimate.
     pub depth: DepthModel,
     /// Training configuration, seed and chosen hyperparameters.
@@ -274,19 +347,48 @@ impl ModelPayload {
     /// scaler, classifier, ranges and depth regressor, the support vectors the pairs refer to,
     /// the input contract, and the feature names (the extractor check is the model's).
     pub fn check(&self) -> Result<PayloadShape, ModelFileError> {
-        self.check_classes()?;
         let healthy = self.healthy_class()?;
         let dim = self.check_dimensions()?;
-        self.check_support_vectors(dim)?;
-        self.check_depth_model(dim)?;
+        match (&self.classifier, &self.healthy_only) {
+            (Some(c), None) => {
+                self.check_classes(c)?;
+                self.check_support_vectors(c, dim)?;
+                self.check_depth_model(dim)?;
+            }
+            (None, Some(h)) => self.check_healthy_only(h, dim)?,
+            _ => {
+                return inconsistent(
+                    "a model has either a classifier or a healthy-only detector, not both or \
+                     neither"
+                        .into(),
+                )
+            }
+        }
         self.check_contract()?;
         self.check_feature_names()?;
         Ok(PayloadShape { healthy, dim })
     }
 
-    fn check_classes(&self) -> Result<(), ModelFileError> {
+    fn check_healthy_only(&self, h: &HealthyOnlyModel, dim: usize) -> Result<(), ModelFileError> {
+        if self.classes.len() != 1 {
+            return inconsistent(format!(
+                "a healthy-only model has one class, found {}",
+                self.classes.len()
+            ));
+        }
+        if !h.scorer.is_consistent() || h.scorer.dim() != dim || !h.summary.threshold.is_finite()
+        {
+            return inconsistent(
+                "the healthy-only scorer does not match the selected features or has no finite \
+                 threshold"
+                    .into(),
+            );
+        }
+        Ok(())
+    }
+
+    fn check_classes(&self, c: &OvoClassifier) -> Result<(), ModelFileError> {
         let k = self.classes.len();
-        let c = &self.classifier;
         if k < 2 || c.classes != k || c.pairs.len() != k * (k - 1) / 2 {
             return inconsistent(format!(
                 "{k} classes but a classifier for {} classes with {} pairs",
@@ -306,11 +408,11 @@ impl ModelPayload {
 
     fn check_dimensions(&self) -> Result<usize, ModelFileError> {
         let d = self.selected_features.len();
-        if d == 0 || self.scaler.dim() != d || self.classifier.dim != d {
+        let classifier_dim = self.classifier.as_ref().map_or(d, |c| c.dim);
+        if d == 0 || self.scaler.dim() != d || classifier_dim != d {
             return inconsistent(format!(
-                "{d} selected features, scaler for {}, classifier for {}",
+                "{d} selected features, scaler for {}, classifier for {classifier_dim}",
                 self.scaler.dim(),
-                self.classifier.dim
             ));
         }
         if self.training_range.len() != d {
@@ -322,13 +424,13 @@ impl ModelPayload {
         Ok(d)
     }
 
-    fn check_support_vectors(&self, d: usize) -> Result<(), ModelFileError> {
+    fn check_support_vectors(&self, c: &OvoClassifier, d: usize) -> Result<(), ModelFileError> {
         let k = self.classes.len();
-        let n_sv = self.classifier.support_vector_count();
-        if self.classifier.support_vectors.len() != n_sv * d {
+        let n_sv = c.support_vector_count();
+        if c.support_vectors.len() != n_sv * d {
             return inconsistent("support vector matrix has a partial row".into());
         }
-        for p in &self.classifier.pairs {
+        for p in &c.pairs {
             if p.positive >= k
                 || p.negative >= k
                 || p.support.len() != p.coef.len()

@@ -88,7 +88,7 @@ pub fn recorded_dataset(
     let first = recordings
         .first()
         .ok_or_else(|| LearnError::Data("the manifest lists no recording".into()))?;
-    let classes = label_classes(source, recordings)?;
+    let classes = label_classes(source, recordings, config.healthy_only.is_some())?;
     let names: Vec<String> = if source.channels.is_empty() {
         first.channel_names.clone()
     } else {
@@ -143,6 +143,7 @@ fn file_of(manifest: &Manifest, r: &LabelledRecording) -> String {
 fn label_classes(
     source: &RecordingsSource,
     recordings: &[LabelledRecording],
+    healthy_only: bool,
 ) -> Result<Vec<ClassSpec>, LearnError> {
     let mut labels: Vec<&str> = vec![source.healthy_label.as_str()];
     for r in recordings {
@@ -156,9 +157,11 @@ fn label_classes(
             source.healthy_label
         )));
     }
-    if labels.len() < 2 {
+    if labels.len() < 2 && !healthy_only {
         return Err(LearnError::Data(
-            "every recording has the healthy label; at least one fault label is needed".into(),
+            "every recording has the healthy label; at least one fault label is needed (or \
+             train a healthy-only model: `healthy_only`)"
+                .into(),
         ));
     }
     Ok(labels

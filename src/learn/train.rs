@@ -205,6 +205,11 @@ pub fn fit_model(
     t_start: Instant,
     mut timings: StageTimings,
 ) -> Result<TrainOutcome, LearnError> {
+    if let Some(h) = &config.healthy_only {
+        return super::train_healthy::fit_healthy_only(
+            config, h, dataset, progress, cancel, t_start, timings,
+        );
+    }
     let problem = classifier_problem(config, dataset)?;
     let x = pick(
         dataset.x.view(),
@@ -525,7 +530,8 @@ fn assemble_model(
         feature_config: config.features.clone(),
         selected_features: selected_names,
         scaler: fitted.scaler,
-        classifier: fitted.classifier,
+        classifier: Some(fitted.classifier),
+        healthy_only: None,
         depth,
         training: TrainingSummary {
             config: config.clone(),
@@ -543,7 +549,10 @@ fn assemble_model(
         feature_fingerprint: Vec::new(),
         training_range,
     };
-    payload.training.support_vectors = payload.classifier.support_vector_count();
+    payload.training.support_vectors = payload
+        .classifier
+        .as_ref()
+        .map_or(0, OvoClassifier::support_vector_count);
     // Score the held-out runs with the model as it will be served.
     let model = DiagnosisModel::from_payload_unchecked(payload.clone())
         .map_err(|e| LearnError::Data(format!("the fitted model is inconsistent: {e}")))?;
@@ -626,7 +635,7 @@ fn fit_manifest(
 
 /// The input contract of a model trained on simulated runs: the sensors its selected features
 /// come from, in SI units at the configured rate.
-fn simulated_contract(
+pub(super) fn simulated_contract(
     config: &TrainingConfig,
     selected_names: &[String],
     uses_indicators: bool,
@@ -821,7 +830,7 @@ pub fn restamped(
 
 /// `<UTC time>-<first 8 hex of the payload's SHA-256>` (the payload includes the nanosecond
 /// creation time, so two trainings never share a version).
-fn version_of(payload: &ModelPayload, created: time::OffsetDateTime) -> String {
+pub(super) fn version_of(payload: &ModelPayload, created: time::OffsetDateTime) -> String {
     let bytes = serde_json::to_vec(payload).expect("a model payload always serialises");
     let hash = hex::encode(Sha256::digest(bytes));
     let stamp = created

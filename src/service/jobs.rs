@@ -671,7 +671,9 @@ fn gate(
     cancel: &AtomicBool,
 ) -> Result<GateReport, LearnError> {
     let policy = state.jobs.gate;
-    if config.recordings.is_some() {
+    // Recordings cannot be simulated afresh, and a healthy-only model has no crack classes to
+    // score on the gate's runs: both are gated by their held-out figure.
+    if config.recordings.is_some() || config.healthy_only.is_some() {
         return Ok(policy.judge_held_out(challenger.version(), challenger.held_out_accuracy()));
     }
     let step = |fraction: f64| {

@@ -131,7 +131,7 @@ impl Metrics {
             "# HELP gearbox_diagnoses_total Diagnosed records by verdict."
         )?;
         writeln!(out, "# TYPE gearbox_diagnoses_total counter")?;
-        for verdict in ["healthy", "cracked"] {
+        for verdict in ["healthy", "cracked", "anomalous"] {
             lock(&self.diagnoses)
                 .entry(verdict.to_string())
                 .or_default();

@@ -14,7 +14,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use super::request::{DiagnoseBody, DiagnoseError, DiagnoseRequest, MAX_BATCH_RECORDS};
-use super::response::{DiagnoseReply, DiagnoseResponse, ModelRef, Timing, Verdict, WindowResult};
+use super::response::{
+    Anomaly, DiagnoseReply, DiagnoseResponse, ModelRef, Timing, Verdict, WindowResult,
+};
 use super::rules::{combine_windows, decide_class, median};
 use crate::features::{ExtractScratch, SampleRate, Window};
 use crate::learn::model::{DiagnosisModel, WindowPrediction};
@@ -104,9 +106,25 @@ impl DiagnosisModel {
             Ok(())
         })?;
         let t1 = Instant::now();
+        let mut warnings = record.warnings;
+        if let Some(threshold) = self.healthy_only().map(|h| h.summary.threshold) {
+            let scores: Vec<f64> = features
+                .iter()
+                .filter_map(|f| self.anomaly_score(f))
+                .collect();
+            let response = self.combine_scores(&scores, threshold, &warnings, contract.window_s);
+            return Ok(DiagnoseResponse {
+                shaft_speed: chosen.map(|c| c.used(&noise)),
+                timing: Timing {
+                    windows: scores.len(),
+                    feature_us: (t1 - t0).as_micros() as u64,
+                    predict_us: t1.elapsed().as_micros() as u64,
+                },
+                ..response
+            });
+        }
         let predictions: Vec<WindowPrediction> =
             features.iter().map(|f| self.predict_features(f)).collect();
-        let mut warnings = record.warnings;
         let outside = features
             .iter()
             .filter(|f| self.outside_training_range(f))
@@ -159,6 +177,7 @@ impl DiagnosisModel {
                     class,
                     crack_depth_mm: depth,
                     probabilities: named(classes, &p.probabilities),
+                    anomaly: None,
                 }
             })
             .collect();
@@ -167,18 +186,76 @@ impl DiagnosisModel {
             class,
             crack_depth_mm: depth,
             probabilities: named(classes, &record_p),
+            anomaly: None,
             windows,
             shaft_speed: None,
-            model: ModelRef {
-                name: self.name().to_owned(),
-                version: self.version().to_owned(),
-            },
-            timing: Timing {
-                windows: 0,
-                feature_us: 0,
-                predict_us: 0,
-            },
+            model: self.model_ref(),
+            timing: Timing::default(),
             warnings: warnings.to_vec(),
+        }
+    }
+
+    /// A healthy-only model's response from the windows' anomaly scores: a window alarms above
+    /// the threshold, the record when the median of its windows' scores is above it (so one
+    /// glitched window does not alarm a record); timing left at zero.
+    fn combine_scores(
+        &self,
+        scores: &[f64],
+        threshold: f64,
+        warnings: &[String],
+        window_s: Option<f64>,
+    ) -> DiagnoseResponse {
+        let judge = |score: f64| {
+            let alarm = score > threshold;
+            let verdict = if alarm {
+                Verdict::Anomalous
+            } else {
+                Verdict::Healthy
+            };
+            (
+                verdict,
+                Anomaly {
+                    score,
+                    threshold,
+                    alarm,
+                },
+            )
+        };
+        let windows = scores
+            .iter()
+            .enumerate()
+            .map(|(index, &s)| {
+                let (verdict, anomaly) = judge(s);
+                WindowResult {
+                    index,
+                    start_s: window_s.map(|w| w * index as f64),
+                    verdict,
+                    class: verdict.as_str().to_owned(),
+                    crack_depth_mm: 0.0,
+                    probabilities: BTreeMap::new(),
+                    anomaly: Some(anomaly),
+                }
+            })
+            .collect();
+        let (verdict, anomaly) = judge(median(scores.to_vec()));
+        DiagnoseResponse {
+            verdict,
+            class: verdict.as_str().to_owned(),
+            crack_depth_mm: 0.0,
+            probabilities: BTreeMap::new(),
+            anomaly: Some(anomaly),
+            windows,
+            shaft_speed: None,
+            model: self.model_ref(),
+            timing: Timing::default(),
+            warnings: warnings.to_vec(),
+        }
+    }
+
+    fn model_ref(&self) -> ModelRef {
+        ModelRef {
+            name: self.name().to_owned(),
+            version: self.version().to_owned(),
         }
     }
 

@@ -4,7 +4,8 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-/// The diagnosis of a record or a window: serialised as `"healthy"` or `"cracked"`.
+/// The diagnosis of a record or a window: serialised as `"healthy"`, `"cracked"` or (from a
+/// healthy-only model, which has never seen a crack) `"anomalous"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Verdict {
@@ -12,6 +13,8 @@ pub enum Verdict {
     Healthy,
     /// A cracked class; the response names which.
     Cracked,
+    /// A healthy-only model's alarm: unlike the healthy data it learnt, cause unknown.
+    Anomalous,
 }
 
 impl Verdict {
@@ -20,6 +23,7 @@ impl Verdict {
         match self {
             Verdict::Healthy => "healthy",
             Verdict::Cracked => "cracked",
+            Verdict::Anomalous => "anomalous",
         }
     }
 }
@@ -49,6 +53,18 @@ pub enum DiagnoseReply {
     Single(DiagnoseResponse),
 }
 
+/// A healthy-only model's score of a window or a record, against its alarm threshold.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Anomaly {
+    /// Anomaly score (higher is farther from the healthy data; a record's is the median of its
+    /// windows').
+    pub score: f64,
+    /// The model's alarm threshold.
+    pub threshold: f64,
+    /// `score > threshold`.
+    pub alarm: bool,
+}
+
 /// The diagnosis of one window of a record.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WindowResult {
@@ -56,14 +72,17 @@ pub struct WindowResult {
     pub index: usize,
     /// Start of the window, s from the record's first sample (if the rate is known).
     pub start_s: Option<f64>,
-    /// `healthy` or `cracked`.
+    /// `healthy`, `cracked` or `anomalous`.
     pub verdict: Verdict,
-    /// Most probable class (consistent with the verdict).
+    /// Most probable class (consistent with the verdict; a healthy-only model's verdict).
     pub class: String,
-    /// Estimated crack depth, mm (0 for a healthy verdict).
+    /// Estimated crack depth, mm (0 for a healthy verdict and from a healthy-only model).
     pub crack_depth_mm: f64,
-    /// Calibrated probability of every class.
+    /// Calibrated probability of every class (empty from a healthy-only model).
     pub probabilities: BTreeMap<String, f64>,
+    /// A healthy-only model's score and alarm (absent for a classifier).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anomaly: Option<Anomaly>,
 }
 
 /// Name and version of the model that answered.
@@ -76,7 +95,7 @@ pub struct ModelRef {
 }
 
 /// Where the time went.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Timing {
     /// Windows diagnosed.
     pub windows: usize,
@@ -114,14 +133,17 @@ pub struct ShaftSpeed {
 /// The diagnosis of one record.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DiagnoseResponse {
-    /// `healthy` or `cracked`.
+    /// `healthy`, `cracked` or `anomalous`.
     pub verdict: Verdict,
-    /// Most probable class (consistent with the verdict).
+    /// Most probable class (consistent with the verdict; a healthy-only model's verdict).
     pub class: String,
-    /// Estimated crack depth, mm (0 for a healthy verdict).
+    /// Estimated crack depth, mm (0 for a healthy verdict and from a healthy-only model).
     pub crack_depth_mm: f64,
-    /// Calibrated class probabilities of the whole record.
+    /// Calibrated class probabilities of the whole record (empty from a healthy-only model).
     pub probabilities: BTreeMap<String, f64>,
+    /// A healthy-only model's score and alarm for the record (absent for a classifier).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anomaly: Option<Anomaly>,
     /// Per-window results.
     pub windows: Vec<WindowResult>,
     /// The shaft speed used (`null` when none was needed or known: a model that uses no speed,
