@@ -59,6 +59,8 @@ async fn model(
         "version": m.version(),
         "source": active.source,
         "held_out_accuracy": m.held_out_accuracy(),
+        "kind": if m.healthy_only().is_some() { "healthy_only" } else { "classifier" },
+        "healthy_only": m.healthy_only().map(|h| &h.summary),
         "input_contract": m.input_contract(),
         "metadata": metadata,
     })))

@@ -24,6 +24,7 @@ mod datasets;
 mod diagnose;
 mod disk;
 mod gearbox;
+mod healthy_only;
 mod lifecycle;
 mod plausible;
 mod replicas;
