@@ -647,10 +647,19 @@ components:
       properties:
         index: {type: integer, minimum: 0}
         start_s: {type: number, nullable: true}
-        verdict: {type: string, enum: [healthy, cracked]}
+        verdict: {type: string, enum: [healthy, cracked, anomalous]}
         class: {type: string}
         crack_depth_mm: {type: number}
         probabilities: {$ref: '#/components/schemas/Probabilities'}
+        anomaly: {$ref: '#/components/schemas/Anomaly'}
+    Anomaly:
+      type: object
+      description: 'A healthy-only model''s score (absent for a classifier). A window alarms when its score is above the threshold, a record when the median of its windows'' scores is.'
+      required: [score, threshold, alarm]
+      properties:
+        score: {type: number, description: 'Anomaly score: higher is farther from the healthy data the model learnt.'}
+        threshold: {type: number, description: 'The model''s alarm threshold, set on out-of-fold healthy windows for its target false-alarm rate.'}
+        alarm: {type: boolean, description: '`score > threshold`.'}
     ModelRef:
       type: object
       required: [name, version]
@@ -687,10 +696,14 @@ components:
       type: object
       required: [verdict, class, crack_depth_mm, probabilities, windows, shaft_speed, model, timing]
       properties:
-        verdict: {type: string, enum: [healthy, cracked]}
-        class: {type: string}
-        crack_depth_mm: {type: number, description: 'Estimated depth, mm (0 for a healthy verdict).'}
+        verdict:
+          type: string
+          enum: [healthy, cracked, anomalous]
+          description: '`healthy` or `cracked` from a classifier; `healthy` or `anomalous` from a healthy-only model, which has never seen a crack.'
+        class: {type: string, description: 'The most probable class (a healthy-only model: the verdict).'}
+        crack_depth_mm: {type: number, description: 'Estimated depth, mm (0 for a healthy verdict and from a healthy-only model).'}
         probabilities: {$ref: '#/components/schemas/Probabilities'}
+        anomaly: {$ref: '#/components/schemas/Anomaly'}
         windows:
           type: array
           items: {$ref: '#/components/schemas/WindowResult'}
@@ -839,15 +852,53 @@ components:
           minItems: 2
           maxItems: 2
           items: {type: number}
+    HealthyOnlySummary:
+      type: object
+      required: [scorer, threshold, target_false_alarm_rate, calibration_windows, calibration_folds, out_of_fold_false_alarm_rate, held_out]
+      properties:
+        scorer: {type: string, enum: [mahalanobis, trimmed_mahalanobis, one_class_svm]}
+        threshold: {type: number}
+        target_false_alarm_rate: {type: number, description: Configured share of healthy windows above the threshold.}
+        calibration_windows: {type: integer, minimum: 0, description: Out-of-fold healthy training windows the threshold is the quantile of.}
+        calibration_folds: {type: integer, minimum: 0}
+        out_of_fold_false_alarm_rate: {type: number}
+        held_out:
+          type: object
+          description: Rates on data the model was neither fitted nor calibrated on.
+          required: [healthy_windows, healthy_records, window_false_alarm_rate, record_false_alarm_rate, faulty]
+          properties:
+            healthy_windows: {type: integer, minimum: 0}
+            healthy_records: {type: integer, minimum: 0}
+            window_false_alarm_rate: {type: number, nullable: true}
+            record_false_alarm_rate: {type: number, nullable: true}
+            faulty:
+              type: array
+              description: Every faulty class of the recipe, all its runs (none fitted on).
+              items:
+                type: object
+                required: [class, crack_depth_mm, windows, records, window_detection_rate, record_detection_rate, window_auc]
+                properties:
+                  class: {type: string}
+                  crack_depth_mm: {type: number, nullable: true}
+                  windows: {type: integer, minimum: 0}
+                  records: {type: integer, minimum: 0}
+                  window_detection_rate: {type: number}
+                  record_detection_rate: {type: number}
+                  window_auc: {type: number, nullable: true}
     ModelInfo:
       type: object
-      required: [model, name, version, source, held_out_accuracy, input_contract, metadata]
+      required: [model, name, version, source, held_out_accuracy, kind, healthy_only, input_contract, metadata]
       properties:
         model: {type: string, description: 'The name it is served under (`?model=`).'}
         name: {type: string, description: 'The model''s own name (from its training configuration).'}
         version: {type: string}
         source: {type: string, enum: [registry, embedded, bundled]}
-        held_out_accuracy: {type: number}
+        held_out_accuracy: {type: number, description: 'Held-out window accuracy; for a healthy-only model the share of held-out healthy windows that did not alarm.'}
+        kind: {type: string, enum: [classifier, healthy_only]}
+        healthy_only:
+          allOf: [{$ref: '#/components/schemas/HealthyOnlySummary'}]
+          nullable: true
+          description: A healthy-only model's threshold and rates (null for a classifier).
         input_contract: {$ref: '#/components/schemas/InputContract'}
         metadata:
           type: object
@@ -1093,3 +1144,17 @@ components:
             minItems: 2
             maxItems: 2
             items: {type: string}
+        healthy_only:
+          type: object
+          nullable: true
+          additionalProperties: false
+          description: 'Learn from healthy windows alone: fit on the healthy class''s training runs (or the healthy recordings of a dataset, which may hold no fault), answer `healthy` or `anomalous` with a score. The other classes only measure it. Null: a classifier.'
+          properties:
+            false_alarm_rate: {type: number, default: 0.01, description: 'Target share of healthy windows above the threshold, (0, 0.5].'}
+            scorer: {type: string, enum: [mahalanobis, trimmed_mahalanobis, one_class_svm], default: mahalanobis}
+            features:
+              type: array
+              items: {type: string}
+              description: 'Features by their name after the channel (`stat.rms`), from every channel; empty: all the feature sets produce. Default: stat.rms, stat.kurtosis, stat.crest_factor, stat.peak_to_peak.'
+            nu: {type: number, default: 0.02, description: 'One-class SVM: share of training windows allowed outside, (0, 1].'}
+            folds: {type: integer, default: 5, description: 'Folds by run or recording group for the out-of-fold scores (2 to 20).'}

@@ -84,6 +84,15 @@ pub fn run(args: &EvaluateArgs) -> Result<(), String> {
         Some(p) => DiagnosisModel::load(p).map_err(|e| e.to_string())?,
         None => default_model(),
     };
+    if model.healthy_only().is_some() {
+        return Err(format!(
+            "{} is a healthy-only model: `evaluate` scores classifiers; its threshold and its \
+             false-alarm and detection rates were measured at training (the training report, \
+             `GET /model`), and `evaluate --recordings ... --novelty-train-groups ...` compares \
+             healthy-only scorers",
+            model.name()
+        ));
+    }
     let mut eval: EvaluationConfig = match &args.config {
         Some(p) => {
             let text = std::fs::read_to_string(p)

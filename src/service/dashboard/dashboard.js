@@ -163,8 +163,10 @@ function renderDiagnosis(r, body, info, what) {
   const verdict = $("verdict");
   verdict.className = r.verdict;
   verdict.replaceChildren(
-    el("strong", {}, r.verdict === "cracked" ? "Cracked" : "Healthy"),
-    ` — class ${r.class}` + (r.verdict === "cracked" && classHasDepth(info, r.class) ? `, depth ${r.crack_depth_mm.toFixed(2)} mm` : ""),
+    el("strong", {}, { cracked: "Cracked", anomalous: "Anomalous" }[r.verdict] || "Healthy"),
+    r.anomaly
+      ? ` — score ${r.anomaly.score.toFixed(2)} against the threshold ${r.anomaly.threshold.toFixed(2)} (healthy-only model: it has never seen a crack)`
+      : ` — class ${r.class}` + (r.verdict === "cracked" && classHasDepth(info, r.class) ? `, depth ${r.crack_depth_mm.toFixed(2)} mm` : ""),
     el("span", { class: "detail" },
       `${what}; model ${r.model.name} ${r.model.version}; ${r.windows.length} windows; ` +
       (r.shaft_speed ? `shaft speed ${r.shaft_speed.hz.toFixed(3)} Hz (${r.shaft_speed.source})` : "no shaft speed")),
@@ -197,8 +199,17 @@ function classHasDepth(info, name) {
 }
 
 function drawWindows(r) {
-  const classes = Object.keys(r.probabilities);
   const xs = r.windows.map((w, i) => (w.start_s ?? i));
+  const xlabel = r.windows[0] && r.windows[0].start_s != null ? "window start, s" : "window";
+  if (r.anomaly) {
+    const series = [
+      { name: "anomaly score", color: PALETTE[0], xs, ys: r.windows.map((w) => w.anomaly.score) },
+      { name: "threshold", color: PALETTE[1], xs, ys: r.windows.map(() => r.anomaly.threshold) },
+    ];
+    plot($("chart-windows"), series, { xlabel, ylabel: "anomaly score", ymin: 0, points: true });
+    return;
+  }
+  const classes = Object.keys(r.probabilities);
   const series = classes.map((c, k) => ({ name: c, color: PALETTE[k % PALETTE.length], xs, ys: r.windows.map((w) => w.probabilities[c] ?? 0) }));
   plot($("chart-windows"), series, { xlabel: r.windows[0] && r.windows[0].start_s != null ? "window start, s" : "window", ylabel: "probability", ymin: 0, ymax: 1, points: true });
 }
