@@ -93,7 +93,10 @@ fn diagnosis_answers_healthy_or_anomalous_with_the_score_and_survives_a_reload()
         .collect();
     let cancel = AtomicBool::new(false);
     let mut verdicts = Vec::new();
-    for (runs, expected) in [(&held_healthy, Verdict::Healthy), (&cracked, Verdict::Anomalous)] {
+    for (runs, expected) in [
+        (&held_healthy, Verdict::Healthy),
+        (&cracked, Verdict::Anomalous),
+    ] {
         let records = simulate_runs(&config, runs, &|_| {}, &cancel).unwrap();
         for (run, record) in runs.iter().zip(&records) {
             let request = record_request(&config, run, record, model.input_contract());
@@ -174,7 +177,8 @@ fn healthy_recordings_alone_give_a_model_that_flags_a_broken_tooth_of_an_unseen_
     let mut manifest = Manifest::load(Path::new("data/spectraquest.toml")).unwrap();
     let train_groups = ["load_0", "load_20", "load_50", "load_80"];
     manifest.recordings.retain(|e| {
-        e.label.as_deref() == Some("healthy") && train_groups.contains(&e.group.as_deref().unwrap_or(""))
+        e.label.as_deref() == Some("healthy")
+            && train_groups.contains(&e.group.as_deref().unwrap_or(""))
     });
     let config = TrainingConfig::from_toml(
         r#"
@@ -206,7 +210,11 @@ fn healthy_recordings_alone_give_a_model_that_flags_a_broken_tooth_of_an_unseen_
         let broken = model
             .diagnose(&request_of(&format!("{dir}/b30hz{load}.csv")))
             .unwrap();
-        assert_eq!(healthy.verdict, Verdict::Healthy, "load {load}: {healthy:?}");
+        assert_eq!(
+            healthy.verdict,
+            Verdict::Healthy,
+            "load {load}: {healthy:?}"
+        );
         assert_eq!(broken.verdict, Verdict::Anomalous, "load {load}");
     }
 }

@@ -174,7 +174,11 @@ pub fn run(args: &TrainArgs) -> Result<(), String> {
     let r = &outcome.report;
     if let Some(detector) = outcome.model.healthy_only() {
         print_healthy_only(r, &detector.summary);
-        eprintln!("wrote {} and {}", args.output.display(), report_path.display());
+        eprintln!(
+            "wrote {} and {}",
+            args.output.display(),
+            report_path.display()
+        );
         return Ok(());
     }
     let h = &r.metrics.held_out;
@@ -219,36 +223,6 @@ pub fn run(args: &TrainArgs) -> Result<(), String> {
     Ok(())
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_recipe_names_its_gearbox_file_relative_to_itself() {
-        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/industrial-23-87.toml");
-        let config = read_config(Some(&path)).unwrap();
-        let gearbox = config.gearbox.as_ref().expect("the description is inlined");
-        assert_eq!(gearbox.name, "industrial-23-87");
-        assert_eq!(config.features.pinion_teeth, 23);
-        let max_mm = config.resolved_gearbox().unwrap().max_crack_depth_mm;
-        let depth = config.classes[1].crack_depth_mm.unwrap();
-        assert!((depth - 0.25 * max_mm).abs() < 1e-12);
-        // Everything else is the default recipe's.
-        assert_eq!(
-            config.features.sets,
-            TrainingConfig::default().features.sets
-        );
-
-        let dir = std::env::temp_dir().join(format!("gearbox-recipe-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let recipe = dir.join("r.toml");
-        std::fs::write(&recipe, "gearbox = \"missing.toml\"\n").unwrap();
-        let e = read_config(Some(&recipe)).unwrap_err();
-        assert!(e.contains("missing.toml"), "{e}");
-        std::fs::remove_dir_all(&dir).unwrap();
-    }
-}
-
 /// The summary lines of a healthy-only model.
 fn print_healthy_only(
     r: &crate::learn::TrainingReport,
@@ -291,4 +265,34 @@ fn print_healthy_only(
         "time: simulating/reading {:.1} s, features {:.1} s, total {:.1} s",
         r.timings.simulating_s, r.timings.features_s, r.timings.total_s
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_recipe_names_its_gearbox_file_relative_to_itself() {
+        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/industrial-23-87.toml");
+        let config = read_config(Some(&path)).unwrap();
+        let gearbox = config.gearbox.as_ref().expect("the description is inlined");
+        assert_eq!(gearbox.name, "industrial-23-87");
+        assert_eq!(config.features.pinion_teeth, 23);
+        let max_mm = config.resolved_gearbox().unwrap().max_crack_depth_mm;
+        let depth = config.classes[1].crack_depth_mm.unwrap();
+        assert!((depth - 0.25 * max_mm).abs() < 1e-12);
+        // Everything else is the default recipe's.
+        assert_eq!(
+            config.features.sets,
+            TrainingConfig::default().features.sets
+        );
+
+        let dir = std::env::temp_dir().join(format!("gearbox-recipe-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let recipe = dir.join("r.toml");
+        std::fs::write(&recipe, "gearbox = \"missing.toml\"\n").unwrap();
+        let e = read_config(Some(&recipe)).unwrap_err();
+        assert!(e.contains("missing.toml"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -321,9 +321,14 @@ impl Default for HealthyOnlyConfig {
         Self {
             false_alarm_rate: 0.01,
             scorer: ScorerKind::Mahalanobis,
-            features: ["stat.rms", "stat.kurtosis", "stat.crest_factor", "stat.peak_to_peak"]
-                .map(String::from)
-                .to_vec(),
+            features: [
+                "stat.rms",
+                "stat.kurtosis",
+                "stat.crest_factor",
+                "stat.peak_to_peak",
+            ]
+            .map(String::from)
+            .to_vec(),
             nu: 0.02,
             folds: 5,
         }

@@ -376,8 +376,7 @@ impl ModelPayload {
                 self.classes.len()
             ));
         }
-        if !h.scorer.is_consistent() || h.scorer.dim() != dim || !h.summary.threshold.is_finite()
-        {
+        if !h.scorer.is_consistent() || h.scorer.dim() != dim || !h.summary.threshold.is_finite() {
             return inconsistent(
                 "the healthy-only scorer does not match the selected features or has no finite \
                  threshold"

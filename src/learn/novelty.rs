@@ -83,9 +83,7 @@ impl ScorerKind {
     pub fn fit(self, z: ArrayView2<'_, f64>, nu: f64) -> Result<NoveltyScorer, LearnError> {
         match self {
             ScorerKind::Mahalanobis => Gaussian::fit_screened(z).map(NoveltyScorer::Gaussian),
-            ScorerKind::TrimmedMahalanobis => {
-                Gaussian::fit_trimmed(z).map(NoveltyScorer::Gaussian)
-            }
+            ScorerKind::TrimmedMahalanobis => Gaussian::fit_trimmed(z).map(NoveltyScorer::Gaussian),
             ScorerKind::OneClassSvm => fit_one_class_svm(z, nu).map(NoveltyScorer::OneClassSvm),
         }
     }
@@ -198,7 +196,12 @@ impl Gaussian {
         };
         let (mean, cov) = moments(z, &rows);
         let mean_variance = cov.trace() / cov.nrows() as f64;
-        let ridge = RIDGE * if mean_variance > 0.0 { mean_variance } else { 1.0 };
+        let ridge = RIDGE
+            * if mean_variance > 0.0 {
+                mean_variance
+            } else {
+                1.0
+            };
         Self::from_moments(mean, cov, ridge)
     }
 
@@ -266,7 +269,9 @@ fn check_rows(z: ArrayView2<'_, f64>) -> Result<(), LearnError> {
         )));
     }
     if z.iter().any(|v| !v.is_finite()) {
-        return Err(LearnError::Data("a healthy window's feature is not finite".into()));
+        return Err(LearnError::Data(
+            "a healthy window's feature is not finite".into(),
+        ));
     }
     Ok(())
 }

@@ -29,9 +29,7 @@ use super::model_file::{
 use super::novelty::{robust_standardiser, roc_auc, threshold_for_rate, NoveltyScorer};
 use super::scaler::Standardiser;
 use super::svm::SvmHyper;
-use super::train::{
-    simulated_contract, version_of, StageTimings, TrainOutcome, TrainingReport,
-};
+use super::train::{simulated_contract, version_of, StageTimings, TrainOutcome, TrainingReport};
 use super::{LearnError, ModelRef, Progress, Stage};
 use crate::features::FeatureSet;
 
@@ -230,9 +228,10 @@ fn column_ranges(z: &Array2<f64>) -> Vec<[f64; 2]> {
     z.columns()
         .into_iter()
         .map(|c| {
-            c.iter().fold([f64::INFINITY, f64::NEG_INFINITY], |[a, b], &v| {
-                [a.min(v), b.max(v)]
-            })
+            c.iter()
+                .fold([f64::INFINITY, f64::NEG_INFINITY], |[a, b], &v| {
+                    [a.min(v), b.max(v)]
+                })
         })
         .collect()
 }

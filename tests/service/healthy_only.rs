@@ -31,7 +31,10 @@ async fn a_healthy_only_model_is_retrained_shown_and_answers_with_a_score() {
     assert!(h["held_out"]["window_false_alarm_rate"].is_number(), "{h}");
     assert_eq!(h["held_out"]["faulty"][0]["class"], "crack_3.1mm");
     assert_eq!(model.body["kind"], "healthy_only");
-    assert_eq!(model.body["metadata"]["classes"].as_array().unwrap().len(), 1);
+    assert_eq!(
+        model.body["metadata"]["classes"].as_array().unwrap().len(),
+        1
+    );
     // The default model is a classifier: no such section.
     let default = server.get("/model").await;
     assert_eq!(default.body["kind"], "classifier");
@@ -47,7 +50,10 @@ async fn a_healthy_only_model_is_retrained_shown_and_answers_with_a_score() {
         let verdict = r.body["verdict"].as_str().unwrap();
         assert!(["healthy", "anomalous"].contains(&verdict), "{}", r.body);
         let a = &r.body["anomaly"];
-        let (score, threshold) = (a["score"].as_f64().unwrap(), a["threshold"].as_f64().unwrap());
+        let (score, threshold) = (
+            a["score"].as_f64().unwrap(),
+            a["threshold"].as_f64().unwrap(),
+        );
         assert_eq!(a["alarm"], score > threshold);
         assert_eq!(verdict == "anomalous", score > threshold);
         assert_eq!(r.body["class"], verdict);

@@ -40,7 +40,7 @@ impl DiagnosisModel {
         cancel: &AtomicBool,
     ) -> Result<DiagnoseReply, DiagnoseError> {
         match body {
-            DiagnoseBody::Single(r) => Ok(DiagnoseReply::Single(self.diagnose(r)?)),
+            DiagnoseBody::Single(r) => Ok(DiagnoseReply::Single(Box::new(self.diagnose(r)?))),
             DiagnoseBody::Batch { records } => {
                 if records.is_empty() || records.len() > MAX_BATCH_RECORDS {
                     return Err(DiagnoseError::BatchSize {

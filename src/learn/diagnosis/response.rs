@@ -50,7 +50,7 @@ pub enum DiagnoseReply {
         results: Vec<DiagnoseResponse>,
     },
     /// Response to a single record.
-    Single(DiagnoseResponse),
+    Single(Box<DiagnoseResponse>),
 }
 
 /// A healthy-only model's score of a window or a record, against its alarm threshold.
