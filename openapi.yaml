@@ -660,6 +660,15 @@ components:
         score: {type: number, description: 'Anomaly score: higher is farther from the healthy data the model learnt.'}
         threshold: {type: number, description: 'The model''s alarm threshold, set on out-of-fold healthy windows for its target false-alarm rate.'}
         alarm: {type: boolean, description: '`score > threshold`.'}
+        physics:
+          type: object
+          description: 'For an alarmed record of a model trained on a simulated gearbox with crack classes: whether the anomaly points the way a root crack of that gearbox moves the features (whitened cosine against the simulated cracks'' signatures, at least 0.8 to be consistent).'
+          required: [consistent_with_root_crack, crack_depth_mm, cosine, summary]
+          properties:
+            consistent_with_root_crack: {type: boolean}
+            crack_depth_mm: {type: number, nullable: true, description: 'The depth read off the best signature, mm (when consistent).'}
+            cosine: {type: number, minimum: -1, maximum: 1}
+            summary: {type: string, example: consistent with a root crack of about 2.6 mm}
     ModelRef:
       type: object
       required: [name, version]
@@ -885,6 +894,26 @@ components:
                   window_detection_rate: {type: number}
                   record_detection_rate: {type: number}
                   window_auc: {type: number, nullable: true}
+        physics:
+          type: object
+          description: How often the physics second opinion was right at training (absent without simulated cracks).
+          required: [signature_depths_mm, crack_records_alarmed, crack_called_consistent, crack_depth_mae_mm, other_anomalies]
+          properties:
+            signature_depths_mm: {type: array, items: {type: number}}
+            crack_records_alarmed: {type: integer, minimum: 0}
+            crack_called_consistent: {type: number, nullable: true}
+            crack_depth_mae_mm: {type: number, nullable: true}
+            other_anomalies:
+              type: array
+              description: Simulated healthy records anomalous for another reason (beyond the operating ranges; far more sensor noise).
+              items:
+                type: object
+                required: [kind, records, records_alarmed, called_unlike]
+                properties:
+                  kind: {type: string}
+                  records: {type: integer, minimum: 0}
+                  records_alarmed: {type: integer, minimum: 0}
+                  called_unlike: {type: number, nullable: true}
     ModelInfo:
       type: object
       required: [model, name, version, source, held_out_accuracy, kind, healthy_only, input_contract, metadata]

@@ -68,6 +68,21 @@ fn a_healthy_only_model_fits_healthy_runs_only_and_reports_its_rates() {
     assert_eq!((crack.class.as_str(), crack.records), ("crack_3.1mm", 10));
     assert!(crack.window_auc.unwrap() > 0.9, "{crack:?}");
     assert!(crack.record_detection_rate >= 0.8, "{crack:?}");
+    // The physics second opinion: a signature of the simulated crack, measured on the held-out
+    // crack runs and on healthy runs beyond the operating ranges.
+    let physics = s
+        .physics
+        .as_ref()
+        .expect("a simulated recipe with a crack class");
+    assert_eq!(physics.signature_depths_mm, [3.1]);
+    assert_eq!(physics.other_anomalies.len(), 2);
+    assert!(physics.other_anomalies[0]
+        .kind
+        .contains("above the trained ranges"));
+    assert!(physics.other_anomalies.iter().all(|o| o.records == 8));
+    if let Some(called) = physics.crack_called_consistent {
+        assert!(called >= 0.5, "{physics:?}");
+    }
     // GET /model shows the same summary.
     let meta = serde_json::to_value(model.metadata()).unwrap();
     assert_eq!(meta["healthy_only"]["threshold"], s.threshold);
@@ -93,6 +108,7 @@ fn diagnosis_answers_healthy_or_anomalous_with_the_score_and_survives_a_reload()
         .collect();
     let cancel = AtomicBool::new(false);
     let mut verdicts = Vec::new();
+    let (mut physics_right, mut physics_asked) = (0, 0);
     for (runs, expected) in [
         (&held_healthy, Verdict::Healthy),
         (&cracked, Verdict::Anomalous),
@@ -103,18 +119,35 @@ fn diagnosis_answers_healthy_or_anomalous_with_the_score_and_survives_a_reload()
             let r = model.diagnose(&request).unwrap();
             let again = reloaded.diagnose(&request).unwrap();
             assert_eq!(r.anomaly, again.anomaly, "a reloaded model scores the same");
-            let anomaly = r.anomaly.expect("a healthy-only answer has a score");
+            let anomaly = r
+                .anomaly
+                .clone()
+                .expect("a healthy-only answer has a score");
             assert_eq!(anomaly.threshold, threshold);
             assert_eq!(anomaly.alarm, anomaly.score > threshold);
             assert_eq!(r.verdict == Verdict::Anomalous, anomaly.alarm);
             assert_eq!(r.class, r.verdict.as_str());
             assert!(r.probabilities.is_empty() && r.crack_depth_mm == 0.0);
             assert!(r.windows.iter().all(|w| w.anomaly.is_some()));
+            // An alarmed record of a simulated gearbox's model gets the physics opinion, a
+            // healthy one does not.
+            assert_eq!(anomaly.physics.is_some(), anomaly.alarm);
+            if let Some(p) = &anomaly.physics {
+                assert_eq!(p.consistent_with_root_crack, p.crack_depth_mm.is_some());
+                if expected == Verdict::Anomalous {
+                    physics_right += usize::from(p.consistent_with_root_crack);
+                    physics_asked += 1;
+                }
+            }
             let json = serde_json::to_value(&r).unwrap();
             assert!(json["anomaly"]["score"].is_number());
             verdicts.push((expected, r.verdict));
         }
     }
+    assert!(
+        2 * physics_right >= physics_asked,
+        "{physics_right} of {physics_asked} alarmed cracks consistent with a crack"
+    );
     let right = verdicts.iter().filter(|(e, v)| e == v).count();
     assert!(
         right + 1 >= verdicts.len(),

@@ -261,6 +261,27 @@ fn print_healthy_only(
             f.window_auc.map_or("-".to_owned(), |a| format!("{a:.4}"))
         );
     }
+    if let Some(p) = &s.physics {
+        let pct = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{:.1} %", 100.0 * v));
+        eprintln!(
+            "physics second opinion (signatures at {:?} mm): {} alarmed held-out crack records, \
+             {} called consistent with a root crack (depth MAE {})",
+            p.signature_depths_mm,
+            p.crack_records_alarmed,
+            pct(p.crack_called_consistent),
+            p.crack_depth_mae_mm
+                .map_or("-".to_owned(), |m| format!("{m:.2} mm")),
+        );
+        for o in &p.other_anomalies {
+            eprintln!(
+                "  {}: {} of {} records alarmed, {} of those called unlike a root crack",
+                o.kind,
+                o.records_alarmed,
+                o.records,
+                pct(o.called_unlike)
+            );
+        }
+    }
     eprintln!(
         "time: simulating/reading {:.1} s, features {:.1} s, total {:.1} s",
         r.timings.simulating_s, r.timings.features_s, r.timings.total_s

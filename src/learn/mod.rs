@@ -47,6 +47,7 @@ pub mod metrics;
 pub mod model;
 pub mod model_file;
 pub mod novelty;
+pub mod physics_opinion;
 pub mod probe;
 pub mod ranking;
 pub mod recorded;

@@ -28,6 +28,7 @@ use super::config::{ClassSpec, TrainingConfig};
 use super::diagnosis::contract::InputContract;
 use super::metrics::ModelMetrics;
 use super::novelty::{NoveltyScorer, ScorerKind};
+use super::physics_opinion::CrackSignatures;
 use super::scaler::Standardiser;
 use super::svm::{KernelExpansion, OvoClassifier, SvmHyper};
 use crate::features::{FeatureConfig, FeatureSet};
@@ -130,6 +131,10 @@ pub struct HealthyOnlyModel {
     pub scorer: NoveltyScorer,
     /// Threshold and measured rates, shown by `GET /model`.
     pub summary: HealthyOnlySummary,
+    /// Simulated root cracks of the recipe's gearbox, for the second opinion on an alarm
+    /// (`None`: the recipe simulated no crack, or learnt from recordings).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub physics: Option<CrackSignatures>,
 }
 
 /// A healthy-only model's threshold and the rates it reached.
@@ -150,6 +155,41 @@ pub struct HealthyOnlySummary {
     pub out_of_fold_false_alarm_rate: f64,
     /// Measured on data the model never fitted on.
     pub held_out: HealthyOnlyHeldOut,
+    /// How often the physics second opinion was right (`None` without crack signatures).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub physics: Option<PhysicsMeasured>,
+}
+
+/// The physics second opinion measured at training: on held-out crack runs (the signatures
+/// came from the training ones) and on healthy runs outside the trained operating ranges (an
+/// anomaly that is not a crack) and with far more sensor noise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhysicsMeasured {
+    /// Simulated depths with a signature, mm.
+    pub signature_depths_mm: Vec<f64>,
+    /// Held-out crack records that alarmed.
+    pub crack_records_alarmed: usize,
+    /// Share of them called consistent with a root crack.
+    pub crack_called_consistent: Option<f64>,
+    /// Mean absolute error of the depth read off, mm, over those called consistent.
+    pub crack_depth_mae_mm: Option<f64>,
+    /// Anomalies that are not cracks, simulated at training.
+    pub other_anomalies: Vec<OtherAnomaly>,
+}
+
+/// The second opinion on simulated healthy records that are anomalous for another reason.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OtherAnomaly {
+    /// What the records were.
+    pub kind: String,
+    /// Records simulated.
+    pub records: usize,
+    /// Those that alarmed.
+    pub records_alarmed: usize,
+    /// Share of the alarmed ones called unlike a root crack.
+    pub called_unlike: Option<f64>,
 }
 
 /// A healthy-only model's rates on data it was neither fitted nor calibrated on.

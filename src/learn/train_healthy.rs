@@ -17,6 +17,7 @@ use ndarray::Array2;
 
 use super::config::{HealthyOnlyConfig, TrainingConfig};
 use super::dataset::Dataset;
+use super::dataset::RunSpec;
 use super::diagnosis::rules::median;
 use super::folds::group_k_fold;
 use super::grid::GridPoint;
@@ -24,10 +25,12 @@ use super::metrics::{ConfusionMatrix, ModelMetrics, SetMetrics};
 use super::model::DiagnosisModel;
 use super::model_file::{
     DepthModel, FaultDetection, HealthyOnlyHeldOut, HealthyOnlyModel, HealthyOnlySummary,
-    ModelPayload, TrainingSummary,
+    ModelPayload, OtherAnomaly, PhysicsMeasured, TrainingSummary,
 };
-use super::novelty::{robust_standardiser, roc_auc, threshold_for_rate, NoveltyScorer};
+use super::novelty::{robust_standardiser, roc_auc, threshold_for_rate, Gaussian, NoveltyScorer};
+use super::physics_opinion::CrackSignatures;
 use super::scaler::Standardiser;
+use super::scenario::{extract_dataset, plan_runs, simulate_runs};
 use super::svm::SvmHyper;
 use super::train::{simulated_contract, version_of, StageTimings, TrainOutcome, TrainingReport};
 use super::{LearnError, ModelRef, Progress, Stage};
@@ -74,6 +77,29 @@ pub fn fit_healthy_only(
         scorer.score(&v)
     };
     let held_out = measure(config, dataset, threshold, &score_row);
+    step(Stage::Evaluating, 0.5);
+    let standardised = |row: usize| {
+        let mut v: Vec<f64> = columns.iter().map(|&c| dataset.x[(row, c)]).collect();
+        standardiser.apply(&mut v);
+        v
+    };
+    let physics = crack_signatures(config, dataset, &z, &standardised)?;
+    let physics_measured = match &physics {
+        Some(signatures) => Some(measure_physics(
+            config,
+            h,
+            dataset,
+            signatures,
+            threshold,
+            &PhysicsInputs {
+                columns: &columns,
+                standardiser: &standardiser,
+                scorer: &scorer,
+            },
+            cancel,
+        )?),
+        None => None,
+    };
     let summary = HealthyOnlySummary {
         scorer: h.scorer,
         threshold,
@@ -82,13 +108,18 @@ pub fn fit_healthy_only(
         calibration_folds: calibration.folds,
         out_of_fold_false_alarm_rate: share_above(&calibration.scores, threshold),
         held_out: held_out.summary,
+        physics: physics_measured,
     };
     let (payload, created) = payload_of(
         config,
         dataset,
         &columns,
         standardiser,
-        HealthyOnlyModel { scorer, summary },
+        HealthyOnlyModel {
+            scorer,
+            summary,
+            physics,
+        },
         training_range,
         held_out.metrics,
         train_rows.len(),
@@ -332,6 +363,199 @@ fn measure(
         faulty,
     };
     Measured { summary, metrics }
+}
+
+/// The signature of every simulated crack class: its training runs' standardised windows
+/// against the healthy training windows `z` (`None` for recordings or a recipe without cracks).
+fn crack_signatures(
+    config: &TrainingConfig,
+    dataset: &Dataset,
+    z: &Array2<f64>,
+    standardised: &dyn Fn(usize) -> Vec<f64>,
+) -> Result<Option<CrackSignatures>, LearnError> {
+    if dataset.recorded.is_some() {
+        return Ok(None);
+    }
+    let healthy = Gaussian::fit_screened(z.view())?;
+    let by_depth: Vec<(f64, Vec<Vec<f64>>, usize)> = config
+        .classes
+        .iter()
+        .enumerate()
+        .filter_map(|(class, spec)| {
+            let depth = spec.crack_depth_mm.filter(|&d| d > 0.0)?;
+            let rows = dataset.rows_where(|r, _| r.class == Some(class) && !r.held_out);
+            let runs = {
+                let mut runs: Vec<usize> = rows.iter().map(|&r| dataset.run[r]).collect();
+                runs.dedup();
+                runs.len()
+            };
+            Some((depth, rows.into_iter().map(standardised).collect(), runs))
+        })
+        .collect();
+    Ok(CrackSignatures::new(healthy, &by_depth))
+}
+
+/// What the physics measurement scores records with.
+struct PhysicsInputs<'a> {
+    columns: &'a [usize],
+    standardiser: &'a Standardiser,
+    scorer: &'a NoveltyScorer,
+}
+
+impl PhysicsInputs<'_> {
+    /// The standardised windows of each run of `dataset` that `keep` accepts.
+    fn runs(&self, dataset: &Dataset, keep: impl Fn(&RunSpec) -> bool) -> Vec<Vec<Vec<f64>>> {
+        dataset
+            .runs
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| keep(r))
+            .map(|(run, _)| {
+                (0..dataset.len())
+                    .filter(|&row| dataset.run[row] == run)
+                    .map(|row| {
+                        let mut v: Vec<f64> =
+                            self.columns.iter().map(|&c| dataset.x[(row, c)]).collect();
+                        self.standardiser.apply(&mut v);
+                        v
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .filter(|w| !w.is_empty())
+            .collect()
+    }
+
+    fn alarms(&self, windows: &[Vec<f64>], threshold: f64) -> bool {
+        median(windows.iter().map(|w| self.scorer.score(w)).collect()) > threshold
+    }
+}
+
+/// How far outside the trained operating ranges the non-crack anomalies run: speed and load
+/// 20 to 40 % above each range's top.
+const OFF_RANGE: [f64; 2] = [1.2, 1.4];
+
+/// Runs of the non-crack anomaly the second opinion is measured on.
+const OFF_RANGE_RUNS: usize = 8;
+
+/// The second opinion on the held-out crack runs, and on healthy runs outside the operating
+/// ranges simulated here (an anomaly that is not a crack).
+fn measure_physics(
+    config: &TrainingConfig,
+    h: &HealthyOnlyConfig,
+    dataset: &Dataset,
+    signatures: &CrackSignatures,
+    threshold: f64,
+    inputs: &PhysicsInputs<'_>,
+    cancel: &AtomicBool,
+) -> Result<PhysicsMeasured, LearnError> {
+    let healthy = config.healthy_class();
+    let mut errors = Vec::new();
+    let (mut alarmed, mut consistent) = (0, 0);
+    for (class, spec) in config.classes.iter().enumerate() {
+        let Some(depth) = spec.crack_depth_mm.filter(|&d| d > 0.0) else {
+            continue;
+        };
+        for windows in inputs.runs(dataset, |r| r.class == Some(class) && r.held_out) {
+            if !inputs.alarms(&windows, threshold) {
+                continue;
+            }
+            alarmed += 1;
+            let o = signatures.judge(&windows);
+            if let Some(d) = o.crack_depth_mm.filter(|_| o.consistent_with_root_crack) {
+                consistent += 1;
+                errors.push((d - depth).abs());
+            }
+        }
+    }
+    let mut other_anomalies = Vec::new();
+    for kind in [OtherKind::OffRange, OtherKind::Noisy] {
+        let off = other_dataset(config, h, kind, cancel)?;
+        let runs = inputs.runs(&off, |r| r.class == Some(healthy));
+        let (mut other_alarmed, mut unlike) = (0, 0);
+        for windows in &runs {
+            if inputs.alarms(windows, threshold) {
+                other_alarmed += 1;
+                unlike += usize::from(!signatures.judge(windows).consistent_with_root_crack);
+            }
+        }
+        other_anomalies.push(OtherAnomaly {
+            kind: kind.describe(),
+            records: runs.len(),
+            records_alarmed: other_alarmed,
+            called_unlike: (other_alarmed > 0).then(|| unlike as f64 / other_alarmed as f64),
+        });
+    }
+    let share = |k: usize, n: usize| (n > 0).then(|| k as f64 / n as f64);
+    Ok(PhysicsMeasured {
+        signature_depths_mm: signatures
+            .signatures
+            .iter()
+            .map(|s| s.crack_depth_mm)
+            .collect(),
+        crack_records_alarmed: alarmed,
+        crack_called_consistent: share(consistent, alarmed),
+        crack_depth_mae_mm: (!errors.is_empty())
+            .then(|| errors.iter().sum::<f64>() / errors.len() as f64),
+        other_anomalies,
+    })
+}
+
+/// The anomalies that are not cracks.
+#[derive(Debug, Clone, Copy)]
+enum OtherKind {
+    /// Healthy, at speed and load beyond the trained ranges.
+    OffRange,
+    /// Healthy, in range, with sensor noise [`NOISY_SNR_DB`].
+    Noisy,
+}
+
+/// The noisy anomaly's SNR: a sensor or cable gone bad.
+const NOISY_SNR_DB: f64 = -5.0;
+
+impl OtherKind {
+    fn describe(self) -> String {
+        match self {
+            OtherKind::OffRange => format!(
+                "healthy runs at speed and load {:.0}-{:.0} % above the trained ranges",
+                100.0 * (OFF_RANGE[0] - 1.0),
+                100.0 * (OFF_RANGE[1] - 1.0)
+            ),
+            OtherKind::Noisy => {
+                format!("healthy runs in range with sensor noise at {NOISY_SNR_DB} dB SNR")
+            }
+        }
+    }
+}
+
+/// [`OFF_RANGE_RUNS`] healthy runs of the recipe, anomalous as `kind` says.
+fn other_dataset(
+    config: &TrainingConfig,
+    h: &HealthyOnlyConfig,
+    kind: OtherKind,
+    cancel: &AtomicBool,
+) -> Result<Dataset, LearnError> {
+    let mut off = config.clone();
+    off.classes = vec![config.classes[config.healthy_class()].clone()];
+    off.runs_per_class = OFF_RANGE_RUNS;
+    off.held_out_fraction = 0.0;
+    off.depth.enabled = false;
+    off.depth.extra_runs = 0;
+    off.seed = config.seed ^ 0x6f66_665f_7261_6e67;
+    match kind {
+        OtherKind::OffRange => {
+            let beyond = |r: [f64; 2]| [r[1] * OFF_RANGE[0], r[1] * OFF_RANGE[1]];
+            off.operating.speed_hz = beyond(config.operating.speed_hz);
+            off.operating.load_nm = beyond(config.operating.load_nm);
+        }
+        OtherKind::Noisy => {
+            off.variation.snr_db = vec![NOISY_SNR_DB];
+            off.variation.clean_fraction = 0.0;
+        }
+    }
+    off.healthy_only = Some(h.clone());
+    let runs = plan_runs(&off);
+    let records = simulate_runs(&off, &runs, &|_| {}, cancel)?;
+    extract_dataset(&off, &runs, &records, &|_| {}, cancel)
 }
 
 /// The model file's content around the fitted detector.

@@ -112,7 +112,8 @@ impl DiagnosisModel {
                 .iter()
                 .filter_map(|f| self.anomaly_score(f))
                 .collect();
-            let response = self.combine_scores(&scores, threshold, &warnings, contract.window_s);
+            let response =
+                self.combine_scores(&features, &scores, threshold, &warnings, contract.window_s);
             return Ok(DiagnoseResponse {
                 shaft_speed: chosen.map(|c| c.used(&noise)),
                 timing: Timing {
@@ -200,6 +201,7 @@ impl DiagnosisModel {
     /// glitched window does not alarm a record); timing left at zero.
     fn combine_scores(
         &self,
+        features: &[Vec<f64>],
         scores: &[f64],
         threshold: f64,
         warnings: &[String],
@@ -218,6 +220,7 @@ impl DiagnosisModel {
                     score,
                     threshold,
                     alarm,
+                    physics: None,
                 },
             )
         };
@@ -237,7 +240,11 @@ impl DiagnosisModel {
                 }
             })
             .collect();
-        let (verdict, anomaly) = judge(median(scores.to_vec()));
+        let (verdict, mut anomaly) = judge(median(scores.to_vec()));
+        if anomaly.alarm {
+            let physics = self.healthy_only().and_then(|h| h.physics.as_ref());
+            anomaly.physics = physics.map(|p| p.judge(features));
+        }
         DiagnoseResponse {
             verdict,
             class: verdict.as_str().to_owned(),

@@ -4,6 +4,8 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+use crate::learn::physics_opinion::PhysicsOpinion;
+
 /// The diagnosis of a record or a window: serialised as `"healthy"`, `"cracked"` or (from a
 /// healthy-only model, which has never seen a crack) `"anomalous"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -54,7 +56,7 @@ pub enum DiagnoseReply {
 }
 
 /// A healthy-only model's score of a window or a record, against its alarm threshold.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Anomaly {
     /// Anomaly score (higher is farther from the healthy data; a record's is the median of its
     /// windows').
@@ -63,6 +65,10 @@ pub struct Anomaly {
     pub threshold: f64,
     /// `score > threshold`.
     pub alarm: bool,
+    /// For an alarmed record of a model trained on a simulated gearbox: whether the anomaly
+    /// points the way a root crack of that gearbox moves the features.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub physics: Option<PhysicsOpinion>,
 }
 
 /// The diagnosis of one window of a record.
