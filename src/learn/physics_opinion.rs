@@ -102,7 +102,7 @@ impl CrackSignatures {
             .map(|(k, s)| (k, self.cosine(&shift, &s.shift)))
             .max_by(|a, b| a.1.total_cmp(&b.1))
             .unwrap_or((0, f64::NAN));
-        if !(cosine >= MIN_COSINE) {
+        if cosine.is_nan() || cosine < MIN_COSINE {
             return PhysicsOpinion {
                 consistent_with_root_crack: false,
                 crack_depth_mm: None,
