@@ -59,6 +59,7 @@ pub mod shards;
 pub mod svm;
 pub mod train;
 pub mod train_healthy;
+pub mod trained;
 
 pub use config::{
     CheckedConfig, ClassSpec, DepthConfig, OperatingRanges, RecordingsSource, SelectionConfig,

@@ -20,12 +20,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use ndarray::{Array2, ArrayView2};
-use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 use super::config::{CheckedConfig, RecordingsSource, TrainingConfig};
 use super::dataset::{Dataset, RunSpec};
-use super::diagnosis::contract::{si_unit, ContractChannel, InputContract};
 use super::folds::group_k_fold;
 use super::grid::{grid_search, pick, GridPoint, StandardisedFolds};
 use super::metrics::ModelMetrics;
@@ -38,79 +35,11 @@ use super::scenario::{extract_dataset, plan_runs, simulate_runs, Record};
 use super::score::score_rows;
 use super::selection::forward_select;
 use super::svm::{fit_regression, OvoClassifier, Platt, SvmHyper};
+use super::trained::{simulated_contract, version_of};
+pub use super::trained::{DepthChoice, StageTimings, TrainOutcome, TrainingReport};
 use super::{LearnError, Progress, Stage};
 use crate::features::FeatureSet;
 use crate::recordings::Manifest;
-
-/// Wall-clock seconds per stage.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct StageTimings {
-    /// Simulating the runs.
-    pub simulating_s: f64,
-    /// Extracting features.
-    pub features_s: f64,
-    /// Both grid searches.
-    pub grid_search_s: f64,
-    /// Forward selection.
-    pub selection_s: f64,
-    /// Calibration, final fits and held-out scoring.
-    pub evaluating_s: f64,
-    /// Everything.
-    pub total_s: f64,
-}
-
-/// The depth regressor's chosen hyperparameters.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct DepthChoice {
-    /// Penalty C.
-    pub c: f64,
-    /// gamma times the number of features.
-    pub gamma_scale: f64,
-    /// Group cross-validated mean absolute error per window, mm.
-    pub cv_mae_mm: f64,
-}
-
-/// What a training run did and measured.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TrainingReport {
-    /// Model name and version.
-    pub model: super::ModelRef,
-    /// Seconds per stage.
-    pub timings: StageTimings,
-    /// Threads rayon used.
-    pub threads: usize,
-    /// Runs simulated (all classes and extra depth runs).
-    pub runs: usize,
-    /// Windows extracted.
-    pub windows: usize,
-    /// Windows in each classifier cross-validation problem.
-    pub classifier_windows: usize,
-    /// Features extracted per window.
-    pub features_total: usize,
-    /// Candidates of forward selection (best by Fisher score).
-    pub candidates: Vec<String>,
-    /// The first grid, on the candidates.
-    pub grid_candidates: Vec<GridPoint>,
-    /// The second grid, on the selected features.
-    pub grid_selected: Vec<GridPoint>,
-    /// The chosen point.
-    pub chosen: GridPoint,
-    /// Selected features, in order.
-    pub selected: Vec<String>,
-    /// The depth SVR's hyperparameters and cross-validated error.
-    pub depth_choice: Option<DepthChoice>,
-    /// Metrics, as stored in the model.
-    pub metrics: ModelMetrics,
-}
-
-/// The trained model and its report.
-#[derive(Debug, Clone)]
-pub struct TrainOutcome {
-    /// The model, ready to save or serve.
-    pub model: DiagnosisModel,
-    /// The report.
-    pub report: TrainingReport,
-}
 
 /// The classifier's cross-validation problem: training-run windows of every class.
 pub struct ClassifierProblem {
@@ -633,40 +562,6 @@ fn fit_manifest(
     fit_model(&effective, &dataset, progress, cancel, t_start, timings)
 }
 
-/// The input contract of a model trained on simulated runs: the sensors its selected features
-/// come from, in SI units at the configured rate.
-pub(super) fn simulated_contract(
-    config: &TrainingConfig,
-    selected_names: &[String],
-    uses_indicators: bool,
-) -> InputContract {
-    let used_channels: Vec<ContractChannel> = config
-        .sensors
-        .iter()
-        .filter(|s| {
-            selected_names
-                .iter()
-                .any(|n| n.starts_with(&format!("{}.", s.name)))
-        })
-        .map(|s| {
-            let quantity = s.quantity().expect("validate() checked the sensors");
-            ContractChannel {
-                name: s.name.clone(),
-                quantity,
-                unit: si_unit(quantity).to_owned(),
-            }
-        })
-        .collect();
-    InputContract {
-        channels: used_channels,
-        sample_rate_hz: Some(config.sample_rate_hz),
-        window_samples: config.window_samples(),
-        window_s: Some(config.window_s),
-        requires_shaft_speed: uses_indicators,
-        trained_speed_hz: config.operating.speed_hz,
-    }
-}
-
 /// Platt sigmoids per pair from out-of-fold decision values, and the folds' vote accuracy.
 fn calibrate(
     cv: &StandardisedFolds,
@@ -826,17 +721,4 @@ pub fn restamped(
     payload.version = version_of(&payload, created);
     DiagnosisModel::from_payload(payload)
         .map_err(|e| LearnError::Data(format!("the restamped model is inconsistent: {e}")))
-}
-
-/// `<UTC time>-<first 8 hex of the payload's SHA-256>` (the payload includes the nanosecond
-/// creation time, so two trainings never share a version).
-pub(super) fn version_of(payload: &ModelPayload, created: time::OffsetDateTime) -> String {
-    let bytes = serde_json::to_vec(payload).expect("a model payload always serialises");
-    let hash = hex::encode(Sha256::digest(bytes));
-    let stamp = created
-        .format(time::macros::format_description!(
-            "[year][month][day]T[hour][minute][second]Z"
-        ))
-        .unwrap_or_default();
-    format!("{stamp}-{}", &hash[..8])
 }

@@ -32,7 +32,7 @@ use super::physics_opinion::CrackSignatures;
 use super::scaler::Standardiser;
 use super::scenario::{extract_dataset, plan_runs, simulate_runs};
 use super::svm::SvmHyper;
-use super::train::{simulated_contract, version_of, StageTimings, TrainOutcome, TrainingReport};
+use super::trained::{simulated_contract, version_of, StageTimings, TrainOutcome, TrainingReport};
 use super::{LearnError, ModelRef, Progress, Stage};
 use crate::features::FeatureSet;
 
