@@ -1,15 +1,11 @@
-//! Healthy-only models (issue 16): trained on healthy runs or recordings alone, they answer
-//! `healthy` or `anomalous` with a score against a threshold set for a target false-alarm rate.
+//! Healthy-only models (issue 16): trained on healthy runs alone, they answer `healthy` or
+//! `anomalous` with a score against a threshold set for a target false-alarm rate (on measured
+//! recordings: `tests/recordings.rs`).
 
-use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
 use gearbox_diag::learn::scenario::{plan_runs, record_request, simulate_runs};
-use gearbox_diag::learn::train::train_on_manifest;
-use gearbox_diag::learn::{
-    train, ChannelRecord, ClassSpec, DiagnoseRequest, DiagnosisModel, TrainingConfig, Verdict,
-};
-use gearbox_diag::recordings::{Manifest, Recording};
+use gearbox_diag::learn::{train, ClassSpec, DiagnosisModel, TrainingConfig, Verdict};
 
 /// Healthy and a deep crack, short clean runs; healthy-only with the default features.
 fn simulated_config() -> TrainingConfig {
@@ -180,74 +176,4 @@ fn a_healthy_only_recipe_is_checked() {
     c.healthy_only.as_mut().unwrap().features = vec!["stat.nope".into()];
     let e = train(&c.check().unwrap(), &|_| {}, &AtomicBool::new(false)).unwrap_err();
     assert!(e.to_string().contains("stat.nope"), "{e}");
-}
-
-/// A request holding one whole SpectraQuest recording, without a sample rate.
-fn request_of(file: &str) -> DiagnoseRequest {
-    let manifest = Manifest::load(Path::new("data/spectraquest.toml")).unwrap();
-    let rec = Recording::from_file(&manifest.base_dir.join(file)).unwrap();
-    DiagnoseRequest {
-        sample_rate_hz: None,
-        shaft_speed_hz: None,
-        channels: rec
-            .channel_names
-            .iter()
-            .zip(&rec.channels)
-            .map(|(name, samples)| ChannelRecord {
-                name: name.clone(),
-                quantity: "acceleration".into(),
-                unit: "raw".into(),
-                samples: samples.clone(),
-            })
-            .collect(),
-    }
-}
-
-/// On measured data: healthy recordings of four loads alone in, and the broken tooth of a
-/// load never seen is anomalous while its healthy recording is not.
-#[test]
-fn healthy_recordings_alone_give_a_model_that_flags_a_broken_tooth_of_an_unseen_load() {
-    let mut manifest = Manifest::load(Path::new("data/spectraquest.toml")).unwrap();
-    let train_groups = ["load_0", "load_20", "load_50", "load_80"];
-    manifest.recordings.retain(|e| {
-        e.label.as_deref() == Some("healthy")
-            && train_groups.contains(&e.group.as_deref().unwrap_or(""))
-    });
-    let config = TrainingConfig::from_toml(
-        r#"
-        name = "spectraquest-healthy"
-        held_out_fraction = 0.0
-        [recordings]
-        manifest = "data/spectraquest.toml"
-        window_samples = 2048
-        channels = ["a1", "a2", "a3", "a4"]
-        [features]
-        synchronous_average = false
-        [healthy_only]
-        false_alarm_rate = 0.01
-        "#,
-    )
-    .unwrap();
-    let cancel = AtomicBool::new(false);
-    let model = train_on_manifest(&config, &manifest, &|_| {}, &cancel)
-        .unwrap()
-        .model;
-    let s = &model.healthy_only().unwrap().summary;
-    assert_eq!(s.calibration_folds, 4, "one fold per load");
-    assert!(s.held_out.faulty.is_empty(), "no fault was uploaded");
-    for load in [10, 40, 60, 90] {
-        let dir = "../../shared/data/real/spectraquest_gearbox";
-        let healthy = model
-            .diagnose(&request_of(&format!("{dir}/h30hz{load}.csv")))
-            .unwrap();
-        let broken = model
-            .diagnose(&request_of(&format!("{dir}/b30hz{load}.csv")))
-            .unwrap();
-        assert_eq!(
-            healthy.verdict,
-            Verdict::Healthy,
-            "load {load}: {healthy:?}"
-        );
-        assert_eq!(broken.verdict, Verdict::Anomalous, "load {load}");
-    }
 }

@@ -7,7 +7,7 @@ use std::sync::atomic::AtomicBool;
 
 use gearbox_diag::learn::{
     train, train_on_manifest, ChannelRecord, DiagnoseError, DiagnoseRequest, DiagnosisModel,
-    LearnError, RecordingsSource, TrainingConfig,
+    LearnError, RecordingsSource, TrainingConfig, Verdict,
 };
 use gearbox_diag::model_io::ModelFileIo;
 use gearbox_diag::recordings::{Manifest, Recording, RecordingError};
@@ -359,4 +359,51 @@ fn healthy_only_detection_is_measured_on_unseen_loads() {
     };
     let err = evaluate_novelty(&small_config(), &manifest, &unknown, &cancel).unwrap_err();
     assert!(err.to_string().contains("load_7"), "{err}");
+}
+
+/// On measured data: healthy recordings of four loads alone in, and the broken tooth of a
+/// load never seen is anomalous while its healthy recording is not.
+#[test]
+fn healthy_recordings_alone_give_a_model_that_flags_a_broken_tooth_of_an_unseen_load() {
+    let mut manifest = manifest_of(&["load_0", "load_20", "load_50", "load_80"]);
+    manifest
+        .recordings
+        .retain(|e| e.label.as_deref() == Some("healthy"));
+    let config = TrainingConfig::from_toml(
+        r#"
+        name = "spectraquest-healthy"
+        held_out_fraction = 0.0
+        [recordings]
+        manifest = "data/spectraquest.toml"
+        window_samples = 2048
+        channels = ["a1", "a2", "a3", "a4"]
+        [features]
+        synchronous_average = false
+        [healthy_only]
+        false_alarm_rate = 0.01
+        "#,
+    )
+    .unwrap();
+    let cancel = AtomicBool::new(false);
+    let model = train_on_manifest(&config, &manifest, &|_| {}, &cancel)
+        .unwrap()
+        .model;
+    let s = &model.healthy_only().unwrap().summary;
+    assert_eq!(s.calibration_folds, 4, "one fold per load");
+    assert!(s.held_out.faulty.is_empty(), "no fault was uploaded");
+    for load in [10, 40, 60, 90] {
+        let dir = "../../shared/data/real/spectraquest_gearbox";
+        let healthy = model
+            .diagnose(&request_of(&format!("{dir}/h30hz{load}.csv")))
+            .unwrap();
+        let broken = model
+            .diagnose(&request_of(&format!("{dir}/b30hz{load}.csv")))
+            .unwrap();
+        assert_eq!(
+            healthy.verdict,
+            Verdict::Healthy,
+            "load {load}: {healthy:?}"
+        );
+        assert_eq!(broken.verdict, Verdict::Anomalous, "load {load}");
+    }
 }

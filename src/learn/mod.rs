@@ -113,6 +113,15 @@ pub enum LearnError {
     Recording(#[from] crate::recordings::RecordingError),
 }
 
+/// `Err(Cancelled)` once `cancel` is set: the check every stage of a training makes between tasks.
+pub(crate) fn check_cancel(cancel: &std::sync::atomic::AtomicBool) -> Result<(), LearnError> {
+    if cancel.load(std::sync::atomic::Ordering::Relaxed) {
+        Err(LearnError::Cancelled)
+    } else {
+        Ok(())
+    }
+}
+
 /// The stage a training run is in, for progress reports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -14,6 +14,7 @@ use serde::Serialize;
 
 use super::config::ClassSpec;
 use super::diagnosis::contract::{InputContract, PreparedRecord};
+use super::diagnosis::response::ModelRef;
 use super::metrics::ModelMetrics;
 use super::model_file::{
     self, DepthModel, HealthyOnlyModel, HealthyOnlySummary, ModelFileError, ModelPayload,
@@ -200,6 +201,14 @@ impl DiagnosisModel {
     /// Model version (unique per trained model).
     pub fn version(&self) -> &str {
         &self.payload.version
+    }
+
+    /// Name and version, as a response or a report names the model.
+    pub fn model_ref(&self) -> ModelRef {
+        ModelRef {
+            name: self.name().to_owned(),
+            version: self.version().to_owned(),
+        }
     }
 
     /// Everything but the fitted numbers, for `GET /model`.

@@ -25,7 +25,7 @@ use linfa::dataset::Pr;
 use linfa::prelude::*;
 use linfa_svm::Svm;
 use nalgebra::DMatrix;
-use ndarray::{Array1, ArrayView2};
+use ndarray::{Array1, Array2, ArrayView2};
 use serde::{Deserialize, Serialize};
 
 use super::scaler::Standardiser;
@@ -154,6 +154,26 @@ pub fn robust_standardiser(x: ArrayView2<'_, f64>) -> Standardiser {
         })
         .unzip();
     Standardiser { mean, scale }
+}
+
+/// Fits `kind` to raw feature rows `x`: their median/MAD standardiser, then the scorer on the
+/// rows standardised; returns both, and those standardised rows.
+pub fn fit_standardised(
+    kind: ScorerKind,
+    x: ArrayView2<'_, f64>,
+    nu: f64,
+) -> Result<(Standardiser, NoveltyScorer, Array2<f64>), LearnError> {
+    let standardiser = robust_standardiser(x);
+    let rows: Vec<usize> = (0..x.nrows()).collect();
+    let columns: Vec<usize> = (0..x.ncols()).collect();
+    let z = standardiser.transform_rows(x, &rows, &columns);
+    let scorer = kind.fit(z.view(), nu)?;
+    Ok((standardiser, scorer, z))
+}
+
+/// Share of `scores` above `threshold` (0 for none): a false-alarm or a detection rate.
+pub fn share_above(scores: &[f64], threshold: f64) -> f64 {
+    scores.iter().filter(|&&s| s > threshold).count() as f64 / scores.len().max(1) as f64
 }
 
 /// Median of `v` (reordered); 0 for an empty slice.

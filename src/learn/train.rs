@@ -16,7 +16,7 @@
 //! final scoring, so [`DiagnosisModel::held_out_accuracy`] is an honest figure for the quality
 //! gate. Within cross-validation every fold's scaler sees only that fold's training runs.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use ndarray::{Array2, ArrayView2};
@@ -35,10 +35,9 @@ use super::scenario::{extract_dataset, plan_runs, simulate_runs, Record};
 use super::score::score_rows;
 use super::selection::forward_select;
 use super::svm::{fit_regression, OvoClassifier, Platt, SvmHyper};
-use super::trained::{simulated_contract, version_of};
+use super::trained::{column_ranges, contract_of, distinct, rfc3339, version_of};
 pub use super::trained::{DepthChoice, StageTimings, TrainOutcome, TrainingReport};
-use super::{LearnError, Progress, Stage};
-use crate::features::FeatureSet;
+use super::{check_cancel, LearnError, Progress, Stage};
 use crate::recordings::Manifest;
 
 /// The classifier's cross-validation problem: training-run windows of every class.
@@ -66,14 +65,6 @@ impl ClassifierProblem {
             labels,
             groups,
         }
-    }
-}
-
-fn check_cancel(cancel: &AtomicBool) -> Result<(), LearnError> {
-    if cancel.load(Ordering::Relaxed) {
-        Err(LearnError::Cancelled)
-    } else {
-        Ok(())
     }
 }
 
@@ -172,10 +163,7 @@ pub fn fit_model(
         fraction: 1.0,
     });
     let report = TrainingReport {
-        model: super::ModelRef {
-            name: model.name().to_owned(),
-            version: model.version().to_owned(),
-        },
+        model: model.model_ref(),
         timings,
         threads: rayon::current_num_threads(),
         runs: dataset.runs.len(),
@@ -426,34 +414,13 @@ fn assemble_model(
     fitted: Fitted,
     depth: DepthModel,
 ) -> Result<DiagnosisModel, LearnError> {
-    let selected_names = names_of(dataset, &fitted.selected);
-    let uses_indicators = fitted
-        .selected
-        .iter()
-        .any(|&c| dataset.feature_sets[c] == FeatureSet::Indicator);
-    let input_contract = match &dataset.recorded {
-        Some(recorded) => recorded.contract(&selected_names, uses_indicators),
-        None => simulated_contract(config, &selected_names, uses_indicators),
-    };
+    let (selected_names, input_contract) = contract_of(config, dataset, &fitted.selected);
     let created = time::OffsetDateTime::now_utc();
-    let training_range = fitted
-        .z
-        .columns()
-        .into_iter()
-        .map(|column| {
-            column
-                .iter()
-                .fold([f64::INFINITY, f64::NEG_INFINITY], |[a, b], &v| {
-                    [a.min(v), b.max(v)]
-                })
-        })
-        .collect();
+    let training_range = column_ranges(&fitted.z);
     let mut payload = ModelPayload {
         name: config.name.clone(),
         version: String::new(),
-        created: created
-            .format(&time::format_description::well_known::Rfc3339)
-            .unwrap_or_default(),
+        created: rfc3339(created),
         classes: config.classes.clone(),
         input_contract,
         feature_config: config.features.clone(),
@@ -491,13 +458,6 @@ fn assemble_model(
     payload.version = version_of(&payload, created);
     DiagnosisModel::from_payload(payload)
         .map_err(|e| LearnError::Data(format!("the fitted model is inconsistent: {e}")))
-}
-
-fn distinct(groups: &[usize]) -> usize {
-    let mut g = groups.to_vec();
-    g.sort_unstable();
-    g.dedup();
-    g.len()
 }
 
 fn stage_start(progress: &(dyn Fn(Progress) + Sync), stage: Stage) {
@@ -714,9 +674,7 @@ pub fn restamped(
     created: time::OffsetDateTime,
 ) -> Result<DiagnosisModel, LearnError> {
     let mut payload = model.payload().clone();
-    payload.created = created
-        .format(&time::format_description::well_known::Rfc3339)
-        .unwrap_or_default();
+    payload.created = rfc3339(created);
     payload.version = String::new();
     payload.version = version_of(&payload, created);
     DiagnosisModel::from_payload(payload)

@@ -10,14 +10,13 @@
 //!    held-out healthy runs and every faulty run (none fitted on) scored as diagnosis scores them
 //!    (a record alarms when its median window score is above the threshold).
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use ndarray::Array2;
 
 use super::config::{HealthyOnlyConfig, TrainingConfig};
-use super::dataset::Dataset;
-use super::dataset::RunSpec;
+use super::dataset::{Dataset, RunSpec};
 use super::diagnosis::rules::median;
 use super::folds::group_k_fold;
 use super::grid::GridPoint;
@@ -27,14 +26,18 @@ use super::model_file::{
     DepthModel, FaultDetection, HealthyOnlyHeldOut, HealthyOnlyModel, HealthyOnlySummary,
     ModelPayload, OtherAnomaly, PhysicsMeasured, TrainingSummary,
 };
-use super::novelty::{robust_standardiser, roc_auc, threshold_for_rate, Gaussian, NoveltyScorer};
+use super::novelty::{
+    fit_standardised, roc_auc, share_above, threshold_for_rate, Gaussian, NoveltyScorer,
+};
 use super::physics_opinion::CrackSignatures;
 use super::scaler::Standardiser;
 use super::scenario::{extract_dataset, plan_runs, simulate_runs};
 use super::svm::SvmHyper;
-use super::trained::{simulated_contract, version_of, StageTimings, TrainOutcome, TrainingReport};
-use super::{LearnError, ModelRef, Progress, Stage};
-use crate::features::FeatureSet;
+use super::trained::{
+    column_ranges, contract_of, distinct, rfc3339, version_of, StageTimings, TrainOutcome,
+    TrainingReport,
+};
+use super::{check_cancel, LearnError, Progress, Stage};
 
 /// The verdict labels of a healthy-only model's confusion matrix.
 pub const HEALTHY_ONLY_LABELS: [&str; 2] = ["healthy", "anomalous"];
@@ -54,7 +57,8 @@ pub fn fit_healthy_only(
     let columns = healthy_columns(h, dataset)?;
     let healthy = config.healthy_class();
     let train_rows = dataset.rows_where(|r, _| r.class == Some(healthy) && !r.held_out);
-    if distinct_groups(dataset, &train_rows) < 2 {
+    let train_groups = distinct_groups(dataset, &train_rows);
+    if train_groups < 2 {
         return Err(LearnError::Data(
             "a healthy-only model needs healthy training data from at least 2 runs or recording \
              groups (the threshold is set on the ones left out)"
@@ -68,45 +72,23 @@ pub fn fit_healthy_only(
     timings.grid_search_s = t.elapsed().as_secs_f64();
     let t = Instant::now();
     step(Stage::Evaluating, 0.0);
-    let (standardiser, scorer, z) = fit_scorer(h, dataset, &columns, &train_rows)?;
-    let training_range = column_ranges(&z);
+    let (detector, z) = Detector::fit(h, dataset, &columns, &train_rows)?;
     check_cancel(cancel)?;
-    let score_row = |row: usize| {
-        let mut v: Vec<f64> = columns.iter().map(|&c| dataset.x[(row, c)]).collect();
-        standardiser.apply(&mut v);
-        scorer.score(&v)
-    };
-    let held_out = measure(config, dataset, threshold, &score_row);
+    let held_out = measure(config, dataset, &detector, threshold);
     step(Stage::Evaluating, 0.5);
-    let standardised = |row: usize| {
-        let mut v: Vec<f64> = columns.iter().map(|&c| dataset.x[(row, c)]).collect();
-        standardiser.apply(&mut v);
-        v
-    };
-    let physics = crack_signatures(config, dataset, &z, &standardised)?;
-    let physics_measured = match &physics {
-        Some(signatures) => Some(measure_physics(
-            config,
-            h,
-            dataset,
-            signatures,
-            threshold,
-            &PhysicsInputs {
-                columns: &columns,
-                standardiser: &standardiser,
-                scorer: &scorer,
-            },
-            cancel,
-        )?),
-        None => None,
-    };
+    let physics = crack_signatures(config, dataset, &detector, &z)?;
+    let physics_measured = physics
+        .as_ref()
+        .map(|p| measure_physics(config, h, dataset, &detector, p, threshold, cancel))
+        .transpose()?;
+    let out_of_fold_rate = share_above(&calibration.scores, threshold);
     let summary = HealthyOnlySummary {
         scorer: h.scorer,
         threshold,
         target_false_alarm_rate: h.false_alarm_rate,
         calibration_windows: calibration.scores.len(),
         calibration_folds: calibration.folds,
-        out_of_fold_false_alarm_rate: share_above(&calibration.scores, threshold),
+        out_of_fold_false_alarm_rate: out_of_fold_rate,
         held_out: held_out.summary,
         physics: physics_measured,
     };
@@ -114,26 +96,23 @@ pub fn fit_healthy_only(
         config,
         dataset,
         &columns,
-        standardiser,
+        detector.standardiser,
         HealthyOnlyModel {
-            scorer,
+            scorer: detector.scorer,
             summary,
             physics,
         },
-        training_range,
+        column_ranges(&z),
         held_out.metrics,
         train_rows.len(),
-        distinct_groups(dataset, &train_rows),
+        train_groups,
     );
     let model = finish(payload, created)?;
     timings.evaluating_s = t.elapsed().as_secs_f64();
     timings.total_s = t_start.elapsed().as_secs_f64();
     step(Stage::Done, 1.0);
     let report = TrainingReport {
-        model: ModelRef {
-            name: model.name().to_owned(),
-            version: model.version().to_owned(),
-        },
+        model: model.model_ref(),
         timings,
         threads: rayon::current_num_threads(),
         runs: dataset.runs.len(),
@@ -146,21 +125,13 @@ pub fn fit_healthy_only(
         chosen: GridPoint {
             c: 0.0,
             gamma_scale: 0.0,
-            accuracy: 1.0 - share_above(&calibration.scores, threshold),
+            accuracy: 1.0 - out_of_fold_rate,
         },
         selected: model.payload().selected_features.clone(),
         depth_choice: None,
         metrics: model.payload().metrics.clone(),
     };
     Ok(TrainOutcome { model, report })
-}
-
-fn check_cancel(cancel: &AtomicBool) -> Result<(), LearnError> {
-    if cancel.load(Ordering::Relaxed) {
-        Err(LearnError::Cancelled)
-    } else {
-        Ok(())
-    }
 }
 
 /// The dataset columns named by `h.features` (every column when it is empty); a name no
@@ -197,10 +168,7 @@ fn healthy_columns(h: &HealthyOnlyConfig, dataset: &Dataset) -> Result<Vec<usize
 }
 
 fn distinct_groups(dataset: &Dataset, rows: &[usize]) -> usize {
-    let mut g: Vec<usize> = rows.iter().map(|&r| dataset.group(r)).collect();
-    g.sort_unstable();
-    g.dedup();
-    g.len()
+    distinct(&rows.iter().map(|&r| dataset.group(r)).collect::<Vec<_>>())
 }
 
 /// The out-of-fold healthy scores the threshold is set from.
@@ -224,12 +192,8 @@ fn out_of_fold_scores(
     for split in &splits {
         check_cancel(cancel)?;
         let fit_rows: Vec<usize> = split.train.iter().map(|&i| rows[i]).collect();
-        let (standardiser, scorer, _) = fit_scorer(h, dataset, columns, &fit_rows)?;
-        for &i in &split.test {
-            let mut v: Vec<f64> = columns.iter().map(|&c| dataset.x[(rows[i], c)]).collect();
-            standardiser.apply(&mut v);
-            scores.push(scorer.score(&v));
-        }
+        let (detector, _) = Detector::fit(h, dataset, columns, &fit_rows)?;
+        scores.extend(split.test.iter().map(|&i| detector.score(dataset, rows[i])));
     }
     Ok(Calibration {
         scores,
@@ -237,38 +201,77 @@ fn out_of_fold_scores(
     })
 }
 
-/// The median/MAD standardiser and the scorer fitted on `rows`, and the standardised rows.
-fn fit_scorer(
-    h: &HealthyOnlyConfig,
-    dataset: &Dataset,
-    columns: &[usize],
-    rows: &[usize],
-) -> Result<(Standardiser, NoveltyScorer, Array2<f64>), LearnError> {
-    let raw = Array2::from_shape_fn((rows.len(), columns.len()), |(i, j)| {
-        dataset.x[(rows[i], columns[j])]
-    });
-    let standardiser = robust_standardiser(raw.view());
-    let all: Vec<usize> = (0..rows.len()).collect();
-    let every: Vec<usize> = (0..columns.len()).collect();
-    let z = standardiser.transform_rows(raw.view(), &all, &every);
-    let scorer = h.scorer.fit(z.view(), h.nu)?;
-    Ok((standardiser, scorer, z))
+/// The median/MAD standardiser and the scorer, fitted on some rows of a dataset's `columns`;
+/// it scores the rows of any dataset with the same columns.
+struct Detector<'d> {
+    columns: &'d [usize],
+    standardiser: Standardiser,
+    scorer: NoveltyScorer,
 }
 
-fn column_ranges(z: &Array2<f64>) -> Vec<[f64; 2]> {
-    z.columns()
-        .into_iter()
-        .map(|c| {
-            c.iter()
-                .fold([f64::INFINITY, f64::NEG_INFINITY], |[a, b], &v| {
-                    [a.min(v), b.max(v)]
-                })
-        })
+impl<'d> Detector<'d> {
+    /// Fitted on `rows`; also returns those rows standardised.
+    fn fit(
+        h: &HealthyOnlyConfig,
+        dataset: &'d Dataset,
+        columns: &'d [usize],
+        rows: &[usize],
+    ) -> Result<(Self, Array2<f64>), LearnError> {
+        let raw = Array2::from_shape_fn((rows.len(), columns.len()), |(i, j)| {
+            dataset.x[(rows[i], columns[j])]
+        });
+        let (standardiser, scorer, z) = fit_standardised(h.scorer, raw.view(), h.nu)?;
+        let detector = Self {
+            columns,
+            standardiser,
+            scorer,
+        };
+        Ok((detector, z))
+    }
+
+    /// A dataset row's selected features, standardised.
+    fn standardised(&self, dataset: &Dataset, row: usize) -> Vec<f64> {
+        let mut v: Vec<f64> = self.columns.iter().map(|&c| dataset.x[(row, c)]).collect();
+        self.standardiser.apply(&mut v);
+        v
+    }
+
+    /// A dataset row's anomaly score.
+    fn score(&self, dataset: &Dataset, row: usize) -> f64 {
+        self.scorer.score(&self.standardised(dataset, row))
+    }
+
+    /// A run's standardised windows, and whether it alarms (its median window score is above
+    /// `threshold`).
+    fn judge_run(
+        &self,
+        dataset: &Dataset,
+        rows: &[usize],
+        threshold: f64,
+    ) -> (Vec<Vec<f64>>, bool) {
+        let windows: Vec<Vec<f64>> = rows
+            .iter()
+            .map(|&r| self.standardised(dataset, r))
+            .collect();
+        let alarm = median(windows.iter().map(|w| self.scorer.score(w)).collect()) > threshold;
+        (windows, alarm)
+    }
+}
+
+/// The rows of each run of `dataset` that `keep` accepts (runs without a row left out), in
+/// one pass over the rows.
+fn runs_of(dataset: &Dataset, keep: impl Fn(&RunSpec) -> bool) -> Vec<Vec<usize>> {
+    let mut by_run = vec![Vec::new(); dataset.runs.len()];
+    for (row, &run) in dataset.run.iter().enumerate() {
+        by_run[run].push(row);
+    }
+    dataset
+        .runs
+        .iter()
+        .zip(by_run)
+        .filter(|(r, rows)| keep(r) && !rows.is_empty())
+        .map(|(_, rows)| rows)
         .collect()
-}
-
-fn share_above(scores: &[f64], threshold: f64) -> f64 {
-    scores.iter().filter(|&&s| s > threshold).count() as f64 / scores.len().max(1) as f64
 }
 
 /// What the held-out healthy runs and the faulty runs measured.
@@ -281,43 +284,40 @@ struct Measured {
 fn measure(
     config: &TrainingConfig,
     dataset: &Dataset,
+    detector: &Detector<'_>,
     threshold: f64,
-    score_row: &dyn Fn(usize) -> f64,
 ) -> Measured {
     let healthy = config.healthy_class();
     let per_class = |class: usize, held_out_only: bool| -> Vec<Vec<f64>> {
-        dataset
-            .runs
-            .iter()
-            .enumerate()
-            .filter(|(_, r)| r.class == Some(class) && (r.held_out || !held_out_only))
-            .map(|(run, _)| {
-                (0..dataset.len())
-                    .filter(|&row| dataset.run[row] == run)
-                    .map(score_row)
-                    .collect::<Vec<f64>>()
-            })
-            .filter(|s| !s.is_empty())
-            .collect()
+        runs_of(dataset, |r| {
+            r.class == Some(class) && (r.held_out || !held_out_only)
+        })
+        .iter()
+        .map(|rows| {
+            rows.iter()
+                .map(|&row| detector.score(dataset, row))
+                .collect()
+        })
+        .collect()
     };
     let healthy_runs = per_class(healthy, true);
     let healthy_windows: Vec<f64> = healthy_runs.concat();
-    let record_alarms = |runs: &[Vec<f64>]| {
-        runs.iter()
-            .filter(|s| median(s.to_vec()) > threshold)
-            .count()
-    };
     let mut confusion = ConfusionMatrix::new(HEALTHY_ONLY_LABELS.map(String::from).to_vec());
     let mut records = [[0usize; 2]; 2];
+    // Counts the windows and records of `runs` as of class `truth`; returns the records alarmed.
     let mut tally = |truth: usize, runs: &[Vec<f64>]| {
+        let mut alarmed = 0;
         for s in runs {
             for &v in s {
                 confusion.add(truth, usize::from(v > threshold));
             }
-            records[truth][usize::from(median(s.clone()) > threshold)] += 1;
+            let alarm = median(s.clone()) > threshold;
+            records[truth][usize::from(alarm)] += 1;
+            alarmed += usize::from(alarm);
         }
+        alarmed
     };
-    tally(0, &healthy_runs);
+    let healthy_alarmed = tally(0, &healthy_runs);
     let mut faulty = Vec::new();
     for (class, spec) in config.classes.iter().enumerate() {
         if class == healthy {
@@ -327,7 +327,7 @@ fn measure(
         if runs.is_empty() {
             continue;
         }
-        tally(1, &runs);
+        let detected = tally(1, &runs);
         let windows: Vec<f64> = runs.concat();
         faulty.push(FaultDetection {
             class: spec.name.clone(),
@@ -335,7 +335,7 @@ fn measure(
             windows: windows.len(),
             records: runs.len(),
             window_detection_rate: share_above(&windows, threshold),
-            record_detection_rate: record_alarms(&runs) as f64 / runs.len() as f64,
+            record_detection_rate: detected as f64 / runs.len() as f64,
             window_auc: (!healthy_windows.is_empty()).then(|| roc_auc(&healthy_windows, &windows)),
         });
     }
@@ -359,7 +359,7 @@ fn measure(
         window_false_alarm_rate: (!healthy_windows.is_empty())
             .then(|| share_above(&healthy_windows, threshold)),
         record_false_alarm_rate: (!healthy_runs.is_empty())
-            .then(|| record_alarms(&healthy_runs) as f64 / healthy_runs.len() as f64),
+            .then(|| healthy_alarmed as f64 / healthy_runs.len() as f64),
         faulty,
     };
     Measured { summary, metrics }
@@ -370,8 +370,8 @@ fn measure(
 fn crack_signatures(
     config: &TrainingConfig,
     dataset: &Dataset,
+    detector: &Detector<'_>,
     z: &Array2<f64>,
-    standardised: &dyn Fn(usize) -> Vec<f64>,
 ) -> Result<Option<CrackSignatures>, LearnError> {
     if dataset.recorded.is_some() {
         return Ok(None);
@@ -383,51 +383,15 @@ fn crack_signatures(
         .enumerate()
         .filter_map(|(class, spec)| {
             let depth = spec.crack_depth_mm.filter(|&d| d > 0.0)?;
-            let rows = dataset.rows_where(|r, _| r.class == Some(class) && !r.held_out);
-            let runs = {
-                let mut runs: Vec<usize> = rows.iter().map(|&r| dataset.run[r]).collect();
-                runs.dedup();
-                runs.len()
-            };
-            Some((depth, rows.into_iter().map(standardised).collect(), runs))
+            let runs = runs_of(dataset, |r| r.class == Some(class) && !r.held_out);
+            let rows = runs
+                .concat()
+                .into_iter()
+                .map(|r| detector.standardised(dataset, r));
+            Some((depth, rows.collect(), runs.len()))
         })
         .collect();
     Ok(CrackSignatures::new(healthy, &by_depth))
-}
-
-/// What the physics measurement scores records with.
-struct PhysicsInputs<'a> {
-    columns: &'a [usize],
-    standardiser: &'a Standardiser,
-    scorer: &'a NoveltyScorer,
-}
-
-impl PhysicsInputs<'_> {
-    /// The standardised windows of each run of `dataset` that `keep` accepts.
-    fn runs(&self, dataset: &Dataset, keep: impl Fn(&RunSpec) -> bool) -> Vec<Vec<Vec<f64>>> {
-        dataset
-            .runs
-            .iter()
-            .enumerate()
-            .filter(|(_, r)| keep(r))
-            .map(|(run, _)| {
-                (0..dataset.len())
-                    .filter(|&row| dataset.run[row] == run)
-                    .map(|row| {
-                        let mut v: Vec<f64> =
-                            self.columns.iter().map(|&c| dataset.x[(row, c)]).collect();
-                        self.standardiser.apply(&mut v);
-                        v
-                    })
-                    .collect::<Vec<_>>()
-            })
-            .filter(|w| !w.is_empty())
-            .collect()
-    }
-
-    fn alarms(&self, windows: &[Vec<f64>], threshold: f64) -> bool {
-        median(windows.iter().map(|w| self.scorer.score(w)).collect()) > threshold
-    }
 }
 
 /// How far outside the trained operating ranges the non-crack anomalies run: speed and load
@@ -443,9 +407,9 @@ fn measure_physics(
     config: &TrainingConfig,
     h: &HealthyOnlyConfig,
     dataset: &Dataset,
+    detector: &Detector<'_>,
     signatures: &CrackSignatures,
     threshold: f64,
-    inputs: &PhysicsInputs<'_>,
     cancel: &AtomicBool,
 ) -> Result<PhysicsMeasured, LearnError> {
     let healthy = config.healthy_class();
@@ -455,8 +419,9 @@ fn measure_physics(
         let Some(depth) = spec.crack_depth_mm.filter(|&d| d > 0.0) else {
             continue;
         };
-        for windows in inputs.runs(dataset, |r| r.class == Some(class) && r.held_out) {
-            if !inputs.alarms(&windows, threshold) {
+        for rows in runs_of(dataset, |r| r.class == Some(class) && r.held_out) {
+            let (windows, alarm) = detector.judge_run(dataset, &rows, threshold);
+            if !alarm {
                 continue;
             }
             alarmed += 1;
@@ -470,12 +435,13 @@ fn measure_physics(
     let mut other_anomalies = Vec::new();
     for kind in [OtherKind::OffRange, OtherKind::Noisy] {
         let off = other_dataset(config, h, kind, cancel)?;
-        let runs = inputs.runs(&off, |r| r.class == Some(healthy));
+        let runs = runs_of(&off, |r| r.class == Some(healthy));
         let (mut other_alarmed, mut unlike) = (0, 0);
-        for windows in &runs {
-            if inputs.alarms(windows, threshold) {
+        for rows in &runs {
+            let (windows, alarm) = detector.judge_run(&off, rows, threshold);
+            if alarm {
                 other_alarmed += 1;
-                unlike += usize::from(!signatures.judge(windows).consistent_with_root_crack);
+                unlike += usize::from(!signatures.judge(&windows).consistent_with_root_crack);
             }
         }
         other_anomalies.push(OtherAnomaly {
@@ -571,25 +537,13 @@ fn payload_of(
     train_windows: usize,
     train_runs: usize,
 ) -> (ModelPayload, time::OffsetDateTime) {
-    let selected: Vec<String> = columns
-        .iter()
-        .map(|&c| dataset.feature_names[c].clone())
-        .collect();
-    let uses_indicators = columns
-        .iter()
-        .any(|&c| dataset.feature_sets[c] == FeatureSet::Indicator);
-    let input_contract = match &dataset.recorded {
-        Some(recorded) => recorded.contract(&selected, uses_indicators),
-        None => simulated_contract(config, &selected, uses_indicators),
-    };
+    let (selected, input_contract) = contract_of(config, dataset, columns);
     let created = time::OffsetDateTime::now_utc();
     let cv_accuracy = 1.0 - detector.summary.out_of_fold_false_alarm_rate;
     let payload = ModelPayload {
         name: config.name.clone(),
         version: String::new(),
-        created: created
-            .format(&time::format_description::well_known::Rfc3339)
-            .unwrap_or_default(),
+        created: rfc3339(created),
         classes: vec![config.classes[config.healthy_class()].clone()],
         input_contract,
         feature_config: config.features.clone(),

@@ -6,11 +6,13 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use super::config::TrainingConfig;
+use super::dataset::Dataset;
 use super::diagnosis::contract::{si_unit, ContractChannel, InputContract};
 use super::grid::GridPoint;
 use super::metrics::ModelMetrics;
 use super::model::DiagnosisModel;
 use super::model_file::ModelPayload;
+use crate::features::FeatureSet;
 
 /// Wall-clock seconds per stage.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -84,7 +86,7 @@ pub struct TrainOutcome {
 
 /// The input contract of a model trained on simulated runs: the sensors its selected features
 /// come from, in SI units at the configured rate.
-pub fn simulated_contract(
+fn simulated_contract(
     config: &TrainingConfig,
     selected_names: &[String],
     uses_indicators: bool,
@@ -127,4 +129,54 @@ pub fn version_of(payload: &ModelPayload, created: time::OffsetDateTime) -> Stri
         ))
         .unwrap_or_default();
     format!("{stamp}-{}", &hash[..8])
+}
+
+/// [min, max] of every column of the standardised training rows `z` (the model's training
+/// range, which diagnosis warns outside of).
+pub fn column_ranges(z: &ndarray::Array2<f64>) -> Vec<[f64; 2]> {
+    z.columns()
+        .into_iter()
+        .map(|c| {
+            c.iter()
+                .fold([f64::INFINITY, f64::NEG_INFINITY], |[a, b], &v| {
+                    [a.min(v), b.max(v)]
+                })
+        })
+        .collect()
+}
+
+/// Number of distinct values (runs or groups) in `groups`.
+pub fn distinct(groups: &[usize]) -> usize {
+    let mut g = groups.to_vec();
+    g.sort_unstable();
+    g.dedup();
+    g.len()
+}
+
+/// The names of `columns` of `dataset` and the input contract a model using them has: the
+/// recordings' channels and units, or the simulated sensors in SI units.
+pub fn contract_of(
+    config: &TrainingConfig,
+    dataset: &Dataset,
+    columns: &[usize],
+) -> (Vec<String>, InputContract) {
+    let names: Vec<String> = columns
+        .iter()
+        .map(|&c| dataset.feature_names[c].clone())
+        .collect();
+    let uses_indicators = columns
+        .iter()
+        .any(|&c| dataset.feature_sets[c] == FeatureSet::Indicator);
+    let contract = match &dataset.recorded {
+        Some(recorded) => recorded.contract(&names, uses_indicators),
+        None => simulated_contract(config, &names, uses_indicators),
+    };
+    (names, contract)
+}
+
+/// A creation time as a model file writes it (RFC 3339, UTC).
+pub fn rfc3339(created: time::OffsetDateTime) -> String {
+    created
+        .format(&time::format_description::well_known::Rfc3339)
+        .unwrap_or_default()
 }

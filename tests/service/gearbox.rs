@@ -100,11 +100,9 @@ async fn a_model_retrained_for_a_gearbox_shows_it_and_serves_its_records() {
         {"name": "healthy", "crack_depth_mm": 0.0},
         {"name": "crack_half", "crack_depth_fraction": 0.5}
     ]);
-    let submitted = server.retrain(&body).await;
-    assert_eq!(submitted.status, 202, "{}", submitted.body);
-    let id = submitted.body["id"].as_str().unwrap().to_string();
-    let done = server.wait_for_job(&id, Duration::from_secs(180)).await;
-    assert_eq!(done["state"], "succeeded", "{done}");
+    server
+        .retrain_to_success(&body, Duration::from_secs(180))
+        .await;
 
     let model = server.get("/model?model=plant-23-87").await;
     assert_eq!(model.status, 200, "{}", model.body);

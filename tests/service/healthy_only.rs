@@ -14,11 +14,9 @@ async fn a_healthy_only_model_is_retrained_shown_and_answers_with_a_score() {
     request["runs_per_class"] = json!(8);
     request["record_s"] = json!(0.2);
     request["healthy_only"] = json!({"false_alarm_rate": 0.05});
-    let submitted = server.retrain(&request).await;
-    assert_eq!(submitted.status, 202, "{}", submitted.body);
-    let id = submitted.body["id"].as_str().unwrap().to_string();
-    let done = server.wait_for_job(&id, Duration::from_secs(120)).await;
-    assert_eq!(done["state"], "succeeded", "{done}");
+    let done = server
+        .retrain_to_success(&request, Duration::from_secs(120))
+        .await;
     assert_eq!(done["activated"], true, "{done}");
 
     // GET /model shows the threshold, the target and the rates reached.
@@ -119,11 +117,9 @@ async fn a_dataset_of_healthy_recordings_alone_trains_a_healthy_only_model() {
         "features": {"synchronous_average": false},
         "healthy_only": {"false_alarm_rate": 0.01}
     });
-    let submitted = server.retrain(&body).await;
-    assert_eq!(submitted.status, 202, "{}", submitted.body);
-    let id = submitted.body["id"].as_str().unwrap().to_string();
-    let done = server.wait_for_job(&id, Duration::from_secs(120)).await;
-    assert_eq!(done["state"], "succeeded", "{done}");
+    server
+        .retrain_to_success(&body, Duration::from_secs(120))
+        .await;
     let model = server.get("/model?model=plant-u").await;
     assert_eq!(model.body["kind"], "healthy_only", "{}", model.body);
     assert_eq!(model.body["healthy_only"]["calibration_folds"], 3);

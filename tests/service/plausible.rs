@@ -8,16 +8,12 @@ use crate::support::{assert_still_serving, config, Server};
 
 /// One simulated record of `duration_s` in the /diagnose shape.
 async fn record(server: &Server, crack_depth_mm: f64, duration_s: f64, seed: u64) -> Value {
-    let r = server
-        .post_json(
-            "/simulate",
-            "/simulate",
+    server
+        .simulate(
             &json!({"crack_depth_mm": crack_depth_mm, "seed": seed, "snr_db": 30,
-                    "duration_s": duration_s}),
+                          "duration_s": duration_s}),
         )
-        .await;
-    assert_eq!(r.status, 200, "{}", r.body);
-    r.body
+        .await
 }
 
 fn set_samples(record: &mut Value, f: impl Fn(usize, f64) -> f64) {

@@ -12,16 +12,12 @@ const FS: f64 = 20_000.0;
 
 /// A 1 s simulated record (speed as the simulator sends it).
 async fn record(server: &Server, crack_depth_mm: f64, snr_db: Option<f64>, seed: u64) -> Value {
-    let r = server
-        .post_json(
-            "/simulate",
-            "/simulate",
+    server
+        .simulate(
             &json!({"crack_depth_mm": crack_depth_mm, "seed": seed, "snr_db": snr_db,
-                    "duration_s": 1.0, "speed_hz": TRUE_HZ}),
+                          "duration_s": 1.0, "speed_hz": TRUE_HZ}),
         )
-        .await;
-    assert_eq!(r.status, 200, "{:?}", r.body);
-    r.body
+        .await
 }
 
 /// `record` with its speed omitted (`None`) or given `off` (relative) from the true one.
@@ -169,16 +165,12 @@ async fn white_noise_has_no_mesh_line_and_is_refused() {
 
 /// A 1 s record whose speed follows `profile` about the true speed.
 async fn drifting(server: &Server, profile: Value, crack_depth_mm: f64, seed: u64) -> Value {
-    let r = server
-        .post_json(
-            "/simulate",
-            "/simulate",
+    server
+        .simulate(
             &json!({"crack_depth_mm": crack_depth_mm, "seed": seed, "snr_db": 20,
-                    "duration_s": 1.0, "speed_hz": TRUE_HZ, "speed_profile": profile}),
+                          "duration_s": 1.0, "speed_hz": TRUE_HZ, "speed_profile": profile}),
         )
-        .await;
-    assert_eq!(r.status, 200, "{:?}", r.body);
-    r.body
+        .await
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

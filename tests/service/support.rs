@@ -160,6 +160,23 @@ impl Server {
             .await
     }
 
+    /// Submits a retrain (202) and waits for it to succeed; returns the finished job.
+    pub async fn retrain_to_success(&self, body: &Value, timeout: Duration) -> Value {
+        let submitted = self.retrain(body).await;
+        assert_eq!(submitted.status, 202, "{}", submitted.body);
+        let id = submitted.body["id"].as_str().unwrap().to_string();
+        let done = self.wait_for_job(&id, timeout).await;
+        assert_eq!(done["state"], "succeeded", "{done}");
+        done
+    }
+
+    /// POST /simulate with `body` (200); returns the record in the /diagnose request shape.
+    pub async fn simulate(&self, body: &Value) -> Value {
+        let r = self.post_json("/simulate", "/simulate", body).await;
+        assert_eq!(r.status, 200, "{:?}", r.body);
+        r.body
+    }
+
     /// A request with the admin token and an optional JSON body.
     pub async fn admin(
         &self,
@@ -180,15 +197,8 @@ impl Server {
 
     /// One simulated 0.05 s window in the /diagnose request shape.
     pub async fn window(&self, crack_depth_mm: f64, seed: u64) -> Value {
-        let r = self
-            .post_json(
-                "/simulate",
-                "/simulate",
-                &json!({"crack_depth_mm": crack_depth_mm, "seed": seed, "snr_db": 30}),
-            )
-            .await;
-        assert_eq!(r.status, 200, "{:?}", r.body);
-        r.body
+        self.simulate(&json!({"crack_depth_mm": crack_depth_mm, "seed": seed, "snr_db": 30}))
+            .await
     }
 
     /// The version of the model `default` serves now.

@@ -14,9 +14,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use super::request::{DiagnoseBody, DiagnoseError, DiagnoseRequest, MAX_BATCH_RECORDS};
-use super::response::{
-    Anomaly, DiagnoseReply, DiagnoseResponse, ModelRef, Timing, Verdict, WindowResult,
-};
+use super::response::{Anomaly, DiagnoseReply, DiagnoseResponse, Timing, Verdict, WindowResult};
 use super::rules::{combine_windows, decide_class, median};
 use crate::features::{ExtractScratch, SampleRate, Window};
 use crate::learn::model::{DiagnosisModel, WindowPrediction};
@@ -256,13 +254,6 @@ impl DiagnosisModel {
             model: self.model_ref(),
             timing: Timing::default(),
             warnings: warnings.to_vec(),
-        }
-    }
-
-    fn model_ref(&self) -> ModelRef {
-        ModelRef {
-            name: self.name().to_owned(),
-            version: self.version().to_owned(),
         }
     }
 

@@ -17,7 +17,9 @@ use serde::Serialize;
 use super::groups::{feature_set_columns, group_dataset};
 use crate::learn::config::TrainingConfig;
 use crate::learn::dataset::Dataset;
-use crate::learn::novelty::{robust_standardiser, roc_auc, threshold_for_rate, ScorerKind};
+use crate::learn::novelty::{
+    fit_standardised, roc_auc, share_above, threshold_for_rate, ScorerKind,
+};
 use crate::learn::LearnError;
 use crate::recordings::Manifest;
 
@@ -224,11 +226,7 @@ type ScoreFn = Box<dyn Fn(&[f64]) -> f64>;
 /// scoring function of a raw row.
 fn fit_scorer(scorer: ScorerKind, x: &Array2<f64>, rows: &[usize]) -> Result<ScoreFn, LearnError> {
     let train = x.select(Axis(0), rows);
-    let standardiser = robust_standardiser(train.view());
-    let columns: Vec<usize> = (0..x.ncols()).collect();
-    let all: Vec<usize> = (0..train.nrows()).collect();
-    let z = standardiser.transform_rows(train.view(), &all, &columns);
-    let model = scorer.fit(z.view(), OCSVM_NU)?;
+    let (standardiser, model, _) = fit_standardised(scorer, train.view(), OCSVM_NU)?;
     Ok(Box::new(move |r| {
         let mut v = r.to_vec();
         standardiser.apply(&mut v);
@@ -238,10 +236,6 @@ fn fit_scorer(scorer: ScorerKind, x: &Array2<f64>, rows: &[usize]) -> Result<Sco
 
 fn scores(x: &Array2<f64>, rows: &[usize], score: &dyn Fn(&[f64]) -> f64) -> Vec<f64> {
     rows.iter().map(|&r| score(&x.row(r).to_vec())).collect()
-}
-
-fn above(scores: &[f64], threshold: f64) -> f64 {
-    scores.iter().filter(|&&s| s > threshold).count() as f64 / scores.len().max(1) as f64
 }
 
 /// Where the held-out healthy scores that set the threshold come from.
@@ -342,9 +336,9 @@ fn measure(
         calibration: calibration.name().to_owned(),
         features: x.ncols(),
         threshold,
-        calibration_false_alarm_rate: above(held_out, threshold),
-        test_false_alarm_rate: above(&healthy, threshold),
-        window_detection_rate: above(&faulty, threshold),
+        calibration_false_alarm_rate: share_above(held_out, threshold),
+        test_false_alarm_rate: share_above(&healthy, threshold),
+        window_detection_rate: share_above(&faulty, threshold),
         window_auc: roc_auc(&healthy, &faulty),
         recordings_detected: detected,
         faulty_recordings: faulty_runs,
