@@ -29,8 +29,11 @@ use super::kde::{BandwidthRule, KdeEstimator, KdeEvaluator, KdeScratch};
 use super::legendre::LegendreProjection;
 use super::order_tracking::tracked_synchronous_part_in_place;
 use super::phase_space::PhaseSpaceMethod;
+use super::spectrum::PaddedSpectrum;
 use super::statistics::{Statistic, Statistics};
-use super::synchronous::{refine_shaft_speed, synchronous_part_in_place, SynchronousFit};
+use super::synchronous::{
+    refine_shaft_speed, refine_shaft_speed_in, synchronous_part_in_place, SynchronousFit,
+};
 use super::window::{FeatureError, SampleRate, Window};
 
 /// Which feature sets the extractor produces.
@@ -316,6 +319,19 @@ impl FeatureExtractor {
         rate: SampleRate,
         shaft_speed_hz: Option<f64>,
     ) -> Option<Vec<ChannelNoise>> {
+        self.prepare_record_with_spectra(channels, rate, shaft_speed_hz, &[])
+    }
+
+    /// [`Self::prepare_record`] given the channels' spectra from the speed search (one per
+    /// channel, of the channels as they are now; any that does not match its channel's length,
+    /// or none, is computed here), so the speed refinement does not transform them again.
+    pub fn prepare_record_with_spectra(
+        &self,
+        channels: &mut [Vec<f64>],
+        rate: SampleRate,
+        shaft_speed_hz: Option<f64>,
+        spectra: &[PaddedSpectrum],
+    ) -> Option<Vec<ChannelNoise>> {
         if !self.config.synchronous_average {
             return None;
         }
@@ -324,10 +340,15 @@ impl FeatureExtractor {
         // Share of the synchronous noise outside the mesh harmonics (what the mesh-synchronous
         // residual of a window sees): all shaft harmonics but every `teeth`-th.
         let teeth = f64::from(self.config.pinion_teeth);
+        let teeth_count = self.config.pinion_teeth;
         channels
             .iter_mut()
-            .map(|x| {
-                let refined = refine_shaft_speed(x, fs, shaft, self.config.pinion_teeth);
+            .enumerate()
+            .map(|(c, x)| {
+                let refined = match spectra.get(c).filter(|s| s.samples == x.len()) {
+                    Some(s) => refine_shaft_speed_in(s, fs, shaft, teeth_count),
+                    None => refine_shaft_speed(x, fs, shaft, teeth_count),
+                };
                 let (fit, shaft_speed_hz) = self.synchronous_part(x, fs, refined)?;
                 let k = fit.harmonics as f64;
                 let outside_mesh = 1.0 - (2.0 * (k / teeth).floor() + 1.0) / (2.0 * k + 1.0);

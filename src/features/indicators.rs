@@ -511,12 +511,19 @@ pub fn mesh_synchronous_residual(x: &[f64], period_samples: f64, buf: &mut Vec<f
     let mut sum = 0.0;
     for &v in x {
         sum += v;
-        for h in 0..harmonics {
-            let (c, s) = (cos_h[h], sin_h[h]);
-            proj_c[h] += v * c;
-            proj_s[h] += v * s;
-            cos_h[h] = c * rot_c[h] - s * rot_s[h];
-            sin_h[h] = s * rot_c[h] + c * rot_s[h];
+        // Zipped slices: no bounds checks, so the lanes vectorise.
+        for ((((c, s), pc), ps), (rc, rs)) in cos_h
+            .iter_mut()
+            .zip(sin_h.iter_mut())
+            .zip(proj_c.iter_mut())
+            .zip(proj_s.iter_mut())
+            .zip(rot_c.iter().zip(&rot_s))
+        {
+            let (c0, s0) = (*c, *s);
+            *pc += v * c0;
+            *ps += v * s0;
+            *c = c0 * rc - s0 * rs;
+            *s = s0 * rc + c0 * rs;
         }
     }
     let mut proj = vec![0.0; m];
@@ -535,14 +542,24 @@ pub fn mesh_synchronous_residual(x: &[f64], period_samples: f64, buf: &mut Vec<f
     cos_h.iter_mut().for_each(|c| *c = 1.0);
     sin_h.iter_mut().for_each(|s| *s = 0.0);
     buf.clear();
+    let mut terms = vec![0.0; harmonics];
     for &v in x {
-        let mut fit = 0.0;
-        for h in 0..harmonics {
-            let (c, s) = (cos_h[h], sin_h[h]);
-            fit += coef_c[h] * c + coef_s[h] * s;
-            cos_h[h] = c * rot_c[h] - s * rot_s[h];
-            sin_h[h] = s * rot_c[h] + c * rot_s[h];
+        // Each harmonic's term in its own lane, summed after: the lanes vectorise, a running
+        // sum over the harmonics would not.
+        for (((((c, s), kc), ks), (rc, rs)), term) in cos_h
+            .iter_mut()
+            .zip(sin_h.iter_mut())
+            .zip(&coef_c)
+            .zip(&coef_s)
+            .zip(rot_c.iter().zip(&rot_s))
+            .zip(terms.iter_mut())
+        {
+            let (c0, s0) = (*c, *s);
+            *term = kc * c0 + ks * s0;
+            *c = c0 * rc - s0 * rs;
+            *s = s0 * rc + c0 * rs;
         }
+        let fit: f64 = terms.iter().sum();
         buf.push(v - coef[0] - fit);
     }
     let mean = x.iter().sum::<f64>() / nf;

@@ -26,6 +26,7 @@ pub mod kde;
 pub mod legendre;
 pub mod order_tracking;
 pub mod phase_space;
+pub mod spectrum;
 pub mod speed;
 pub mod statistics;
 pub mod synchronous;

@@ -32,12 +32,10 @@
 //! [`tachometer_speed`] reads a once-per-revolution channel instead: rising edges through
 //! mid-range with hysteresis, the period by a least-squares line through the edge times.
 
-use std::f64::consts::TAU;
-
-use rustfft::num_complex::Complex;
 use thiserror::Error;
 
-use super::synchronous::{refine_shaft_speed, MAX_HARMONIC_FRACTION};
+use super::spectrum::PaddedSpectrum;
+use super::synchronous::{refine_shaft_speed_in, MAX_HARMONIC_FRACTION};
 
 /// Half-width of the search around a given speed, relative (a nameplate speed is rarely further
 /// off than motor slip, a few per cent).
@@ -181,12 +179,22 @@ pub fn estimate_shaft_speed(
     teeth: u32,
     prior: SpeedPrior,
 ) -> Result<SpeedEstimate, SpeedError> {
-    let comb = mesh_comb_speed(channels, sample_rate_hz, teeth, prior)?;
-    let refined = channels
+    estimate_shaft_speed_in(&spectra_of(channels)?, sample_rate_hz, teeth, prior)
+}
+
+/// [`estimate_shaft_speed`] from the channels' spectra ([`spectra_of`]).
+pub fn estimate_shaft_speed_in(
+    spectra: &[PaddedSpectrum],
+    sample_rate_hz: f64,
+    teeth: u32,
+    prior: SpeedPrior,
+) -> Result<SpeedEstimate, SpeedError> {
+    let comb = mesh_comb_speed_in(spectra, sample_rate_hz, teeth, prior)?;
+    let refined = spectra
         .iter()
-        .map(|x| refine_shaft_speed(x, sample_rate_hz, comb.comb_hz, teeth))
+        .map(|s| refine_shaft_speed_in(s, sample_rate_hz, comb.comb_hz, teeth))
         .sum::<f64>()
-        / channels.len() as f64;
+        / spectra.len() as f64;
     Ok(SpeedEstimate {
         shaft_speed_hz: refined,
         ..comb
@@ -195,14 +203,38 @@ pub fn estimate_shaft_speed(
 
 /// Stages 1-3 of [`estimate_shaft_speed`] without the refinement: the comb's speed, to about
 /// 1e-4 (`shaft_speed_hz` = `comb_hz`). For a caller that refines each channel itself (the
-/// synchronous average does), which saves a spectrum per channel.
+/// synchronous average does).
 pub fn mesh_comb_speed(
     channels: &[&[f64]],
     sample_rate_hz: f64,
     teeth: u32,
     prior: SpeedPrior,
 ) -> Result<SpeedEstimate, SpeedError> {
+    mesh_comb_speed_in(&spectra_of(channels)?, sample_rate_hz, teeth, prior)
+}
+
+/// The spectra the speed stages read, one per channel, all over the shortest channel's length;
+/// [`SpeedError::TooShort`] below [`MIN_SAMPLES`].
+pub fn spectra_of(channels: &[&[f64]]) -> Result<Vec<PaddedSpectrum>, SpeedError> {
     let n = channels.iter().map(|c| c.len()).min().unwrap_or(0);
+    if n < MIN_SAMPLES {
+        return Err(SpeedError::TooShort { samples: n });
+    }
+    Ok(channels
+        .iter()
+        .map(|x| PaddedSpectrum::of(&x[..n]))
+        .collect())
+}
+
+/// [`mesh_comb_speed`] from the channels' spectra, all of one length (as [`spectra_of`] makes
+/// them).
+pub fn mesh_comb_speed_in(
+    spectra: &[PaddedSpectrum],
+    sample_rate_hz: f64,
+    teeth: u32,
+    prior: SpeedPrior,
+) -> Result<SpeedEstimate, SpeedError> {
+    let n = spectra.iter().map(|s| s.samples).min().unwrap_or(0);
     if n < MIN_SAMPLES {
         return Err(SpeedError::TooShort { samples: n });
     }
@@ -218,14 +250,14 @@ pub fn mesh_comb_speed(
             sample_rate_hz,
         });
     }
-    let size = (2 * n).next_power_of_two();
+    debug_assert!(spectra.iter().all(|s| s.size == spectra[0].size));
+    // The comb reads the 2x-padded spectrum: half the bins of the 4x one.
+    let size = spectra[0].size / 2;
     let mut prominence = vec![0.0; size / 2];
-    let mut planner = rustfft::FftPlanner::new();
-    let fft = planner.plan_fft_forward(size);
-    for x in channels {
-        let p = normalised_power(&x[..n], fft.as_ref(), size);
+    for s in spectra {
+        let p = normalised_power(s);
         for (acc, v) in prominence.iter_mut().zip(p) {
-            *acc += v / channels.len() as f64;
+            *acc += v / spectra.len() as f64;
         }
     }
     let bin_hz = sample_rate_hz / size as f64;
@@ -272,6 +304,10 @@ fn best_comb(
         .map(|h| 1.0 / (h as f64).sqrt())
         .collect();
     let last = prominence.len().saturating_sub(2);
+    // Neighbouring candidates mostly read the same bin for a harmonic (the grid moves the
+    // highest one by half a bin per step, the lower ones by less), so each harmonic's
+    // contribution is kept with its bin and recomputed only when the bin changes.
+    let mut memo = [(usize::MAX, 0.0, 0.0); MAX_COMB_HARMONICS];
     let mut best = Comb::default();
     for i in 0..candidates {
         let f = (lo_hz + i as f64 * step).min(hi_hz);
@@ -279,17 +315,28 @@ fn best_comb(
             speed_hz: f,
             ..Comb::default()
         };
-        for (h, w) in weights.iter().enumerate() {
+        for (h, (w, memo)) in weights.iter().zip(memo.iter_mut()).enumerate() {
             let line_hz = (h + 1) as f64 * teeth * f;
             if line_hz >= MAX_HARMONIC_FRACTION * sample_rate_hz {
                 break;
             }
-            let k = ((line_hz / bin_hz).round() as usize).clamp(1, last);
-            let q = prominence[k - 1].max(prominence[k]).max(prominence[k + 1]);
+            // Nearest bin (line_hz > 0; `+ 0.5` then truncation is the inline rounding, a libm
+            // call per harmonic and candidate was a tenth of the search).
+            let k = ((line_hz / bin_hz + 0.5) as usize).clamp(1, last);
+            if memo.0 != k {
+                let q = prominence[k - 1].max(prominence[k]).max(prominence[k + 1]);
+                let score = if q >= PRESENT_PROMINENCE {
+                    w * (q / PRESENT_PROMINENCE).ln()
+                } else {
+                    0.0
+                };
+                *memo = (k, q, score);
+            }
+            let (_, q, score) = *memo;
             comb.harmonics += 1;
             if q >= PRESENT_PROMINENCE {
                 comb.lines += 1;
-                comb.score += w * (q / PRESENT_PROMINENCE).ln();
+                comb.score += score;
             }
             comb.prominence = comb.prominence.max(q);
         }
@@ -302,22 +349,10 @@ fn best_comb(
     best
 }
 
-/// One channel's Hann-windowed, zero-padded power spectrum (bins 0..size/2) over its local noise
-/// floor: the median of each block of [`FLOOR_BLOCK_BINS`] bins.
-fn normalised_power(x: &[f64], fft: &dyn rustfft::Fft<f64>, size: usize) -> Vec<f64> {
-    let n = x.len();
-    let mean = x.iter().sum::<f64>() / n as f64;
-    let mut buf: Vec<Complex<f64>> = x
-        .iter()
-        .enumerate()
-        .map(|(t, v)| {
-            let hann = 0.5 - 0.5 * (TAU * t as f64 / (n - 1) as f64).cos();
-            Complex::new((v - mean) * hann, 0.0)
-        })
-        .collect();
-    buf.resize(size, Complex::new(0.0, 0.0));
-    fft.process(&mut buf);
-    let mut power: Vec<f64> = buf[..size / 2].iter().map(|c| c.norm_sqr()).collect();
+/// One channel's Hann-windowed, 2x zero-padded power spectrum (bins 0..size/2 of that length)
+/// over its local noise floor: the median of each block of [`FLOOR_BLOCK_BINS`] bins.
+fn normalised_power(spectrum: &PaddedSpectrum) -> Vec<f64> {
+    let mut power: Vec<f64> = spectrum.half_padded().collect();
     let mut block = Vec::with_capacity(FLOOR_BLOCK_BINS);
     for chunk in power.chunks_mut(FLOOR_BLOCK_BINS) {
         block.clear();

@@ -23,6 +23,8 @@ use std::f64::consts::{PI, TAU};
 
 use rustfft::num_complex::Complex;
 
+use super::spectrum::PaddedSpectrum;
+
 /// Fewest revolutions a record must hold to be averaged. Below about one revolution the fit has
 /// nearly as many unknowns as samples and nothing is left to estimate the noise from; from 1.2
 /// on, even a single 0.05 s window (1.25 revolutions at 25 Hz) gets a noise estimate, though the
@@ -105,33 +107,30 @@ pub const SPEED_AGREEMENT: f64 = 2e-5;
 /// speed is kept when no line stands 20 times above its band, when the line found lies further
 /// than [`MAX_SPEED_CORRECTION`] from the given speed, or when the record is too short.
 pub fn refine_shaft_speed(x: &[f64], sample_rate_hz: f64, shaft_speed_hz: f64, teeth: u32) -> f64 {
-    let n = x.len();
-    let mesh = f64::from(teeth) * shaft_speed_hz;
-    if n < 64 || !(mesh > 0.0 && mesh < MAX_HARMONIC_FRACTION * sample_rate_hz) {
+    if x.len() < 64 {
         return shaft_speed_hz;
     }
-    let size = (4 * n).next_power_of_two();
-    let mean = x.iter().sum::<f64>() / n as f64;
-    let power = REFINE_SCRATCH.with(|cell| {
-        let RefineScratch { hann, buf, power } = &mut *cell.borrow_mut();
-        if hann.len() != n {
-            hann.clear();
-            hann.extend((0..n).map(|t| 0.5 - 0.5 * (TAU * t as f64 / (n - 1) as f64).cos()));
-        }
-        buf.clear();
-        buf.extend(
-            x.iter()
-                .zip(hann.iter())
-                .map(|(v, w)| Complex::new((v - mean) * w, 0.0)),
-        );
-        buf.resize(size, Complex::new(0.0, 0.0));
-        PLANNER
-            .with(|p| p.borrow_mut().plan_fft_forward(size))
-            .process(buf);
-        power.clear();
-        power.extend(buf[..size / 2].iter().map(|c| c.norm_sqr()));
-        std::mem::take(power)
-    });
+    refine_shaft_speed_in(
+        &PaddedSpectrum::of(x),
+        sample_rate_hz,
+        shaft_speed_hz,
+        teeth,
+    )
+}
+
+/// [`refine_shaft_speed`] from the channel's [`PaddedSpectrum`], when the speed search has
+/// computed it already.
+pub fn refine_shaft_speed_in(
+    spectrum: &PaddedSpectrum,
+    sample_rate_hz: f64,
+    shaft_speed_hz: f64,
+    teeth: u32,
+) -> f64 {
+    let mesh = f64::from(teeth) * shaft_speed_hz;
+    if spectrum.samples < 64 || !(mesh > 0.0 && mesh < MAX_HARMONIC_FRACTION * sample_rate_hz) {
+        return shaft_speed_hz;
+    }
+    let (size, power) = (spectrum.size, &spectrum.power);
     let bin_hz = sample_rate_hz / size as f64;
     let mut band = Vec::new();
     // The strongest bin within `half_hz` of `f`: (frequency by a parabola through the log
@@ -170,8 +169,6 @@ pub fn refine_shaft_speed(x: &[f64], sample_rate_hz: f64, shaft_speed_hz: f64, t
             Some((f / h, prominence))
         })
         .max_by(|a, b| a.1.total_cmp(&b.1));
-    // The power buffer goes back for the next record on this thread.
-    REFINE_SCRATCH.with(|cell| cell.borrow_mut().power = power);
     match best {
         // A given speed that agrees with the lines to within the line estimate's own scatter
         // (a few 1e-6 at 5 dB SNR over 1 s) is kept: it is the better of the two.
@@ -185,6 +182,9 @@ pub fn refine_shaft_speed(x: &[f64], sample_rate_hz: f64, shaft_speed_hz: f64, t
         _ => shaft_speed_hz,
     }
 }
+
+/// Samples between exact restarts of the chirp's recurrence in [`ChirpZ::new`].
+const CHIRP_RESTART: usize = 64;
 
 /// A complex number as (re, im); the few operations here do not warrant a dependency.
 type Cx = (f64, f64);
@@ -222,18 +222,30 @@ impl ChirpZ {
             (p.plan_fft_forward(len), p.plan_fft_inverse(len))
         });
         let two_periods = 2.0 * period_samples;
-        let chirp: Vec<Complex<f64>> = (0..n)
-            .map(|m| {
-                // m^2 < 2^53 for any accepted record, so it is exact, and so is its remainder
-                // after whole multiples of 2 P, taken by one fused multiply-add (a quotient off
-                // by one only shifts the phase by 2 pi).
-                let square = m as f64 * m as f64;
-                let remainder = (-(square / two_periods).floor()).mul_add(two_periods, square);
-                let phase = PI * remainder / period_samples;
-                let (s, c) = phase.sin_cos();
-                Complex::new(c, s)
-            })
-            .collect();
+        // exp(i pi q / P) for an integer q < 2^53, exact to rounding: q and its remainder after
+        // whole multiples of 2 P (one fused multiply-add; a quotient off by one only shifts the
+        // phase by 2 pi) keep full precision however long the record.
+        let exact = |q: f64| {
+            let remainder = (-(q / two_periods).floor()).mul_add(two_periods, q);
+            let (s, c) = (PI * remainder / period_samples).sin_cos();
+            Complex::new(c, s)
+        };
+        // chirp(m + 1) = chirp(m) exp(i pi (2 m + 1) / P), whose step advances by exp(2 pi i / P):
+        // two products per sample instead of a sine and cosine, restarted exactly every
+        // CHIRP_RESTART samples so rounding grows over no more than that many steps (< 1e-14).
+        let advance = exact(2.0);
+        let mut chirp = Vec::with_capacity(n);
+        let (mut value, mut step) = (Complex::new(1.0, 0.0), Complex::new(1.0, 0.0));
+        for m in 0..n {
+            if m % CHIRP_RESTART == 0 {
+                let mf = m as f64;
+                value = exact(mf * mf);
+                step = exact(2.0 * mf + 1.0);
+            }
+            chirp.push(value);
+            value *= step;
+            step *= advance;
+        }
         let mut kernel = vec![Complex::new(0.0, 0.0); len];
         kernel[..=harmonics].copy_from_slice(&chirp[..=harmonics]);
         for m in 1..n {
@@ -318,20 +330,6 @@ thread_local! {
         std::cell::RefCell::new(rustfft::FftPlanner::new());
 }
 
-/// Buffers of [`refine_shaft_speed`] kept per thread: the Hann window of the last record
-/// length, the zero-padded spectrum and its power (megabytes for a 1 s record, which fresh
-/// allocations paid for in page faults on every request).
-#[derive(Default)]
-struct RefineScratch {
-    hann: Vec<f64>,
-    buf: Vec<Complex<f64>>,
-    power: Vec<f64>,
-}
-
-thread_local! {
-    static REFINE_SCRATCH: std::cell::RefCell<RefineScratch> = Default::default();
-}
-
 /// The smallest length >= `min` whose only prime factors are 2, 3 and 5 (rustfft's fast sizes).
 fn fast_fft_len(min: usize) -> usize {
     let mut best = min.next_power_of_two();
@@ -377,13 +375,16 @@ struct ToeplitzProduct {
     forward: std::sync::Arc<dyn rustfft::Fft<f64>>,
     inverse: std::sync::Arc<dyn rustfft::Fft<f64>>,
     buf: Vec<Complex<f64>>,
+    scratch: Vec<Complex<f64>>,
 }
 
 impl ToeplitzProduct {
     fn new(m: usize, t: impl Fn(isize) -> Cx) -> Self {
         let l = (2 * m).next_power_of_two();
-        let mut planner = rustfft::FftPlanner::new();
-        let (forward, inverse) = (planner.plan_fft_forward(l), planner.plan_fft_inverse(l));
+        let (forward, inverse) = PLANNER.with(|p| {
+            let mut p = p.borrow_mut();
+            (p.plan_fft_forward(l), p.plan_fft_inverse(l))
+        });
         // y_j = sum_l t(l - j) x_l = sum_l u(j - l) x_l with u(k) = t(-k): a convolution.
         let mut spectrum = vec![Complex::new(0.0, 0.0); l];
         for k in 0..m {
@@ -394,7 +395,11 @@ impl ToeplitzProduct {
                 spectrum[l - k] = Complex::new(u.0, u.1);
             }
         }
-        forward.process(&mut spectrum);
+        let scratch_len = forward
+            .get_inplace_scratch_len()
+            .max(inverse.get_inplace_scratch_len());
+        let mut scratch = vec![Complex::new(0.0, 0.0); scratch_len];
+        forward.process_with_scratch(&mut spectrum, &mut scratch);
         let scale = 1.0 / l as f64;
         spectrum.iter_mut().for_each(|c| *c *= scale);
         Self {
@@ -403,6 +408,7 @@ impl ToeplitzProduct {
             forward,
             inverse,
             buf: vec![Complex::new(0.0, 0.0); l],
+            scratch,
         }
     }
 
@@ -413,11 +419,13 @@ impl ToeplitzProduct {
         for (b, x) in self.buf.iter_mut().zip(v) {
             *b = Complex::new(x.0, x.1);
         }
-        self.forward.process(&mut self.buf);
+        self.forward
+            .process_with_scratch(&mut self.buf, &mut self.scratch);
         for (b, s) in self.buf.iter_mut().zip(&self.spectrum) {
             *b *= *s;
         }
-        self.inverse.process(&mut self.buf);
+        self.inverse
+            .process_with_scratch(&mut self.buf, &mut self.scratch);
         for (o, b) in out.iter_mut().zip(&self.buf[..self.m]) {
             *o = (b.re, b.im);
         }

@@ -287,11 +287,20 @@ impl DiagnosisModel {
             return Vec::new();
         }
         let mut noise = Vec::with_capacity(self.extractors.len());
-        for (ce, channel) in self.extractors.iter().zip(record.channels.iter_mut()) {
-            match ce.extractor.prepare_record(
+        // The channels are averaged in place below: their spectra no longer describe them.
+        let spectra = std::mem::take(&mut record.spectra);
+        for (c, (ce, channel)) in self
+            .extractors
+            .iter()
+            .zip(record.channels.iter_mut())
+            .enumerate()
+        {
+            let spectrum = spectra.get(c).map(std::slice::from_ref).unwrap_or_default();
+            match ce.extractor.prepare_record_with_spectra(
                 std::slice::from_mut(channel),
                 rate,
                 record.shaft_speed_hz,
+                spectrum,
             ) {
                 Some(n) => noise.extend(n),
                 None => break,

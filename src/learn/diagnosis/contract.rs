@@ -35,6 +35,7 @@ use super::plausibility;
 use super::request::{ChannelRecord, DiagnoseError, DiagnoseRequest};
 use crate::dynamics::daq::kaiser_lowpass;
 use crate::features::phase_space::Quantity;
+use crate::features::spectrum::PaddedSpectrum;
 use crate::features::speed::tachometer_speed;
 
 /// The quantity a request names a tachometer channel with.
@@ -90,6 +91,9 @@ pub struct PreparedRecord {
     pub tachometer_hz: Option<f64>,
     /// Notes for the caller: ignored channels, resampling, operating point outside training.
     pub warnings: Vec<String>,
+    /// The speed search's spectra of `channels` as given (empty until the search ran): the
+    /// synchronous average's speed refinement reads them instead of transforming again.
+    pub spectra: Vec<PaddedSpectrum>,
 }
 
 /// SI unit of a quantity.
@@ -219,6 +223,7 @@ impl InputContract {
             shaft_speed_hz,
             tachometer_hz,
             warnings,
+            spectra: Vec::new(),
         })
     }
 

@@ -24,8 +24,10 @@
 use super::contract::PreparedRecord;
 use super::request::DiagnoseError;
 use super::response::{ShaftSpeed, SpeedSource};
+use crate::features::spectrum::PaddedSpectrum;
 use crate::features::speed::{
-    estimate_shaft_speed, mesh_comb_speed, SpeedError, SpeedEstimate, SpeedPrior,
+    estimate_shaft_speed, estimate_shaft_speed_in, mesh_comb_speed_in, spectra_of, SpeedError,
+    SpeedEstimate, SpeedPrior,
 };
 use crate::features::synchronous::MAX_SPEED_CORRECTION;
 use crate::features::ChannelNoise;
@@ -100,8 +102,10 @@ impl DiagnosisModel {
             }));
         };
         let teeth = config.pinion_teeth;
+        let channels: Vec<&[f64]> = record.channels.iter().map(Vec::as_slice).collect();
         let search = Search {
-            channels: record.channels.iter().map(Vec::as_slice).collect(),
+            spectra: spectra_of(&channels),
+            channels,
             fs,
             teeth,
             refine: !config.synchronous_average,
@@ -149,8 +153,10 @@ impl DiagnosisModel {
                 });
             }
         }
+        let spectra = search.spectra.unwrap_or_default();
         record.warnings.extend(warnings);
         record.shaft_speed_hz = Some(chosen.hz);
+        record.spectra = spectra;
         Ok(Some(chosen))
     }
 }
@@ -158,6 +164,8 @@ impl DiagnosisModel {
 /// A record's channels, ready to be searched for the speed.
 struct Search<'r> {
     channels: Vec<&'r [f64]>,
+    /// The channels' spectra (one transform each, shared by every stage), or why there are none.
+    spectra: Result<Vec<PaddedSpectrum>, SpeedError>,
     fs: f64,
     teeth: u32,
     /// Refine the comb's speed here; not when the synchronous average refines it per channel
@@ -169,11 +177,15 @@ impl Search<'_> {
     /// The mesh-line estimate for `prior`, or the refusal (`given`: the request's speed).
     fn run(&self, prior: SpeedPrior, given: Option<f64>) -> Result<SpeedEstimate, DiagnoseError> {
         let estimate = if self.refine {
-            estimate_shaft_speed
+            estimate_shaft_speed_in
         } else {
-            mesh_comb_speed
+            mesh_comb_speed_in
         };
-        estimate(&self.channels, self.fs, self.teeth, prior).map_err(|e| match (e, given) {
+        let found = match &self.spectra {
+            Ok(spectra) => estimate(spectra, self.fs, self.teeth, prior),
+            Err(e) => Err(e.clone()),
+        };
+        found.map_err(|e| match (e, given) {
             (SpeedError::BadRange { .. }, Some(g)) => DiagnoseError::BadShaftSpeed {
                 shaft_speed_hz: g,
                 pinion_teeth: self.teeth,
