@@ -246,16 +246,30 @@ fn release_free_memory() {
 /// Allocations from this size up get their own mapping, returned to the OS when freed.
 const MMAP_THRESHOLD_BYTES: i32 = 1024 * 1024;
 
+/// Free memory an arena keeps at its top before handing it back to the OS.
+const TRIM_THRESHOLD_BYTES: i32 = 8 * 1024 * 1024;
+
 /// Sets the allocator up for large request bodies (call once, before serving).
 ///
 /// glibc raises its mmap threshold after every large free (up to 32 MiB), so from the second
 /// large body on, 15 MB buffers come from the arenas and stay there when freed. A fixed
 /// threshold keeps every body-sized buffer in its own mapping, unmapped on free; small
 /// allocations are unaffected.
+///
+/// Fixing the mmap threshold also pins the trim threshold at its 128 KiB default, and a
+/// diagnosis frees a few hundred kilobytes of buffers per record: every request then shrank
+/// its worker's arena and faulted the pages back in on the next one (page faults and TLB
+/// shootdowns were a fifth of the server's time under window load). With 8 MiB the arenas keep
+/// their working set; the trim after a burst of large bodies ([`release_free_memory`]) still
+/// returns everything free. Measured with `scripts/load-bench`: 1,704 -> 2,887 windows/s and
+/// 180 -> 234 records/s (docs/api.md).
 pub fn tune_allocator() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only sets an allocator parameter; it is called before the server starts.
-    let _ = unsafe { libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES) };
+    unsafe {
+        let _ = libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES);
+        let _ = libc::mallopt(libc::M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES);
+    }
 }
 
 /// Sets its flag when dropped: with the future that awaits a job's result.
