@@ -10,6 +10,7 @@
 //! - [`legendre`]: Legendre polynomials and the precomputed least-squares fit whose coefficients
 //!   are the phase-space topology (PST) features of the paper.
 //! - [`statistics`]: RMS, kurtosis, crest factor and the other time-domain statistics.
+//! - [`spectrum`]: one zero-padded power spectrum per channel, shared by every speed stage.
 //! - [`speed`]: the shaft speed from the record's mesh-harmonic comb or a tachometer channel,
 //!   for the synchronous average when the speed is not given exactly.
 //! - [`synchronous`]: optional time-synchronous averaging of a whole record over the pinion's

@@ -7,7 +7,8 @@
 //! `f`; the record says where they are.
 //!
 //! [`estimate_shaft_speed`], in stages:
-//! 1. **Spectrum.** Per channel, a Hann-windowed, 2x zero-padded power spectrum, divided by its
+//! 1. **Spectrum.** Per channel, a Hann-windowed, 2x zero-padded power spectrum (the even bins
+//!    of the channel's [`PaddedSpectrum`], which the refinement reads whole), divided by its
 //!    local noise floor (the median of blocks of [`FLOOR_BLOCK_BINS`] bins): a line's
 //!    *prominence*. The channels share one shaft, so their prominences are averaged.
 //! 2. **Comb.** Every candidate speed of the search range ([`SpeedPrior`]) on a grid fine enough
