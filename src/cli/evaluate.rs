@@ -42,6 +42,10 @@ pub struct EvaluateArgs {
     /// Skip the per-feature-set models (the slowest part).
     #[arg(long)]
     pub no_set_models: bool,
+    /// Skip section 1, the split comparison on the model's training runs (quadratic in their
+    /// windows: the slowest part for a recipe of long records).
+    #[arg(long)]
+    pub no_split_comparison: bool,
     /// Only section 8 (the speed omitted or given off), on freshly simulated runs: writes
     /// report.md and report.json to `--out`.
     #[arg(long)]
@@ -109,6 +113,9 @@ pub fn run(args: &EvaluateArgs) -> Result<(), String> {
     }
     if args.no_set_models {
         eval.per_set_models = false;
+    }
+    if args.no_split_comparison {
+        eval.split_comparison = false;
     }
     std::fs::create_dir_all(&args.out)
         .map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
@@ -423,6 +430,14 @@ fn intro_md(s: &mut String, r: &EvaluationReport, model: &DiagnosisModel, args: 
 /// Section 1: the paper's split vs a fair split.
 fn splits_md(s: &mut String, r: &EvaluationReport) {
     let _ = writeln!(s, "## 1. The paper's split vs a fair split\n");
+    if r.splits.is_empty() {
+        let _ = writeln!(
+            s,
+            "Skipped (`--no-split-comparison`, or `split_comparison = false` in the evaluation \
+             settings).\n"
+        );
+        return;
+    }
     let _ = writeln!(s, "{}-fold cross-validation with the model's features; C and gamma are searched again on the training grid under each protocol (as a paper tunes on its own protocol); vote of the one-vs-one SVMs.\n", r.config.folds);
     let pairs: Vec<String> = r
         .splits

@@ -73,6 +73,10 @@ pub struct EvaluationConfig {
     pub paper_record_s: f64,
     /// Fit and score one model per feature set (the slowest part).
     pub per_set_models: bool,
+    /// Section 1, the paper's split against a fair one: cross-validated SVMs over every window
+    /// of the model's training runs, simulated again. Its cost grows with the square of the
+    /// windows, so with a recipe of long records (4 s: 80 windows a run) it outlasts the rest.
+    pub split_comparison: bool,
     /// Diagnose the fresh runs with the speed omitted or off (section 8).
     pub speed_errors: bool,
 }
@@ -89,6 +93,7 @@ impl Default for EvaluationConfig {
             folds: 10,
             paper_record_s: 2.0,
             per_set_models: true,
+            split_comparison: true,
             speed_errors: true,
         }
     }
@@ -502,7 +507,11 @@ pub fn evaluate_model(
     step(0.0);
     let train_data = training_data(&trained, cancel)?;
     step(0.1);
-    let splits = split_comparison(model, &trained, eval, &train_data, cancel)?;
+    let splits = if eval.split_comparison {
+        split_comparison(model, &trained, eval, &train_data, cancel)?
+    } else {
+        Vec::new()
+    };
     step(0.25);
     let fresh = FreshRuns::new(model, &trained, eval, cancel)?;
     let noise = noise_sweep(model, &trained, eval, &fresh, cancel)?;
