@@ -112,6 +112,7 @@ fn synthetic(runs: usize, windows: usize) -> Dataset {
             windows_alone: false,
             speed_profile: Default::default(),
             anti_alias: Default::default(),
+            record_s: None,
         });
         for w in 0..windows {
             let i = r * windows + w;
@@ -226,6 +227,43 @@ fn the_same_seed_gives_the_same_dataset_bit_for_bit_on_any_thread_count() {
     let mut other = config.clone();
     other.seed += 1;
     assert_ne!(plan_runs(&other), runs);
+}
+
+#[test]
+fn a_record_length_cycle_gives_each_class_both_lengths_and_the_dataset_their_windows() {
+    let mut config = tiny_config();
+    config.variation.record_s_cycle = vec![0.1, 0.2];
+    let config = config.check().unwrap();
+    let runs = plan_runs(&config);
+    for class in 0..2 {
+        let lengths: Vec<Option<f64>> = runs
+            .iter()
+            .filter(|r| r.class == Some(class))
+            .map(|r| r.record_s)
+            .collect();
+        assert_eq!(lengths, [0.1, 0.2, 0.1, 0.2, 0.1, 0.2].map(Some));
+    }
+    let cancel = AtomicBool::new(false);
+    let records = simulate_runs(&config, &runs, &|_| {}, &cancel).unwrap();
+    let samples = config.window_samples();
+    for (run, record) in runs.iter().zip(&records) {
+        let windows = config.windows_of(run);
+        assert_eq!(windows, if run.record_s == Some(0.1) { 2 } else { 4 });
+        assert_eq!(record.samples[0].len(), windows * samples, "run {}", run.id);
+    }
+    let data = extract_dataset(&config, &runs, &records, &|_| {}, &cancel).unwrap();
+    for run in &runs {
+        let rows = data.run.iter().filter(|&&r| r == run.id).count();
+        assert_eq!(rows, config.windows_of(run), "run {}", run.id);
+    }
+    // Without the cycle every run is `record_s` long and says nothing of its own.
+    assert!(plan_runs(&tiny_config())
+        .iter()
+        .all(|r| r.record_s.is_none()));
+    let mut bad = tiny_config();
+    bad.variation.record_s_cycle = vec![0.1, 0.01];
+    let err = bad.check().unwrap_err().to_string();
+    assert!(err.contains("record_s_cycle"), "{err}");
 }
 
 #[test]

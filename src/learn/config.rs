@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::dataset::RunSpec;
 use super::diagnosis::contract::MAX_SAMPLES_PER_CHANNEL;
 use super::novelty::ScorerKind;
 use super::LearnError;
@@ -144,6 +145,13 @@ pub struct VariationConfig {
     /// anti-alias filter at all, a plain DAQ).
     #[serde(skip_serializing_if = "is_default_attenuation")]
     pub anti_alias_attenuation_db: Range2,
+    /// Record lengths, s, that each class's runs (and the depth runs) take in turn: the n-th
+    /// run the (n mod len)-th length. Empty (the default): every run is `record_s` long. A
+    /// long record's synchronous average removes more noise, so its windows' noise-aware
+    /// features lie where a model trained on one length has not seen them; mixing lengths
+    /// trains one model for both.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub record_s_cycle: Vec<f64>,
 }
 
 /// Default ranges of the anti-alias variation: the one fixed filter.
@@ -196,6 +204,7 @@ impl Default for VariationConfig {
             anti_alias_pass_edge: DEFAULT_PASS_EDGE,
             anti_alias_transition: DEFAULT_TRANSITION,
             anti_alias_attenuation_db: DEFAULT_ATTENUATION_DB,
+            record_s_cycle: Vec::new(),
         }
     }
 }
@@ -567,9 +576,28 @@ impl TrainingConfig {
             .unwrap_or(0)
     }
 
-    /// Windows in one run's record.
+    /// Windows in one run's record (of `record_s`; see [`Self::windows_of`]).
     pub fn windows_per_record(&self) -> usize {
-        (self.record_s / self.window_s + 1e-9).floor() as usize
+        self.windows_in(self.record_s)
+    }
+
+    /// Windows in `run`'s record (its own length when the configuration mixes lengths).
+    pub fn windows_of(&self, run: &RunSpec) -> usize {
+        self.windows_in(run.record_s.unwrap_or(self.record_s))
+    }
+
+    fn windows_in(&self, record_s: f64) -> usize {
+        (record_s / self.window_s + 1e-9).floor() as usize
+    }
+
+    /// Mean record length over the runs, s (the cycle's mean, or `record_s`).
+    fn mean_record_s(&self) -> f64 {
+        let cycle = &self.variation.record_s_cycle;
+        if cycle.is_empty() {
+            self.record_s
+        } else {
+            cycle.iter().sum::<f64>() / cycle.len() as f64
+        }
     }
 
     /// Samples in one window.
@@ -821,7 +849,7 @@ impl TrainingConfig {
             } else {
                 0
             }) as f64;
-        let simulated_s = self.windows_per_record() as f64 * self.window_s + self.transient_s;
+        let simulated_s = self.mean_record_s() + self.transient_s;
         runs * simulated_s * self.min_internal_rate_hz.max(self.sample_rate_hz)
     }
 
@@ -959,6 +987,20 @@ impl TrainingConfig {
                 format!(
                     "{} s must be at least one window ({} s) and at most 60 s",
                     self.record_s, self.window_s
+                ),
+            );
+        }
+        if let Some(&bad_s) = self
+            .variation
+            .record_s_cycle
+            .iter()
+            .find(|&&s| !(s.is_finite() && s <= 60.0 && s >= self.window_s))
+        {
+            return bad(
+                "variation.record_s_cycle",
+                format!(
+                    "{bad_s} s must be at least one window ({} s) and at most 60 s",
+                    self.window_s
                 ),
             );
         }

@@ -43,6 +43,10 @@ pub struct RunSpec {
     /// The DAQ's anti-alias filter for the run (the default unless the configuration varies it).
     #[serde(default, skip_serializing_if = "AntiAliasFilter::is_default")]
     pub anti_alias: AntiAliasFilter,
+    /// Length of this run's record, s (`None`: the configuration's `record_s`; set when the
+    /// configuration mixes record lengths, `variation.record_s_cycle`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub record_s: Option<f64>,
 }
 
 /// The feature matrix of a set of runs: one row per window.

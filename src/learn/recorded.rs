@@ -322,6 +322,7 @@ fn run_specs(
                 windows_alone: false,
                 speed_profile: Default::default(),
                 anti_alias: Default::default(),
+                record_s: None,
             }
         })
         .collect()

@@ -48,7 +48,10 @@ fn draw(rng: &mut ChaCha8Rng, range: [f64; 2]) -> f64 {
 /// runs; a seeded `held_out_fraction` of each class's runs (and of the extra runs) is held out.
 pub fn plan_runs(config: &TrainingConfig) -> Vec<RunSpec> {
     let mut runs = Vec::new();
-    let mut push = |class: Option<usize>, depth: Option<f64>| {
+    let cycle = &config.variation.record_s_cycle;
+    // The n-th run of a class (or of the depth runs) takes the cycle's (n mod len)-th length.
+    let record_s = |n: usize| (!cycle.is_empty()).then(|| cycle[n % cycle.len()]);
+    let mut push = |class: Option<usize>, depth: Option<f64>, record_s: Option<f64>| {
         let id = runs.len();
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
         rng.set_stream(id as u64 + 1);
@@ -101,16 +104,21 @@ pub fn plan_runs(config: &TrainingConfig) -> Vec<RunSpec> {
             windows_alone,
             speed_profile,
             anti_alias,
+            record_s,
         });
     };
     for (c, spec) in config.classes.iter().enumerate() {
-        for _ in 0..config.runs_per_class {
-            push(Some(c), Some(spec.crack_depth_mm.unwrap_or(0.0)));
+        for n in 0..config.runs_per_class {
+            push(
+                Some(c),
+                Some(spec.crack_depth_mm.unwrap_or(0.0)),
+                record_s(n),
+            );
         }
     }
     if config.depth.enabled {
-        for _ in 0..config.depth.extra_runs {
-            push(None, None);
+        for n in 0..config.depth.extra_runs {
+            push(None, None, record_s(n));
         }
     }
     mark_held_out(&mut runs, config);
@@ -208,7 +216,7 @@ pub fn simulation_config(
         speed_profile: run.speed_profile,
         anti_alias: run.anti_alias,
         cracked_tooth_angle_rad: run.crack_phase_rad,
-        duration_s: config.windows_per_record() as f64 * config.window_s,
+        duration_s: config.windows_of(run) as f64 * config.window_s,
         transient_s: config.transient_s,
         sample_rate_hz: config.sample_rate_hz,
         min_internal_rate_hz: config.min_internal_rate_hz,

@@ -443,6 +443,7 @@ fn test_config(trained: &TrainingConfig, eval: &EvaluationConfig) -> TrainingCon
     c.seed = eval.seed;
     c.runs_per_class = eval.runs_per_class;
     c.record_s = eval.record_s;
+    c.variation.record_s_cycle = Vec::new();
     c.held_out_fraction = 0.0;
     c.variation.snr_db = Vec::new();
     c.variation.windows_alone_fraction = 0.0;
