@@ -340,14 +340,14 @@ impl FeatureExtractor {
         // Share of the synchronous noise outside the mesh harmonics (what the mesh-synchronous
         // residual of a window sees): all shaft harmonics but every `teeth`-th.
         let teeth = f64::from(self.config.pinion_teeth);
-        let teeth_count = self.config.pinion_teeth;
         channels
             .iter_mut()
             .enumerate()
             .map(|(c, x)| {
+                let pinion_teeth = self.config.pinion_teeth;
                 let refined = match spectra.get(c).filter(|s| s.samples == x.len()) {
-                    Some(s) => refine_shaft_speed_in(s, fs, shaft, teeth_count),
-                    None => refine_shaft_speed(x, fs, shaft, teeth_count),
+                    Some(s) => refine_shaft_speed_in(s, fs, shaft, pinion_teeth),
+                    None => refine_shaft_speed(x, fs, shaft, pinion_teeth),
                 };
                 let (fit, shaft_speed_hz) = self.synchronous_part(x, fs, refined)?;
                 let k = fit.harmonics as f64;

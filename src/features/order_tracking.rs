@@ -28,8 +28,8 @@ use std::f64::consts::{PI, TAU};
 use std::sync::OnceLock;
 
 use rustfft::num_complex::Complex;
-use rustfft::FftPlanner;
 
+use super::spectrum::{with_planner, PaddedSpectrum};
 use super::synchronous::{synchronous_part_in_place, SynchronousFit, MAX_HARMONIC_FRACTION};
 
 /// Most refining passes (each: one resampling, one forward FFT and one inverse per mesh line).
@@ -163,14 +163,10 @@ pub fn track_shaft_phase(
         return None;
     }
     let mut phase = coarse_phase(x, sample_rate_hz, shaft_speed_hz, teeth);
-    let mut planner = FftPlanner::new();
     // Zero-padded to twice the length, so a band signal does not wrap from the record's end to
     // its start (which would bend the phase at both ends).
     let size = 2 * n;
-    let (forward, inverse) = (
-        planner.plan_fft_forward(size),
-        planner.plan_fft_inverse(size),
-    );
+    let (forward, inverse) = with_planner(|p| (p.plan_fft_forward(size), p.plan_fft_inverse(size)));
     let mut resampled = vec![0.0; n];
     let mut buf = vec![Complex::new(0.0, 0.0); size];
     let mut band = vec![Complex::new(0.0, 0.0); size];
@@ -205,26 +201,15 @@ pub fn coarse_phase(x: &[f64], sample_rate_hz: f64, shaft_speed_hz: f64, teeth: 
     let per_rev = sample_rate_hz / shaft_speed_hz;
     let len = ((SEGMENT_REVOLUTIONS * per_rev) as usize).min(n).max(16);
     let hop = (len / 2).max(1);
-    let size = (4 * len).next_power_of_two();
-    let fft = FftPlanner::new().plan_fft_forward(size);
-    let mut buf = vec![Complex::new(0.0, 0.0); size];
     let (mut centres, mut speeds) = (Vec::new(), Vec::new());
     let mut start = 0;
     loop {
-        let seg = &x[start..start + len];
-        let mean = seg.iter().sum::<f64>() / len as f64;
-        buf.fill(Complex::new(0.0, 0.0));
-        for (i, v) in seg.iter().enumerate() {
-            let w = 0.5 - 0.5 * (TAU * i as f64 / (len - 1) as f64).cos();
-            buf[i] = Complex::new((v - mean) * w, 0.0);
-        }
-        fft.process(&mut buf);
-        let power: Vec<f64> = buf[..size / 2].iter().map(|c| c.norm_sqr()).collect();
-        let bin_hz = sample_rate_hz / size as f64;
+        // The segment's Hann-windowed spectrum, zero-padded 4x.
+        let spectrum = PaddedSpectrum::of(&x[start..start + len]);
         centres.push(start as f64 + 0.5 * (len - 1) as f64);
         speeds.push(segment_speed(
-            &power,
-            bin_hz,
+            &spectrum.power,
+            spectrum.bin_hz(sample_rate_hz),
             sample_rate_hz,
             shaft_speed_hz,
             teeth,

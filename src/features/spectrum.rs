@@ -59,7 +59,6 @@ impl PaddedSpectrum {
 /// megabyte; fresh allocations paid for it in page faults on every request).
 #[derive(Default)]
 struct Scratch {
-    planner: Option<FftPlanner<f64>>,
     /// (n, Hann window of n samples), the few lengths last used (a record and its parts).
     hann: Vec<(usize, Vec<f64>)>,
     /// (size, exp(-2 pi i k / size) for k < size / 2).
@@ -73,20 +72,22 @@ const CACHED_LENGTHS: usize = 4;
 
 thread_local! {
     static SCRATCH: RefCell<Scratch> = RefCell::new(Scratch::default());
+    /// FFT plans by length, shared by every transform of this layer on this thread (planning
+    /// costs more than a transform of a few thousand points).
+    static PLANNER: RefCell<FftPlanner<f64>> = RefCell::new(FftPlanner::new());
+}
+
+/// Runs `f` with this thread's FFT planner.
+pub(super) fn with_planner<R>(f: impl FnOnce(&mut FftPlanner<f64>) -> R) -> R {
+    PLANNER.with(|p| f(&mut p.borrow_mut()))
 }
 
 impl Scratch {
-    fn plan(&mut self, len: usize) -> Arc<dyn Fft<f64>> {
-        self.planner
-            .get_or_insert_with(FftPlanner::new)
-            .plan_fft_forward(len)
-    }
-
     /// `power[k] = |X_k|^2`, X the `size`-point DFT of the windowed, mean-removed, zero-padded x.
     fn power_into(&mut self, x: &[f64], size: usize, power: &mut [f64]) {
         let n = x.len();
         let half = size / 2;
-        let fft = self.plan(half);
+        let fft: Arc<dyn Fft<f64>> = with_planner(|p| p.plan_fft_forward(half));
         let hann = cached(&mut self.hann, n, || {
             (0..n)
                 .map(|t| 0.5 - 0.5 * (TAU * t as f64 / (n - 1) as f64).cos())
@@ -154,10 +155,9 @@ fn cached<T>(cache: &mut Vec<(usize, Vec<T>)>, key: usize, make: impl FnOnce() -
 mod tests {
     use super::*;
 
-    /// The same spectrum by a plain complex FFT of the zero-padded, windowed record.
-    fn direct(x: &[f64]) -> Vec<f64> {
+    /// The same spectrum by a plain complex FFT of the windowed record zero-padded to `size`.
+    fn direct(x: &[f64], size: usize) -> Vec<f64> {
         let n = x.len();
-        let size = (4 * n).next_power_of_two();
         let mean = x.iter().sum::<f64>() / n as f64;
         let mut buf: Vec<Complex<f64>> = x
             .iter()
@@ -186,7 +186,7 @@ mod tests {
         for n in [2, 3, 255, 1000, 1001, 5000] {
             let x = record(n);
             let got = PaddedSpectrum::of(&x);
-            let want = direct(&x);
+            let want = direct(&x, (4 * n).next_power_of_two());
             assert_eq!(got.power.len(), want.len());
             let scale = want.iter().copied().fold(0.0, f64::max);
             for (k, (g, w)) in got.power.iter().zip(&want).enumerate() {
@@ -199,24 +199,13 @@ mod tests {
     fn even_bins_are_the_half_padded_spectrum() {
         let x = record(1000);
         let s = PaddedSpectrum::of(&x);
-        let n = x.len();
-        let size = (2 * n).next_power_of_two();
-        let mean = x.iter().sum::<f64>() / n as f64;
-        let mut buf: Vec<Complex<f64>> = x
-            .iter()
-            .enumerate()
-            .map(|(t, v)| {
-                let w = 0.5 - 0.5 * (TAU * t as f64 / (n - 1) as f64).cos();
-                Complex::new((v - mean) * w, 0.0)
-            })
-            .collect();
-        buf.resize(size, Complex::new(0.0, 0.0));
-        FftPlanner::new().plan_fft_forward(size).process(&mut buf);
+        let size = (2 * x.len()).next_power_of_two();
+        let want = direct(&x, size);
         let half: Vec<f64> = s.half_padded().collect();
         assert_eq!(half.len(), size / 2);
         let scale = half.iter().copied().fold(0.0, f64::max);
-        for (k, (h, b)) in half.iter().zip(&buf[..size / 2]).enumerate() {
-            assert!((h - b.norm_sqr()).abs() <= 1e-12 * scale, "bin {k}");
+        for (k, (h, w)) in half.iter().zip(&want).enumerate() {
+            assert!((h - w).abs() <= 1e-12 * scale, "bin {k}");
         }
     }
 

@@ -23,7 +23,7 @@ use std::f64::consts::{PI, TAU};
 
 use rustfft::num_complex::Complex;
 
-use super::spectrum::PaddedSpectrum;
+use super::spectrum::{with_planner, PaddedSpectrum};
 
 /// Fewest revolutions a record must hold to be averaged. Below about one revolution the fit has
 /// nearly as many unknowns as samples and nothing is left to estimate the noise from; from 1.2
@@ -130,8 +130,8 @@ pub fn refine_shaft_speed_in(
     if spectrum.samples < 64 || !(mesh > 0.0 && mesh < MAX_HARMONIC_FRACTION * sample_rate_hz) {
         return shaft_speed_hz;
     }
-    let (size, power) = (spectrum.size, &spectrum.power);
-    let bin_hz = sample_rate_hz / size as f64;
+    let power = &spectrum.power;
+    let bin_hz = spectrum.bin_hz(sample_rate_hz);
     let mut band = Vec::new();
     // The strongest bin within `half_hz` of `f`: (frequency by a parabola through the log
     // power, its power over the band's median); None on the band's edge (a skirt, not a line).
@@ -217,10 +217,8 @@ struct ChirpZ {
 impl ChirpZ {
     fn new(period_samples: f64, n: usize, harmonics: usize) -> Self {
         let len = fast_fft_len(n + harmonics);
-        let (forward, inverse) = PLANNER.with(|p| {
-            let mut p = p.borrow_mut();
-            (p.plan_fft_forward(len), p.plan_fft_inverse(len))
-        });
+        let (forward, inverse) =
+            with_planner(|p| (p.plan_fft_forward(len), p.plan_fft_inverse(len)));
         let two_periods = 2.0 * period_samples;
         // exp(i pi q / P) for an integer q < 2^53, exact to rounding: q and its remainder after
         // whole multiples of 2 P (one fused multiply-add; a quotient off by one only shifts the
@@ -323,13 +321,6 @@ impl ChirpZ {
     }
 }
 
-thread_local! {
-    /// FFT plans by length, reused by every fit on this thread (planning costs more than a
-    /// transform of a few thousand points).
-    static PLANNER: std::cell::RefCell<rustfft::FftPlanner<f64>> =
-        std::cell::RefCell::new(rustfft::FftPlanner::new());
-}
-
 /// The smallest length >= `min` whose only prime factors are 2, 3 and 5 (rustfft's fast sizes).
 fn fast_fft_len(min: usize) -> usize {
     let mut best = min.next_power_of_two();
@@ -381,10 +372,7 @@ struct ToeplitzProduct {
 impl ToeplitzProduct {
     fn new(m: usize, t: impl Fn(isize) -> Cx) -> Self {
         let l = (2 * m).next_power_of_two();
-        let (forward, inverse) = PLANNER.with(|p| {
-            let mut p = p.borrow_mut();
-            (p.plan_fft_forward(l), p.plan_fft_inverse(l))
-        });
+        let (forward, inverse) = with_planner(|p| (p.plan_fft_forward(l), p.plan_fft_inverse(l)));
         // y_j = sum_l t(l - j) x_l = sum_l u(j - l) x_l with u(k) = t(-k): a convolution.
         let mut spectrum = vec![Complex::new(0.0, 0.0); l];
         for k in 0..m {

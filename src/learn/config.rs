@@ -590,14 +590,17 @@ impl TrainingConfig {
         (record_s / self.window_s + 1e-9).floor() as usize
     }
 
-    /// Mean record length over the runs, s (the cycle's mean, or `record_s`).
+    /// Mean simulated record length over the runs, s: whole windows of `record_s`, or the
+    /// mean of the cycle's lengths in whole windows.
     fn mean_record_s(&self) -> f64 {
         let cycle = &self.variation.record_s_cycle;
-        if cycle.is_empty() {
-            self.record_s
+        let lengths = if cycle.is_empty() {
+            std::slice::from_ref(&self.record_s)
         } else {
-            cycle.iter().sum::<f64>() / cycle.len() as f64
-        }
+            cycle.as_slice()
+        };
+        let windows: usize = lengths.iter().map(|&s| self.windows_in(s)).sum();
+        windows as f64 * self.window_s / lengths.len() as f64
     }
 
     /// Samples in one window.
