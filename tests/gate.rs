@@ -126,6 +126,7 @@ fn tiny() -> TrainingConfig {
         ..TrainingConfig::default()
     };
     config.variation.snr_db = vec![10.0, 10.0];
+    config.variation.record_s_cycle.clear();
     config.variation.initial_perturbation = 0.02;
     config.svm.folds = 2;
     config.svm.c_grid = vec![10.0];

@@ -41,6 +41,7 @@ fn tiny_industrial() -> TrainingConfig {
     c.operating.speed_hz = [23.5, 26.0];
     c.operating.load_nm = [250.0, 350.0];
     c.variation.snr_db = vec![];
+    c.variation.record_s_cycle.clear();
     c.svm.folds = 4;
     c.svm.c_grid = vec![1.0, 10.0];
     c.svm.gamma_scale_grid = vec![1.0];

@@ -27,6 +27,7 @@ fn tiny_config() -> TrainingConfig {
         ..TrainingConfig::default()
     };
     c.variation.snr_db = vec![];
+    c.variation.record_s_cycle.clear();
     c.svm.folds = 4;
     c.svm.c_grid = vec![1.0, 10.0];
     c.svm.gamma_scale_grid = vec![1.0];

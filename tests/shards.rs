@@ -25,6 +25,7 @@ fn tiny(seed: u64) -> CheckedConfig {
         ..TrainingConfig::default()
     };
     c.variation.snr_db = vec![20.0];
+    c.variation.record_s_cycle.clear();
     c.variation.clean_fraction = 0.5;
     c.svm.folds = 2;
     c.svm.c_grid = vec![10.0];

@@ -559,6 +559,7 @@ fn the_default_model_answers_as_with_the_phasor_fit() {
     config.svm.folds = 2;
     config.selection.folds = 2;
     config.record_s = 0.5;
+    config.variation.record_s_cycle.clear();
     config.transient_s = 0.1;
     let config = config.check().unwrap();
     let runs: Vec<_> = plan_runs(&config).into_iter().step_by(4).collect();

@@ -529,6 +529,13 @@ shipped_fields!(
     report_pairs: Vec<[String; 2]>
 );
 
+/// Whether a recipe that states `record_s` (and no `variation.record_s_cycle`) means that
+/// length for every run: the shipped recipe's cycle of 1 s and 4 s records belongs with its own
+/// 1 s `record_s`, so a recipe that asks for another length must not inherit it.
+fn sets_own_record_length(sets_record_s: bool, sets_cycle: bool) -> bool {
+    sets_record_s && !sets_cycle
+}
+
 /// Upper bound on simulated runs in one training, so a request cannot ask for days of work.
 pub const MAX_TOTAL_RUNS: usize = 20_000;
 
@@ -565,7 +572,36 @@ impl CheckedConfig {
 impl TrainingConfig {
     /// Parses a TOML configuration (every field defaulted, unknown fields rejected).
     pub fn from_toml(text: &str) -> Result<Self, LearnError> {
-        toml::from_str(text).map_err(|e| LearnError::Config(e.to_string()))
+        let table: toml::Table =
+            toml::from_str(text).map_err(|e| LearnError::Config(e.to_string()))?;
+        let own_length = sets_own_record_length(
+            table.contains_key("record_s"),
+            table
+                .get("variation")
+                .and_then(|v| v.get("record_s_cycle"))
+                .is_some(),
+        );
+        // Parsed again from the text, not the table, so errors keep their line and column.
+        let mut config: Self =
+            toml::from_str(text).map_err(|e| LearnError::Config(e.to_string()))?;
+        if own_length {
+            config.variation.record_s_cycle.clear();
+        }
+        Ok(config)
+    }
+
+    /// [`Self::from_toml`]'s rule for a JSON recipe (the admin retrain body laid over its base
+    /// recipe): `body` is the client's own object, `config` the merged result.
+    pub fn keep_own_record_length(&mut self, body: &serde_json::Map<String, serde_json::Value>) {
+        let own_length = sets_own_record_length(
+            body.get("record_s").is_some_and(|v| !v.is_null()),
+            body.get("variation")
+                .and_then(|v| v.get("record_s_cycle"))
+                .is_some(),
+        );
+        if own_length {
+            self.variation.record_s_cycle.clear();
+        }
     }
 
     /// Index of the healthy class (the one with depth 0).
@@ -1007,6 +1043,17 @@ impl TrainingConfig {
                 ),
             );
         }
+        let cycle = &self.variation.record_s_cycle;
+        if !cycle.is_empty() && !cycle.iter().any(|&s| (s - self.record_s).abs() < 1e-9) {
+            return bad(
+                "variation.record_s_cycle",
+                format!(
+                    "{cycle:?} s does not include record_s = {} s: the cycle lists every run's \
+                     length, the recipe's own among them (an empty cycle: every run record_s long)",
+                    self.record_s
+                ),
+            );
+        }
         if !(self.transient_s.is_finite() && (0.0..=10.0).contains(&self.transient_s)) {
             return bad(
                 "transient_s",
@@ -1389,6 +1436,41 @@ mod tests {
                 "models/default.toml must set `{key}`"
             );
         }
+    }
+
+    #[test]
+    fn a_recipe_with_its_own_record_length_does_not_inherit_the_length_cycle() {
+        let shipped = TrainingConfig::default();
+        assert_eq!(shipped.variation.record_s_cycle, vec![1.0, 4.0]);
+        // Left out: the shipped record length and its cycle.
+        let inherited = TrainingConfig::from_toml("runs_per_class = 8\n").unwrap();
+        assert_eq!(inherited.variation.record_s_cycle, vec![1.0, 4.0]);
+        // Another length alone: every run that long.
+        let own = TrainingConfig::from_toml("record_s = 2.0\n").unwrap();
+        assert!(own.variation.record_s_cycle.is_empty());
+        assert!(own.validate().is_ok());
+        // Both stated: the recipe's own cycle.
+        let both = "record_s = 2.0\n[variation]\nrecord_s_cycle = [2.0, 6.0]\n";
+        let both = TrainingConfig::from_toml(both).unwrap();
+        assert_eq!(both.variation.record_s_cycle, vec![2.0, 6.0]);
+        // A cycle without the recipe's own length is refused by name.
+        let c = TrainingConfig {
+            record_s: 0.5,
+            ..TrainingConfig::default()
+        };
+        let err = c.validate().unwrap_err().to_string();
+        assert!(err.contains("variation.record_s_cycle"), "{err}");
+        // The JSON rule (a retrain body): the same.
+        let mut j = TrainingConfig {
+            record_s: 0.5,
+            ..TrainingConfig::default()
+        };
+        let body = serde_json::json!({"record_s": 0.5});
+        j.keep_own_record_length(body.as_object().unwrap());
+        assert!(j.validate().is_ok());
+        let mut k = TrainingConfig::default();
+        k.keep_own_record_length(serde_json::json!({"seed": 4}).as_object().unwrap());
+        assert_eq!(k.variation.record_s_cycle, vec![1.0, 4.0]);
     }
 
     #[test]

@@ -99,9 +99,11 @@ fn retrain_request(
     let named = object.contains_key("name");
     let base = base_recipe(state, &model, dataset.is_some());
     let mut recipe = serde_json::to_value(base).map_err(RetrainError::Config)?;
+    let body = object.clone();
     merge_patch(&mut recipe, Value::Object(object));
     let mut config: TrainingConfig =
         serde_json::from_value(recipe).map_err(RetrainError::Config)?;
+    config.keep_own_record_length(&body);
     if !named && !model.is_default() {
         config.name = model.to_string();
     }
