@@ -569,7 +569,7 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     Unprocessable:
-      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound or spikes that dominate a record; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines; `speed-drift` for a record whose speed changes within it); the detail says what is needed.
+      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound or spikes that dominate a record; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines; `speed-drift` for a record whose speed changes within it more than order tracking can follow); the detail says what is needed.
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
@@ -701,6 +701,14 @@ components:
           enum: [given, refined, estimated, tachometer]
           description: '`given`: the request''s, confirmed by the mesh lines; `refined`: the request''s, corrected by at most 0.5 %; `estimated`: read from the mesh lines (none given, or the given one farther off); `tachometer`: from the tachometer channel.'
         given_hz: {type: number, nullable: true, description: 'The request''s shaft_speed_hz, if any.'}
+        drift:
+          type: object
+          description: 'Present when the speed drifted within the record (the mesh lines of its parts more than 0.3 % apart): the record was then averaged at uniform shaft angle (order tracking) and `hz` is its mean speed.'
+          required: [parts, lowest_hz, highest_hz]
+          properties:
+            parts: {type: integer, description: 'Parts the record was cut into (up to four of at least 0.25 s).'}
+            lowest_hz: {type: number, description: 'The slowest part''s speed, Hz.'}
+            highest_hz: {type: number, description: 'The fastest part''s speed, Hz.'}
     DiagnoseResponse:
       type: object
       required: [verdict, class, crack_depth_mm, probabilities, windows, shaft_speed, model, timing]

@@ -332,6 +332,39 @@ impl FeatureExtractor {
         shaft_speed_hz: Option<f64>,
         spectra: &[PaddedSpectrum],
     ) -> Option<Vec<ChannelNoise>> {
+        self.prepare_record_by(channels, rate, shaft_speed_hz, spectra, |x, fs, f| {
+            self.synchronous_part(x, fs, f)
+        })
+    }
+
+    /// [`Self::prepare_record_with_spectra`] by order tracking whatever the recipe's method,
+    /// and `None` unless every channel could be tracked: for a record whose speed drifts, where
+    /// the plain fit's one revolution period would smear the shaft harmonics into a residual
+    /// that reads as a crack. Tracked, the average is read at the mean speed, so the windows
+    /// and indicators are those of a steady record (`tests/order_tracking.rs`).
+    pub fn prepare_record_tracked(
+        &self,
+        channels: &mut [Vec<f64>],
+        rate: SampleRate,
+        shaft_speed_hz: Option<f64>,
+        spectra: &[PaddedSpectrum],
+    ) -> Option<Vec<ChannelNoise>> {
+        let teeth = self.config.pinion_teeth;
+        self.prepare_record_by(channels, rate, shaft_speed_hz, spectra, |x, fs, f| {
+            tracked_synchronous_part_in_place(x, fs, f, teeth)
+                .map(|t| (t.fit, t.mean_shaft_speed_hz))
+        })
+    }
+
+    /// The record-level step with `part` as each channel's synchronous part (and its speed).
+    fn prepare_record_by(
+        &self,
+        channels: &mut [Vec<f64>],
+        rate: SampleRate,
+        shaft_speed_hz: Option<f64>,
+        spectra: &[PaddedSpectrum],
+        part: impl Fn(&mut [f64], f64, f64) -> Option<(SynchronousFit, f64)>,
+    ) -> Option<Vec<ChannelNoise>> {
         if !self.config.synchronous_average {
             return None;
         }
@@ -349,7 +382,7 @@ impl FeatureExtractor {
                     Some(s) => refine_shaft_speed_in(s, fs, shaft, pinion_teeth),
                     None => refine_shaft_speed(x, fs, shaft, pinion_teeth),
                 };
-                let (fit, shaft_speed_hz) = self.synchronous_part(x, fs, refined)?;
+                let (fit, shaft_speed_hz) = part(x, fs, refined)?;
                 let k = fit.harmonics as f64;
                 let outside_mesh = 1.0 - (2.0 * (k / teeth).floor() + 1.0) / (2.0 * k + 1.0);
                 Some(ChannelNoise {

@@ -277,7 +277,8 @@ impl DiagnosisModel {
     /// The record-level step of the feature recipe (synchronous averaging, when the model was
     /// trained with it), applied to a prepared request before it is cut into windows; returns
     /// what the windows' features need of it (empty when nothing was averaged). Adds a warning
-    /// when the model averages records but this one is too short to be averaged.
+    /// when the model averages records but this one is too short to be averaged. A record
+    /// whose speed drifts ([`PreparedRecord::drift`]) is order-tracked; empty if it could not be.
     pub fn prepare_record(
         &self,
         record: &mut PreparedRecord,
@@ -296,7 +297,13 @@ impl DiagnosisModel {
             .enumerate()
         {
             let spectrum = spectra.get(c).map(std::slice::from_ref).unwrap_or_default();
-            match ce.extractor.prepare_record_with_spectra(
+            let prepare = if record.drift.is_some() {
+                FeatureExtractor::prepare_record_tracked
+            } else {
+                FeatureExtractor::prepare_record_with_spectra
+            };
+            match prepare(
+                &ce.extractor,
                 std::slice::from_mut(channel),
                 rate,
                 record.shaft_speed_hz,

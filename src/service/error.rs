@@ -297,7 +297,9 @@ fn diagnose_kind(e: &DiagnoseError) -> Kind {
         | DiagnoseError::ImplausibleRecord { .. }
         | DiagnoseError::NonFiniteFeatures { .. } => Kind::ImplausibleRecord,
         DiagnoseError::NoMeshLine { .. } => Kind::NoMeshLine,
-        DiagnoseError::SpeedDrift { .. } => Kind::SpeedDrift,
+        DiagnoseError::SpeedDrift { .. } | DiagnoseError::SpeedNotTracked { .. } => {
+            Kind::SpeedDrift
+        }
         DiagnoseError::InRecord { source, .. } => diagnose_kind(source),
         _ => Kind::Unprocessable,
     }

@@ -1,6 +1,7 @@
 //! The shaft speed of /diagnose: omitted, given a few per cent off, or from a tachometer, the
 //! records of the simulator are diagnosed at their true speed and the response says where it
-//! came from; a record without mesh lines is refused.
+//! came from; a record without mesh lines is refused; a record whose speed drifts is
+//! order-tracked, or refused when it cannot be.
 
 use serde_json::{json, Value};
 
@@ -174,28 +175,51 @@ async fn drifting(server: &Server, profile: Value, crack_depth_mm: f64, seed: u6
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_record_whose_speed_drifts_is_refused_not_called_cracked() {
+async fn a_record_whose_speed_drifts_is_order_tracked_or_refused_never_called_cracked() {
     let server = Server::start(config("speed-drift")).await;
-    // +-2 % over the record (it read every healthy record as cracked) and a 1 % ramp.
+    // +-2 % over the record (before order tracking it read every healthy record as cracked)
+    // and a 1 % ramp: averaged at uniform shaft angle and diagnosed at their mean speed.
     let profiles = [
         json!({"kind": "sinusoidal", "relative_amplitude": 0.02, "period_s": 1.2}),
         json!({"kind": "ramp", "relative_change": 0.01}),
     ];
     for (i, profile) in profiles.into_iter().enumerate() {
-        let body = drifting(&server, profile.clone(), 0.0, 40 + i as u64).await;
-        for off in [Some(0.0), None] {
-            let r = server
-                .post_json("/diagnose", "/diagnose", &with_speed(&body, off))
-                .await;
-            assert_eq!(r.status, 422, "{profile}: {}", r.body);
-            assert_eq!(
-                r.body["type"], "urn:gearbox-diag:problem:speed-drift",
-                "{}",
-                r.body
-            );
-            assert!(r.body["detail"].as_str().unwrap().contains("parts give"));
+        for (depth, expected) in [(0.0, "healthy"), (3.1, "cracked")] {
+            let body = drifting(&server, profile.clone(), depth, 40 + i as u64).await;
+            for off in [Some(0.0), None] {
+                let what = format!("{profile}, {depth} mm, off {off:?}");
+                let r = server
+                    .post_json("/diagnose", "/diagnose", &with_speed(&body, off))
+                    .await;
+                assert_eq!(r.status, 200, "{what}: {}", r.body);
+                assert_eq!(r.body["verdict"], expected, "{what}: {}", r.body);
+                let speed = &r.body["shaft_speed"];
+                let drift = &speed["drift"];
+                let (lo, hi) = (drift["lowest_hz"].as_f64(), drift["highest_hz"].as_f64());
+                let (lo, hi) = (lo.unwrap(), hi.unwrap());
+                assert!(hi / lo - 1.0 > 0.003 && lo < hi, "{what}: {speed}");
+                // The mean speed, among the parts' and near the nominal one.
+                let hz = speed["hz"].as_f64().unwrap();
+                assert!(hz > lo * 0.995 && hz < hi * 1.005, "{what}: {speed}");
+                assert!((hz / TRUE_HZ - 1.0).abs() < 0.01, "{what}: {speed}");
+                let warnings = r.body["warnings"].to_string();
+                assert!(warnings.contains("order tracking"), "{what}: {warnings}");
+            }
         }
     }
+    // A fluctuation of +-8 % is more than tracking is trusted with: refused, not diagnosed.
+    let wild = json!({"kind": "sinusoidal", "relative_amplitude": 0.08, "period_s": 1.0});
+    let body = drifting(&server, wild, 0.0, 50).await;
+    let r = server
+        .post_json("/diagnose", "/diagnose", &with_speed(&body, Some(0.0)))
+        .await;
+    assert_eq!(r.status, 422, "{}", r.body);
+    assert_eq!(
+        r.body["type"], "urn:gearbox-diag:problem:speed-drift",
+        "{}",
+        r.body
+    );
+    assert!(r.body["detail"].as_str().unwrap().contains("parts give"));
     // Steady records, down to 5 dB, healthy or cracked, are not refused.
     for (depth, snr, seed) in [
         (0.0, None, 1),

@@ -33,6 +33,7 @@ use serde::{Deserialize, Serialize};
 
 use super::plausibility;
 use super::request::{ChannelRecord, DiagnoseError, DiagnoseRequest};
+use super::response::SpeedDrift;
 use crate::dynamics::daq::kaiser_lowpass;
 use crate::features::phase_space::Quantity;
 use crate::features::spectrum::PaddedSpectrum;
@@ -94,6 +95,9 @@ pub struct PreparedRecord {
     /// The speed search's spectra of `channels` as given (empty until the search ran): the
     /// synchronous average's speed refinement reads them instead of transforming again.
     pub spectra: Vec<PaddedSpectrum>,
+    /// The speed's drift within the record, when the speed search found one: the synchronous
+    /// average then order-tracks the record instead of fitting one revolution period.
+    pub drift: Option<SpeedDrift>,
 }
 
 /// SI unit of a quantity.
@@ -224,6 +228,7 @@ impl InputContract {
             tachometer_hz,
             warnings,
             spectra: Vec::new(),
+            drift: None,
         })
     }
 

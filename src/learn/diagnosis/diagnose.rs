@@ -14,8 +14,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use super::request::{DiagnoseBody, DiagnoseError, DiagnoseRequest, MAX_BATCH_RECORDS};
+use super::response::SpeedDrift;
 use super::response::{Anomaly, DiagnoseReply, DiagnoseResponse, Timing, Verdict, WindowResult};
 use super::rules::{combine_windows, decide_class, median};
+use crate::features::synchronous::MAX_SPEED_CORRECTION;
+use crate::features::ChannelNoise;
 use crate::features::{ExtractScratch, SampleRate, Window};
 use crate::learn::model::{DiagnosisModel, WindowPrediction};
 
@@ -73,6 +76,9 @@ impl DiagnosisModel {
         let rate = SampleRate::from_option(contract.sample_rate_hz)
             .expect("the contract's rate was checked when the model was loaded");
         let noise = self.prepare_record(&mut record, rate);
+        if let Some(drift) = record.drift {
+            check_tracked(drift, &noise)?;
+        }
         let n = contract.window_samples;
         let names = self.channel_names();
         let mut features: Vec<Vec<f64>> = Vec::with_capacity(record.windows);
@@ -272,4 +278,33 @@ impl DiagnosisModel {
 
 fn named(classes: &[String], p: &[f64]) -> BTreeMap<String, f64> {
     classes.iter().cloned().zip(p.iter().copied()).collect()
+}
+
+/// A drifting record's order tracking, checked: every channel tracked, at a mean speed within
+/// the speeds of the record's parts (give or take [`MAX_SPEED_CORRECTION`]). A steady-speed
+/// average of a drifting record would read as a crack, and a tracked mean outside its parts'
+/// speeds means the search took a wrong comb of lines (seen with the speed omitted on a deep
+/// crack's record: lines 28/19 of the shaft speed apart). The whole record's comb is no
+/// reference: a sinusoidal drift's mesh lines peak near its extremes, about 2 % off the mean.
+fn check_tracked(drift: SpeedDrift, noise: &[ChannelNoise]) -> Result<(), DiagnoseError> {
+    let refuse = |reason: String| DiagnoseError::SpeedNotTracked {
+        parts: drift.parts,
+        lowest_hz: drift.lowest_hz,
+        highest_hz: drift.highest_hz,
+        reason,
+    };
+    if noise.is_empty() {
+        return Err(refuse(
+            "no mesh line could be tracked through the record".to_owned(),
+        ));
+    }
+    let tracked_hz = noise.iter().map(|n| n.shaft_speed_hz).sum::<f64>() / noise.len() as f64;
+    let lowest_hz = drift.lowest_hz * (1.0 - MAX_SPEED_CORRECTION);
+    let highest_hz = drift.highest_hz * (1.0 + MAX_SPEED_CORRECTION);
+    if !(lowest_hz..=highest_hz).contains(&tracked_hz) {
+        return Err(refuse(format!(
+            "the tracked mean speed, {tracked_hz:.4} Hz, lies outside the parts' speeds"
+        )));
+    }
+    Ok(())
 }

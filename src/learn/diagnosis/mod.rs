@@ -27,7 +27,7 @@ pub mod speed;
 pub use contract::{ContractChannel, InputContract, MAX_SAMPLES_PER_CHANNEL};
 pub use request::{ChannelRecord, DiagnoseBody, DiagnoseError, DiagnoseRequest, MAX_BATCH_RECORDS};
 pub use response::{
-    Anomaly, DiagnoseReply, DiagnoseResponse, ModelRef, ShaftSpeed, SpeedSource, Timing, Verdict,
-    WindowResult,
+    Anomaly, DiagnoseReply, DiagnoseResponse, ModelRef, ShaftSpeed, SpeedDrift, SpeedSource,
+    Timing, Verdict, WindowResult,
 };
 pub use rules::{combine_windows, decide_class, median};

@@ -191,12 +191,14 @@ pub enum DiagnoseError {
     },
     /// The shaft speed changes within the record: the mesh lines of its parts (up to four, of at
     /// least [`super::speed::MIN_DRIFT_PART_S`]) give speeds further apart than
-    /// [`super::speed::MAX_SPEED_DRIFT`]. The synchronous average assumes one speed; on a
-    /// drifting record it smears the mesh lines, and a healthy gearbox reads cracked.
+    /// [`super::speed::MAX_TRACKED_DRIFT`] (or than [`super::speed::MAX_SPEED_DRIFT`] for a
+    /// model without the synchronous average, which cannot order-track). The plain average
+    /// assumes one speed; on a drifting record it smears the mesh lines, and a healthy gearbox
+    /// reads cracked.
     #[error(
         "the shaft speed changes within the record: the mesh lines of its {parts} parts give \
          {lowest_hz:.4} to {highest_hz:.4} Hz ({drift_percent:.2} % apart, more than the \
-         {limit_percent} % this model averages over); no verdict is given, since one from a \
+         {limit_percent} % this model can average over); no verdict is given, since one from a \
          smeared average could be confidently wrong: send a stretch at a steadier speed, or a \
          shorter record"
     )]
@@ -211,6 +213,25 @@ pub enum DiagnoseError {
         drift_percent: f64,
         /// The limit, %.
         limit_percent: f64,
+    },
+    /// The speed drifts within the record and order tracking could not follow it: no channel
+    /// could be tracked, or the tracked mean speed disagrees with the record's mesh lines (the
+    /// search then took a wrong comb of lines, and any verdict would rest on a wrong speed).
+    #[error(
+        "the shaft speed changes within the record (the mesh lines of its {parts} parts give \
+         {lowest_hz:.4} to {highest_hz:.4} Hz) and it could not be followed at uniform shaft \
+         angle: {reason}; no verdict is given, since one at a wrong speed could be confidently \
+         wrong: send shaft_speed_hz, a tachometer channel, or a stretch at a steadier speed"
+    )]
+    SpeedNotTracked {
+        /// Parts the record was cut into.
+        parts: usize,
+        /// The slowest part's speed, Hz.
+        lowest_hz: f64,
+        /// The fastest part's speed, Hz.
+        highest_hz: f64,
+        /// Why tracking failed.
+        reason: String,
     },
     /// A tachometer channel that gives no speed.
     #[error("channel `{channel}` (tachometer): {reason}")]

@@ -134,6 +134,29 @@ pub struct ShaftSpeed {
     pub source: SpeedSource,
     /// The request's `shaft_speed_hz`, if any.
     pub given_hz: Option<f64>,
+    /// How the speed drifted within the record, when it did by more than a steady record's
+    /// spread: the record was then averaged at uniform shaft angle (order tracking), and `hz`
+    /// is its mean speed. Absent for a steady record.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drift: Option<SpeedDrift>,
+}
+
+/// A speed that changed within a record, measured from the mesh lines of its parts.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SpeedDrift {
+    /// Parts the record was cut into.
+    pub parts: usize,
+    /// The slowest part's speed, Hz.
+    pub lowest_hz: f64,
+    /// The fastest part's speed, Hz.
+    pub highest_hz: f64,
+}
+
+impl SpeedDrift {
+    /// The parts' spread, relative to the slowest.
+    pub fn relative(&self) -> f64 {
+        self.highest_hz / self.lowest_hz - 1.0
+    }
 }
 
 /// The diagnosis of one record.

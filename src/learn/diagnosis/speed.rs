@@ -14,16 +14,21 @@
 //!   a model that knows no trained range refuses (`MissingShaftSpeed`) rather than guess.
 //!
 //! A record in which no credible comb of mesh lines is found is refused (`NoMeshLine`, 422):
-//! a verdict at an unverified speed could be confidently wrong. So is a record whose speed
-//! drifts (`SpeedDrift`, 422): the mesh lines of its parts (up to four), each searched around
-//! the chosen speed, give speeds more than [`MAX_SPEED_DRIFT`] apart (a +-2 % fluctuation made
-//! every healthy record read cracked). Records shorter than 2 x [`MIN_DRIFT_PART_S`] are not
-//! checked; a fluctuation faster than the parts (several periods per part) is not seen. A model in per-sample units
-//! keeps the old rules: the given speed, as given.
+//! a verdict at an unverified speed could be confidently wrong.
+//!
+//! A record whose speed drifts, the mesh lines of its parts (up to four), each searched around
+//! the chosen speed, giving speeds more than [`MAX_SPEED_DRIFT`] apart (a +-2 % fluctuation made
+//! every healthy record read cracked), is order-tracked by the synchronous step
+//! ([`PreparedRecord::drift`]) and diagnosed at its mean speed; it is refused (`SpeedDrift`,
+//! 422) beyond [`MAX_TRACKED_DRIFT`] or for a model without the synchronous average, and
+//! (`SpeedNotTracked`) when tracking fails (checked after the step, in `diagnose.rs`). Records
+//! shorter than 2 x [`MIN_DRIFT_PART_S`] are not checked; a fluctuation faster than the parts
+//! (several periods per part) is not seen. A model in per-sample units keeps the old rules: the
+//! given speed, as given.
 
 use super::contract::PreparedRecord;
 use super::request::DiagnoseError;
-use super::response::{ShaftSpeed, SpeedSource};
+use super::response::{ShaftSpeed, SpeedDrift, SpeedSource};
 use crate::features::spectrum::PaddedSpectrum;
 use crate::features::speed::{
     estimate_shaft_speed, estimate_shaft_speed_in, mesh_comb_speed_in, spectra_of, SpeedError,
@@ -42,6 +47,8 @@ pub struct ChosenSpeed {
     pub source: SpeedSource,
     /// The request's speed.
     pub given_hz: Option<f64>,
+    /// The speed's drift within the record, if the mesh lines of its parts show one.
+    pub drift: Option<SpeedDrift>,
 }
 
 impl ChosenSpeed {
@@ -61,6 +68,7 @@ impl ChosenSpeed {
             hz,
             source,
             given_hz: self.given_hz,
+            drift: self.drift,
         }
     }
 }
@@ -69,6 +77,13 @@ impl ChosenSpeed {
 /// steady speed. Steady records, clean to 5 dB, differ by about 1e-4 or less; a +-2 % sinusoidal
 /// fluctuation over the record gives 2-3 % between its quarters, a 1 % ramp 0.75 %.
 pub const MAX_SPEED_DRIFT: f64 = 0.003;
+
+/// Largest drift between a record's parts that order tracking is trusted with: beyond it
+/// the record is refused. Tracking follows a local speed up to 1.5 times the mean
+/// (`features::order_tracking`), but the evaluation covers fluctuations of +-2 % (2-3 %
+/// between parts), and parts 9 % apart were seen when the search had taken a wrong comb of
+/// lines (`evaluate`, section 8, speed omitted).
+pub const MAX_TRACKED_DRIFT: f64 = 0.05;
 
 /// Shortest part, seconds, whose speed is measured: with less the estimate of a part is coarse.
 pub const MIN_DRIFT_PART_S: f64 = 0.25;
@@ -99,6 +114,7 @@ impl DiagnosisModel {
                 hz,
                 source: SpeedSource::Given,
                 given_hz: Some(hz),
+                drift: None,
             }));
         };
         let teeth = config.pinion_teeth;
@@ -129,6 +145,7 @@ impl DiagnosisModel {
                     hz: search.run(prior, None)?.shaft_speed_hz,
                     source: SpeedSource::Estimated,
                     given_hz: None,
+                    drift: None,
                 }
             }
         };
@@ -138,26 +155,56 @@ impl DiagnosisModel {
                 pinion_teeth: teeth,
             });
         }
-        let parts = search.parts(chosen.hz);
-        if parts.len() >= 2 {
-            let lowest_hz = parts.iter().copied().fold(f64::INFINITY, f64::min);
-            let highest_hz = parts.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            let drift = highest_hz / lowest_hz - 1.0;
-            if drift > MAX_SPEED_DRIFT {
-                return Err(DiagnoseError::SpeedDrift {
-                    parts: parts.len(),
-                    lowest_hz,
-                    highest_hz,
-                    drift_percent: 100.0 * drift,
-                    limit_percent: 100.0 * MAX_SPEED_DRIFT,
-                });
+        let mut chosen = chosen;
+        chosen.drift = drift_of(&search.parts(chosen.hz));
+        if let Some(drift) = chosen.drift {
+            if !config.synchronous_average {
+                return Err(drift_error(drift, MAX_SPEED_DRIFT));
             }
+            if drift.relative() > MAX_TRACKED_DRIFT {
+                return Err(drift_error(drift, MAX_TRACKED_DRIFT));
+            }
+            warnings.push(format!(
+                "the shaft speed changes within the record: the mesh lines of its {} parts give \
+                 {:.4} to {:.4} Hz ({:.2} % apart); the record was averaged at uniform shaft \
+                 angle (order tracking) and is diagnosed at its mean speed",
+                drift.parts,
+                drift.lowest_hz,
+                drift.highest_hz,
+                100.0 * drift.relative()
+            ));
         }
         let spectra = search.spectra.unwrap_or_default();
         record.warnings.extend(warnings);
         record.shaft_speed_hz = Some(chosen.hz);
         record.spectra = spectra;
+        record.drift = chosen.drift;
         Ok(Some(chosen))
+    }
+}
+
+/// The drift the parts' speeds show, if they are more than [`MAX_SPEED_DRIFT`] apart.
+fn drift_of(parts: &[f64]) -> Option<SpeedDrift> {
+    if parts.len() < 2 {
+        return None;
+    }
+    let drift = SpeedDrift {
+        parts: parts.len(),
+        lowest_hz: parts.iter().copied().fold(f64::INFINITY, f64::min),
+        highest_hz: parts.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    };
+    (drift.relative() > MAX_SPEED_DRIFT).then_some(drift)
+}
+
+/// The refusal of a record whose drift cannot be averaged away (`limit`: the relative drift
+/// this model could have averaged).
+fn drift_error(drift: SpeedDrift, limit: f64) -> DiagnoseError {
+    DiagnoseError::SpeedDrift {
+        parts: drift.parts,
+        lowest_hz: drift.lowest_hz,
+        highest_hz: drift.highest_hz,
+        drift_percent: 100.0 * drift.relative(),
+        limit_percent: 100.0 * limit,
     }
 }
 
@@ -244,6 +291,7 @@ impl Search<'_> {
             hz: tach,
             source: SpeedSource::Tachometer,
             given_hz: given,
+            drift: None,
         }
     }
 
@@ -259,6 +307,7 @@ impl Search<'_> {
                 hz: given,
                 source: SpeedSource::Given,
                 given_hz: Some(given),
+                drift: None,
             });
         }
         warnings.push(format!(
@@ -272,6 +321,7 @@ impl Search<'_> {
             hz: e.shaft_speed_hz,
             source: SpeedSource::Estimated,
             given_hz: Some(given),
+            drift: None,
         })
     }
 }
