@@ -314,7 +314,11 @@ impl DiagnosisModel {
             }
         }
         if noise.len() == self.extractors.len() {
-            if let (Some(given), Some(first)) = (record.shaft_speed_hz, noise.first()) {
+            // A drifting record's mean speed differs from its comb's by design (its warning
+            // says so).
+            let steady = record.drift.is_none();
+            if let (Some(given), Some(first), true) = (record.shaft_speed_hz, noise.first(), steady)
+            {
                 if (first.shaft_speed_hz / given - 1.0).abs() > 5e-4 {
                     record.warnings.push(format!(
                         "shaft_speed_hz {given} Hz was refined to {:.4} Hz from the mesh lines of \
