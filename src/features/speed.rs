@@ -36,7 +36,7 @@
 use thiserror::Error;
 
 use super::spectrum::PaddedSpectrum;
-use super::synchronous::{refine_shaft_speed_in, MAX_HARMONIC_FRACTION};
+use super::synchronous::{line_speed_in, MAX_HARMONIC_FRACTION};
 
 /// Half-width of the search around a given speed, relative (a nameplate speed is rarely further
 /// off than motor slip, a few per cent).
@@ -193,7 +193,7 @@ pub fn estimate_shaft_speed_in(
     let comb = mesh_comb_speed_in(spectra, sample_rate_hz, teeth, prior)?;
     let refined = spectra
         .iter()
-        .map(|s| refine_shaft_speed_in(s, sample_rate_hz, comb.comb_hz, teeth))
+        .map(|s| line_speed_in(s, sample_rate_hz, comb.comb_hz, teeth))
         .sum::<f64>()
         / spectra.len() as f64;
     Ok(SpeedEstimate {

@@ -126,6 +126,36 @@ pub fn refine_shaft_speed_in(
     shaft_speed_hz: f64,
     teeth: u32,
 ) -> f64 {
+    refine_in(
+        spectrum,
+        sample_rate_hz,
+        shaft_speed_hz,
+        teeth,
+        SPEED_AGREEMENT,
+    )
+}
+
+/// The mesh lines' own speed near `shaft_speed_hz`: [`refine_shaft_speed_in`] without keeping
+/// a speed that agrees to [`SPEED_AGREEMENT`], for a speed with no authority of its own (the
+/// speed search's comb, about 1e-4). Kept, such a speed is up to 2e-5 off, which a 1 s average
+/// tolerates and a 4 s one does not (120 revolutions: healthy 4 s records read cracked).
+pub fn line_speed_in(
+    spectrum: &PaddedSpectrum,
+    sample_rate_hz: f64,
+    shaft_speed_hz: f64,
+    teeth: u32,
+) -> f64 {
+    refine_in(spectrum, sample_rate_hz, shaft_speed_hz, teeth, 0.0)
+}
+
+/// The refinement, keeping `shaft_speed_hz` when the line found agrees with it to `agreement`.
+fn refine_in(
+    spectrum: &PaddedSpectrum,
+    sample_rate_hz: f64,
+    shaft_speed_hz: f64,
+    teeth: u32,
+    agreement: f64,
+) -> f64 {
     let mesh = f64::from(teeth) * shaft_speed_hz;
     if spectrum.samples < 64 || !(mesh > 0.0 && mesh < MAX_HARMONIC_FRACTION * sample_rate_hz) {
         return shaft_speed_hz;
@@ -175,7 +205,7 @@ pub fn refine_shaft_speed_in(
         Some((mesh_found, prominence))
             if prominence >= 20.0
                 && (mesh_found / mesh - 1.0).abs() <= MAX_SPEED_CORRECTION
-                && (mesh_found / mesh - 1.0).abs() > SPEED_AGREEMENT =>
+                && (mesh_found / mesh - 1.0).abs() > agreement =>
         {
             mesh_found / f64::from(teeth)
         }

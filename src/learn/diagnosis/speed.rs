@@ -31,8 +31,8 @@ use super::request::DiagnoseError;
 use super::response::{ShaftSpeed, SpeedDrift, SpeedSource};
 use crate::features::spectrum::PaddedSpectrum;
 use crate::features::speed::{
-    estimate_shaft_speed, estimate_shaft_speed_in, mesh_comb_speed_in, spectra_of, SpeedError,
-    SpeedEstimate, SpeedPrior,
+    estimate_shaft_speed, estimate_shaft_speed_in, spectra_of, SpeedError, SpeedEstimate,
+    SpeedPrior,
 };
 use crate::features::synchronous::MAX_SPEED_CORRECTION;
 use crate::features::ChannelNoise;
@@ -124,7 +124,6 @@ impl DiagnosisModel {
             channels,
             fs,
             teeth,
-            refine: !config.synchronous_average,
         };
         let mut warnings = Vec::new();
         let chosen = match (record.tachometer_hz, given) {
@@ -215,21 +214,16 @@ struct Search<'r> {
     spectra: Result<Vec<PaddedSpectrum>, SpeedError>,
     fs: f64,
     teeth: u32,
-    /// Refine the comb's speed here; not when the synchronous average refines it per channel
-    /// anyway (the comb's 1e-4 decides "within 0.5 %" well enough).
-    refine: bool,
 }
 
 impl Search<'_> {
     /// The mesh-line estimate for `prior`, or the refusal (`given`: the request's speed).
     fn run(&self, prior: SpeedPrior, given: Option<f64>) -> Result<SpeedEstimate, DiagnoseError> {
-        let estimate = if self.refine {
-            estimate_shaft_speed_in
-        } else {
-            mesh_comb_speed_in
-        };
+        // Refined to the mesh lines' own speed here, not left to the synchronous step: that
+        // keeps a speed within 2e-5 of the lines, and the comb's lands there often on a long
+        // record, whose average needs better (healthy 4 s records then read cracked).
         let found = match &self.spectra {
-            Ok(spectra) => estimate(spectra, self.fs, self.teeth, prior),
+            Ok(spectra) => estimate_shaft_speed_in(spectra, self.fs, self.teeth, prior),
             Err(e) => Err(e.clone()),
         };
         found.map_err(|e| match (e, given) {
