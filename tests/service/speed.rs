@@ -153,13 +153,8 @@ async fn white_noise_has_no_mesh_line_and_is_refused() {
         let r = server
             .post_json("/diagnose", "/diagnose", &with_speed(&noise, off))
             .await;
-        assert_eq!(r.status, 422, "{}", r.body);
-        assert_eq!(
-            r.body["type"], "urn:gearbox-diag:problem:no-mesh-line",
-            "{}",
-            r.body
-        );
-        assert!(r.body["detail"].as_str().unwrap().contains("mesh line"));
+        r.assert_problem(422, "mesh line");
+        assert_eq!(r.problem_type(), "urn:gearbox-diag:problem:no-mesh-line");
     }
     server.shutdown().await;
 }
@@ -213,13 +208,8 @@ async fn a_record_whose_speed_drifts_is_order_tracked_or_refused_never_called_cr
     let r = server
         .post_json("/diagnose", "/diagnose", &with_speed(&body, Some(0.0)))
         .await;
-    assert_eq!(r.status, 422, "{}", r.body);
-    assert_eq!(
-        r.body["type"], "urn:gearbox-diag:problem:speed-drift",
-        "{}",
-        r.body
-    );
-    assert!(r.body["detail"].as_str().unwrap().contains("parts give"));
+    r.assert_problem(422, "parts give");
+    assert_eq!(r.problem_type(), "urn:gearbox-diag:problem:speed-drift");
     // Steady records, down to 5 dB, healthy or cracked, are not refused.
     for (depth, snr, seed) in [
         (0.0, None, 1),

@@ -17,6 +17,7 @@ use super::request::{DiagnoseBody, DiagnoseError, DiagnoseRequest, MAX_BATCH_REC
 use super::response::SpeedDrift;
 use super::response::{Anomaly, DiagnoseReply, DiagnoseResponse, Timing, Verdict, WindowResult};
 use super::rules::{combine_windows, decide_class, median};
+use super::speed::averaged_speed_hz;
 use crate::features::synchronous::MAX_SPEED_CORRECTION;
 use crate::features::ChannelNoise;
 use crate::features::{ExtractScratch, SampleRate, Window};
@@ -119,7 +120,7 @@ impl DiagnosisModel {
             let response =
                 self.combine_scores(&features, &scores, threshold, &warnings, contract.window_s);
             return Ok(DiagnoseResponse {
-                shaft_speed: chosen.map(|c| c.used(&noise)),
+                shaft_speed: chosen.map(|c| c.used(&noise, record.drift)),
                 timing: Timing {
                     windows: scores.len(),
                     feature_us: (t1 - t0).as_micros() as u64,
@@ -145,7 +146,7 @@ impl DiagnosisModel {
         let response = self.combine(&predictions, &warnings, contract.window_s);
         let t2 = Instant::now();
         Ok(DiagnoseResponse {
-            shaft_speed: chosen.map(|c| c.used(&noise)),
+            shaft_speed: chosen.map(|c| c.used(&noise, record.drift)),
             timing: Timing {
                 windows: predictions.len(),
                 feature_us: (t1 - t0).as_micros() as u64,
@@ -293,12 +294,11 @@ fn check_tracked(drift: SpeedDrift, noise: &[ChannelNoise]) -> Result<(), Diagno
         highest_hz: drift.highest_hz,
         reason,
     };
-    if noise.is_empty() {
+    let Some(tracked_hz) = averaged_speed_hz(noise) else {
         return Err(refuse(
             "no mesh line could be tracked through the record".to_owned(),
         ));
-    }
-    let tracked_hz = noise.iter().map(|n| n.shaft_speed_hz).sum::<f64>() / noise.len() as f64;
+    };
     let lowest_hz = drift.lowest_hz * (1.0 - MAX_SPEED_CORRECTION);
     let highest_hz = drift.highest_hz * (1.0 + MAX_SPEED_CORRECTION);
     if !(lowest_hz..=highest_hz).contains(&tracked_hz) {

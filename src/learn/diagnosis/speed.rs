@@ -47,19 +47,13 @@ pub struct ChosenSpeed {
     pub source: SpeedSource,
     /// The request's speed.
     pub given_hz: Option<f64>,
-    /// The speed's drift within the record, if the mesh lines of its parts show one.
-    pub drift: Option<SpeedDrift>,
 }
 
 impl ChosenSpeed {
     /// The speed the record was diagnosed at, once the synchronous step refined it per
-    /// channel (`noise`, empty if nothing was averaged).
-    pub fn used(self, noise: &[ChannelNoise]) -> ShaftSpeed {
-        let hz = if noise.is_empty() {
-            self.hz
-        } else {
-            noise.iter().map(|n| n.shaft_speed_hz).sum::<f64>() / noise.len() as f64
-        };
+    /// channel (`noise`, empty if nothing was averaged), with the record's `drift`.
+    pub fn used(self, noise: &[ChannelNoise], drift: Option<SpeedDrift>) -> ShaftSpeed {
+        let hz = averaged_speed_hz(noise).unwrap_or(self.hz);
         let source = match self.source {
             SpeedSource::Given if hz != self.hz => SpeedSource::Refined,
             other => other,
@@ -68,9 +62,15 @@ impl ChosenSpeed {
             hz,
             source,
             given_hz: self.given_hz,
-            drift: self.drift,
+            drift,
         }
     }
+}
+
+/// The mean of the channels' refined (or tracked) speeds, Hz; `None` if nothing was averaged.
+pub(super) fn averaged_speed_hz(noise: &[ChannelNoise]) -> Option<f64> {
+    (!noise.is_empty())
+        .then(|| noise.iter().map(|n| n.shaft_speed_hz).sum::<f64>() / noise.len() as f64)
 }
 
 /// Largest relative difference of the speeds of a record's parts that still counts as one
@@ -114,7 +114,6 @@ impl DiagnosisModel {
                 hz,
                 source: SpeedSource::Given,
                 given_hz: Some(hz),
-                drift: None,
             }));
         };
         let teeth = config.pinion_teeth;
@@ -144,7 +143,6 @@ impl DiagnosisModel {
                     hz: search.run(prior, None)?.shaft_speed_hz,
                     source: SpeedSource::Estimated,
                     given_hz: None,
-                    drift: None,
                 }
             }
         };
@@ -154,9 +152,8 @@ impl DiagnosisModel {
                 pinion_teeth: teeth,
             });
         }
-        let mut chosen = chosen;
-        chosen.drift = drift_of(&search.parts(chosen.hz));
-        if let Some(drift) = chosen.drift {
+        let drift = drift_of(&search.parts(chosen.hz));
+        if let Some(drift) = drift {
             if !config.synchronous_average {
                 return Err(drift_error(drift, MAX_SPEED_DRIFT));
             }
@@ -177,7 +174,7 @@ impl DiagnosisModel {
         record.warnings.extend(warnings);
         record.shaft_speed_hz = Some(chosen.hz);
         record.spectra = spectra;
-        record.drift = chosen.drift;
+        record.drift = drift;
         Ok(Some(chosen))
     }
 }
@@ -285,7 +282,6 @@ impl Search<'_> {
             hz: tach,
             source: SpeedSource::Tachometer,
             given_hz: given,
-            drift: None,
         }
     }
 
@@ -301,7 +297,6 @@ impl Search<'_> {
                 hz: given,
                 source: SpeedSource::Given,
                 given_hz: Some(given),
-                drift: None,
             });
         }
         warnings.push(format!(
@@ -315,7 +310,6 @@ impl Search<'_> {
             hz: e.shaft_speed_hz,
             source: SpeedSource::Estimated,
             given_hz: Some(given),
-            drift: None,
         })
     }
 }
