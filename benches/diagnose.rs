@@ -4,8 +4,9 @@
 //! window, both of two channels at 20 kHz, simulated at 30 Hz with a 3.1 mm crack at 20 dB
 //! and written as `POST /simulate` writes them. `diagnose_request/*` is the handler's worker-
 //! thread work ([`diagnose_bytes`]) plus the reply's serialisation; the stage benches split it:
-//! `parse` (JSON to a request), `prepare` (the contract's checks and conversion), `average`
-//! (speed refinement and the synchronous fit of every channel), `window_features` (every
+//! `parse` (JSON to a request), `prepare` (the contract's checks and conversion), `speed` (the
+//! speed search and the drift check over the record's parts), `average` (speed refinement and
+//! the synchronous fit of every channel, from the search's spectra), `window_features` (every
 //! window's features), `predict` (every window through the SVMs) and `serialise` (the reply to
 //! JSON). Targets (issue 14): <= 3 ms for the 1 s record, <= 0.3 ms for the window.
 
@@ -23,6 +24,8 @@ use gearbox_diag::service::diagnose::diagnose_bytes;
 fn body_of(model: &DiagnosisModel, duration_s: f64) -> Vec<u8> {
     let mut config = TrainingConfig::from_toml(include_str!("../models/default.toml")).unwrap();
     config.record_s = duration_s;
+    // One length of record, this one (the recipe's cycle is of training runs).
+    config.variation.record_s_cycle.clear();
     config.runs_per_class = 4;
     config.svm.folds = 2;
     config.selection.folds = 2;
@@ -65,14 +68,22 @@ fn request_stages(c: &mut Criterion, model: &DiagnosisModel, name: &str, bytes: 
         b.iter(|| contract.prepare(black_box(&request), teeth).unwrap())
     });
     let prepared = contract.prepare(&request, teeth).unwrap();
+    group.bench_function("speed", |b| {
+        b.iter(|| {
+            let mut record = prepared.clone();
+            model.choose_shaft_speed(black_box(&mut record)).unwrap()
+        })
+    });
+    let mut chosen = prepared.clone();
+    model.choose_shaft_speed(&mut chosen).unwrap();
     let rate = SampleRate::from_option(contract.sample_rate_hz).unwrap();
     group.bench_function("average", |b| {
         b.iter(|| {
-            let mut record = prepared.clone();
+            let mut record = chosen.clone();
             model.prepare_record(black_box(&mut record), rate)
         })
     });
-    let mut record = prepared.clone();
+    let mut record = chosen.clone();
     let noise = model.prepare_record(&mut record, rate);
     let names: Vec<String> = contract.channels.iter().map(|c| c.name.clone()).collect();
     let n = contract.window_samples;
@@ -116,6 +127,8 @@ fn request_stages(c: &mut Criterion, model: &DiagnosisModel, name: &str, bytes: 
 }
 
 fn diagnose_request(c: &mut Criterion) {
+    // The server's allocator settings: without them every request faults its buffers in.
+    gearbox_diag::service::admission::tune_allocator();
     let model = default_model();
     let record = body_of(&model, 1.0);
     let window = body_of(&model, 0.05);

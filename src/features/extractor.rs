@@ -24,7 +24,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::indicators::{GearIndicatorEngine, Indicator, IndicatorConfig, IndicatorScratch};
+use super::indicators::{
+    GearIndicatorEngine, Indicator, IndicatorConfig, IndicatorNeeds, IndicatorScratch,
+};
 use super::kde::{BandwidthRule, KdeEstimator, KdeEvaluator, KdeScratch};
 use super::legendre::LegendreProjection;
 use super::order_tracking::tracked_synchronous_part_in_place;
@@ -245,6 +247,7 @@ impl FeatureConfig {
             kde,
             projection,
             indicators: GearIndicatorEngine::new(indicator_config),
+            indicator_needs: IndicatorNeeds::ALL,
         })
     }
 }
@@ -299,6 +302,9 @@ pub struct FeatureExtractor {
     kde: KdeEstimator,
     projection: LegendreProjection,
     indicators: GearIndicatorEngine,
+    /// The gear indicators computed (the rest read NaN): all, unless [`Self::computing_only`]
+    /// narrowed them to a model's picks.
+    indicator_needs: IndicatorNeeds,
 }
 
 impl FeatureExtractor {
@@ -512,10 +518,13 @@ impl FeatureExtractor {
             }
             if with_indicators {
                 let shaft = noise.get(c).map(|n| n.shaft_speed_hz).or(shaft_speed_hz);
-                match self
-                    .indicators
-                    .compute_with(x, rate, shaft, &mut scratch.indicators)
-                {
+                match self.indicators.compute_needed(
+                    x,
+                    rate,
+                    shaft,
+                    &mut scratch.indicators,
+                    self.indicator_needs,
+                ) {
                     Ok(g) => {
                         out.extend(Indicator::ALL.iter().map(|&k| g.get(k)));
                         if self.config.synchronous_average {
@@ -554,6 +563,22 @@ impl FeatureExtractor {
             out.resize(start + terms, 0.0);
             self.projection.fit_into(density, &mut out[start..]);
         }
+    }
+
+    /// This extractor computing only the gear indicators that the feature names `wanted` of
+    /// `channel` read (the others come out NaN): a model's extractor, which picks a few.
+    pub fn computing_only(mut self, channel: &str, wanted: &[&str]) -> Self {
+        let read = |name: &str| wanted.contains(&format!("{channel}.ind.{name}").as_str());
+        let mut needs = Indicator::ALL
+            .iter()
+            .filter(|i| read(i.name()))
+            .fold(IndicatorNeeds::NONE, |n, &i| n.with(i));
+        // The excess is the residual less the averaged noise's share (`noise_aware`).
+        if read(NOISE_AWARE_NAMES[0]) {
+            needs = needs.with(Indicator::TsaResidual);
+        }
+        self.indicator_needs = needs;
+        self
     }
 
     /// Names of the noise-aware indicators that follow the others when records are averaged.

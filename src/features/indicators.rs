@@ -193,6 +193,40 @@ impl GearIndicators {
     }
 }
 
+/// The indicators a caller reads; [`GearIndicatorEngine::compute_needed`] skips the work only
+/// the others need and leaves those NaN (FM0 and the sideband level come with any spectral one,
+/// the two TSA ratios with each other). A model reads a few of the seven (the shipped one FM0 and the two TSA
+/// ratios), and FM4 and NA4 alone cost two inverse transforms per window and channel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct IndicatorNeeds(u8);
+
+impl IndicatorNeeds {
+    /// Every indicator.
+    pub const ALL: Self = Self((1 << Indicator::ALL.len()) - 1);
+    /// None.
+    pub const NONE: Self = Self(0);
+
+    /// This set and `indicator`.
+    pub fn with(self, indicator: Indicator) -> Self {
+        Self(self.0 | 1 << indicator as u8)
+    }
+
+    /// Whether `indicator` is read.
+    pub fn contains(self, indicator: Indicator) -> bool {
+        self.0 & 1 << indicator as u8 != 0
+    }
+
+    fn any(self, of: &[Indicator]) -> bool {
+        of.iter().any(|&i| self.contains(i))
+    }
+}
+
+impl Default for IndicatorNeeds {
+    fn default() -> Self {
+        Self::ALL
+    }
+}
+
 /// Reusable buffers for [`GearIndicatorEngine::compute_with`].
 #[derive(Debug, Default)]
 pub struct IndicatorScratch {
@@ -293,6 +327,20 @@ impl GearIndicatorEngine {
         shaft_speed_hz: Option<f64>,
         scratch: &mut IndicatorScratch,
     ) -> Result<GearIndicators, NotApplicable> {
+        self.compute_needed(x, sample_rate, shaft_speed_hz, scratch, IndicatorNeeds::ALL)
+    }
+
+    /// [`Self::compute_with`] for the indicators in `needs` (see [`IndicatorNeeds`] for which
+    /// others come along; the rest are NaN). Each one is the same, to the bit, as
+    /// [`Self::compute_with`] gives it.
+    pub fn compute_needed(
+        &self,
+        x: &[f64],
+        sample_rate: SampleRate,
+        shaft_speed_hz: Option<f64>,
+        scratch: &mut IndicatorScratch,
+        needs: IndicatorNeeds,
+    ) -> Result<GearIndicators, NotApplicable> {
         self.applicable(sample_rate, shaft_speed_hz)?;
         let n = x.len();
         if n < 8 {
@@ -315,6 +363,24 @@ impl GearIndicatorEngine {
             real,
             role,
         } = scratch;
+        use Indicator::{EnergyRatio, Fm0, Fm4, Na4, SidebandLevel, TsaPeak, TsaResidual};
+        let (tsa_residual, tsa_peak) = if needs.any(&[TsaResidual, TsaPeak]) {
+            mesh_synchronous_residual(x, fs / mesh_hz, real)
+        } else {
+            (f64::NAN, f64::NAN)
+        };
+        let mut out = GearIndicators {
+            fm0: f64::NAN,
+            fm4: f64::NAN,
+            na4: f64::NAN,
+            energy_ratio: f64::NAN,
+            sideband_level: f64::NAN,
+            tsa_residual,
+            tsa_peak,
+        };
+        if !needs.any(&[Fm0, Fm4, Na4, EnergyRatio, SidebandLevel]) {
+            return Ok(out);
+        }
         spectrum.clear();
         spectrum.extend(x.iter().map(|&v| Complex::new(v, 0.0)));
         fft.resize(
@@ -363,17 +429,27 @@ impl GearIndicatorEngine {
             h += 1;
         }
 
-        // Parseval: a positive bin k in 1..n/2 stands for itself and its mirror n - k.
-        let weight = |k: usize| if k == 0 || 2 * k == n { 1.0 } else { 2.0 };
-        let (mut regular_energy, mut difference_energy) = (0.0, 0.0);
-        for (k, &r) in role.iter().enumerate() {
-            let e = weight(k) * spectrum[k].norm_sqr();
-            if r & (MESH | SIDEBAND) != 0 {
-                regular_energy += e;
+        let (min, max) = x
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                (lo.min(v), hi.max(v))
+            });
+        out.fm0 = ratio(max - min, mesh_amp);
+        out.sideband_level = ratio(side_amp, mesh_amp);
+        if needs.contains(EnergyRatio) {
+            // Parseval: a positive bin k in 1..n/2 stands for itself and its mirror n - k.
+            let weight = |k: usize| if k == 0 || 2 * k == n { 1.0 } else { 2.0 };
+            let (mut regular_energy, mut difference_energy) = (0.0, 0.0);
+            for (k, &r) in role.iter().enumerate() {
+                let e = weight(k) * spectrum[k].norm_sqr();
+                if r & (MESH | SIDEBAND) != 0 {
+                    regular_energy += e;
+                }
+                if k != 0 && r == 0 {
+                    difference_energy += e;
+                }
             }
-            if k != 0 && r == 0 {
-                difference_energy += e;
-            }
+            out.energy_ratio = ratio(difference_energy, regular_energy).sqrt();
         }
 
         let mut filtered_kurtosis = |remove: u8| {
@@ -392,24 +468,13 @@ impl GearIndicatorEngine {
             real.extend(work.iter().map(|c| c.re));
             kurtosis(real)
         };
-        let fm4 = filtered_kurtosis(SHAFT | MESH | SIDEBAND);
-        let na4 = filtered_kurtosis(SHAFT | MESH);
-
-        let (min, max) = x
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
-                (lo.min(v), hi.max(v))
-            });
-        let (tsa_residual, tsa_peak) = mesh_synchronous_residual(x, fs / mesh_hz, real);
-        Ok(GearIndicators {
-            tsa_residual,
-            tsa_peak,
-            fm0: ratio(max - min, mesh_amp),
-            fm4,
-            na4,
-            energy_ratio: ratio(difference_energy, regular_energy).sqrt(),
-            sideband_level: ratio(side_amp, mesh_amp),
-        })
+        if needs.contains(Fm4) {
+            out.fm4 = filtered_kurtosis(SHAFT | MESH | SIDEBAND);
+        }
+        if needs.contains(Na4) {
+            out.na4 = filtered_kurtosis(SHAFT | MESH);
+        }
+        Ok(out)
     }
 }
 
@@ -425,8 +490,9 @@ impl GearIndicatorEngine {
 /// tooth's period stands out; white noise spreads evenly). `period_samples` is fs / f_mesh. Both
 /// are 0 when the window holds fewer than three mesh periods.
 ///
-/// Cost: two passes over the window advancing every harmonic by a rotation, the Gram matrix in
-/// closed form (Dirichlet sums), and a Cholesky solve of at most 2 H + 1 = 49 unknowns.
+/// Cost: a Goertzel pass over the window for the projections, the Gram matrix in closed form
+/// (Dirichlet sums), a Cholesky solve of at most 2 H + 1 = 81 unknowns and a Clenshaw pass for
+/// the residual.
 pub fn mesh_synchronous_residual(x: &[f64], period_samples: f64, buf: &mut Vec<f64>) -> (f64, f64) {
     let n = x.len();
     if !(period_samples > 2.0 && period_samples.is_finite()) || (n as f64) < 3.0 * period_samples {
@@ -499,69 +565,11 @@ pub fn mesh_synchronous_residual(x: &[f64], period_samples: f64, buf: &mut Vec<f
             gram[b * m + a] = v;
         }
     }
-    // Projections b = X^T x. Each harmonic advances by its own rotation per sample; the harmonics
-    // are independent lanes, so the inner loop vectorises instead of waiting on a recurrence
-    // (rounding drift ~1e-13 over a window).
-    let rot: Vec<(f64, f64)> = (1..=harmonics).map(|h| (h as f64 * w).sin_cos()).collect();
-    let (rot_s, rot_c): (Vec<f64>, Vec<f64>) = rot.into_iter().unzip();
-    let mut cos_h = vec![1.0; harmonics];
-    let mut sin_h = vec![0.0; harmonics];
-    let mut proj_c = vec![0.0; harmonics];
-    let mut proj_s = vec![0.0; harmonics];
-    let mut sum = 0.0;
-    for &v in x {
-        sum += v;
-        // Zipped slices: no bounds checks, so the lanes vectorise.
-        for ((((c, s), pc), ps), (rc, rs)) in cos_h
-            .iter_mut()
-            .zip(sin_h.iter_mut())
-            .zip(proj_c.iter_mut())
-            .zip(proj_s.iter_mut())
-            .zip(rot_c.iter().zip(&rot_s))
-        {
-            let (c0, s0) = (*c, *s);
-            *pc += v * c0;
-            *ps += v * s0;
-            *c = c0 * rc - s0 * rs;
-            *s = s0 * rc + c0 * rs;
-        }
-    }
-    let mut proj = vec![0.0; m];
-    proj[0] = sum;
-    for h in 0..harmonics {
-        proj[2 * h + 1] = proj_c[h];
-        proj[2 * h + 2] = proj_s[h];
-    }
+    let proj = harmonic_projections(x, w, harmonics);
     let Some(coef) = cholesky_solve(&mut gram, &proj, m) else {
         return (0.0, 0.0);
     };
-    let (coef_c, coef_s): (Vec<f64>, Vec<f64>) = (0..harmonics)
-        .map(|h| (coef[2 * h + 1], coef[2 * h + 2]))
-        .unzip();
-    // Residual per sample, then per mesh period.
-    cos_h.iter_mut().for_each(|c| *c = 1.0);
-    sin_h.iter_mut().for_each(|s| *s = 0.0);
-    buf.clear();
-    let mut terms = vec![0.0; harmonics];
-    for &v in x {
-        // Each harmonic's term in its own lane, summed after: the lanes vectorise, a running
-        // sum over the harmonics would not.
-        for (((((c, s), kc), ks), (rc, rs)), term) in cos_h
-            .iter_mut()
-            .zip(sin_h.iter_mut())
-            .zip(&coef_c)
-            .zip(&coef_s)
-            .zip(rot_c.iter().zip(&rot_s))
-            .zip(terms.iter_mut())
-        {
-            let (c0, s0) = (*c, *s);
-            *term = kc * c0 + ks * s0;
-            *c = c0 * rc - s0 * rs;
-            *s = s0 * rc + c0 * rs;
-        }
-        let fit: f64 = terms.iter().sum();
-        buf.push(v - coef[0] - fit);
-    }
+    synthesise_residual(x, w, &coef, buf);
     let mean = x.iter().sum::<f64>() / nf;
     let signal: f64 = x.iter().map(|v| (v - mean) * (v - mean)).sum();
     let residual: f64 = buf.iter().map(|r| r * r).sum();
@@ -577,6 +585,100 @@ pub fn mesh_synchronous_residual(x: &[f64], period_samples: f64, buf: &mut Vec<f
     let median = per_period[per_period.len() / 2];
     let peak = per_period[per_period.len() - 1];
     (ratio(residual, signal).sqrt(), ratio(peak, median).sqrt())
+}
+
+/// Samples per block of [`synthesise_residual`]: its lanes (the Clenshaw recurrence runs over
+/// the harmonics, serially, so the block's samples are what vectorises).
+const SYNTHESIS_BLOCK: usize = 4;
+
+/// Samples between exact restarts of the per-sample phase rotation in [`synthesise_residual`].
+const PHASE_RESTART: usize = 64;
+
+/// `[sum x, sum x cos(h w t), sum x sin(h w t)]` for h = 1..=harmonics, in the regressors'
+/// order (0, then cos and sin of each harmonic), by one Goertzel recurrence per harmonic:
+/// `s_t = x_t + 2 cos(h w) s_(t-1) - s_(t-2)`, two operations per sample and harmonic where a
+/// rotation of each harmonic's phasor took six. The harmonics are independent lanes, so the
+/// loop vectorises; the recurrence's rounding grows with the window's length, about 1e-13 of
+/// the projection over a thousand samples (`tests/features.rs` checks it against a direct sum).
+fn harmonic_projections(x: &[f64], w: f64, harmonics: usize) -> Vec<f64> {
+    let twice_cos: Vec<f64> = (1..=harmonics)
+        .map(|h| 2.0 * (h as f64 * w).cos())
+        .collect();
+    let (mut s1, mut s2) = (vec![0.0; harmonics], vec![0.0; harmonics]);
+    let mut sum = 0.0;
+    for &v in x {
+        sum += v;
+        for ((a, b), c) in s1.iter_mut().zip(s2.iter_mut()).zip(&twice_cos) {
+            let next = v + c * *a - *b;
+            *b = *a;
+            *a = next;
+        }
+    }
+    // sum_t x_t exp(-i h w t) = exp(-i h w (n - 1)) (s_(n-1) - exp(-i h w) s_(n-2)).
+    let last = x.len().saturating_sub(1) as f64;
+    let mut proj = vec![0.0; 2 * harmonics + 1];
+    proj[0] = sum;
+    for h in 0..harmonics {
+        let omega = (h + 1) as f64 * w;
+        let (sin_w, cos_w) = omega.sin_cos();
+        let (re, im) = (s1[h] - cos_w * s2[h], sin_w * s2[h]);
+        let (sin_end, cos_end) = (omega * last).sin_cos();
+        // (re + i im) (cos_end - i sin_end); the sine sum is minus its imaginary part.
+        proj[2 * h + 1] = re * cos_end + im * sin_end;
+        proj[2 * h + 2] = -(im * cos_end - re * sin_end);
+    }
+    proj
+}
+
+/// `buf[t] = x[t] - fit(t)`, the fit `coef[0] + sum_h coef[2h-1] cos(h w t) + coef[2h] sin(h w
+/// t)`, by Clenshaw's recurrence over the harmonics at each sample (two operations per
+/// harmonic), [`SYNTHESIS_BLOCK`] samples at a time. Each sample's cos and sin of `w t` come
+/// from a rotation restarted exactly every [`PHASE_RESTART`] samples.
+fn synthesise_residual(x: &[f64], w: f64, coef: &[f64], buf: &mut Vec<f64>) {
+    let harmonics = (coef.len() - 1) / 2;
+    let (step_sin, step_cos) = w.sin_cos();
+    buf.clear();
+    buf.resize(x.len(), 0.0);
+    let (mut cos_t, mut sin_t) = (1.0, 0.0);
+    for (block, (xs, out)) in x
+        .chunks(SYNTHESIS_BLOCK)
+        .zip(buf.chunks_mut(SYNTHESIS_BLOCK))
+        .enumerate()
+    {
+        let mut c = [0.0; SYNTHESIS_BLOCK];
+        let mut s = [0.0; SYNTHESIS_BLOCK];
+        for j in 0..xs.len() {
+            let t = block * SYNTHESIS_BLOCK + j;
+            if t % PHASE_RESTART == 0 {
+                (sin_t, cos_t) = (w * t as f64).sin_cos();
+            }
+            (c[j], s[j]) = (cos_t, sin_t);
+            (cos_t, sin_t) = (
+                cos_t * step_cos - sin_t * step_sin,
+                sin_t * step_cos + cos_t * step_sin,
+            );
+        }
+        let twice: [f64; SYNTHESIS_BLOCK] = std::array::from_fn(|j| 2.0 * c[j]);
+        // b_k = a_k + 2 cos b_(k+1) - b_(k+2), down from k = H, for the cosine and the sine
+        // coefficients at once; then sum a_k cos = b_1 cos - b_2, sum a_k sin = b_1 sin.
+        let (mut ca1, mut ca2) = ([0.0; SYNTHESIS_BLOCK], [0.0; SYNTHESIS_BLOCK]);
+        let (mut sa1, mut sa2) = ([0.0; SYNTHESIS_BLOCK], [0.0; SYNTHESIS_BLOCK]);
+        for k in (1..=harmonics).rev() {
+            let (a_cos, a_sin) = (coef[2 * k - 1], coef[2 * k]);
+            for j in 0..SYNTHESIS_BLOCK {
+                let cb = a_cos + twice[j] * ca1[j] - ca2[j];
+                ca2[j] = ca1[j];
+                ca1[j] = cb;
+                let sb = a_sin + twice[j] * sa1[j] - sa2[j];
+                sa2[j] = sa1[j];
+                sa1[j] = sb;
+            }
+        }
+        for (j, (o, v)) in out.iter_mut().zip(xs).enumerate() {
+            let fit = coef[0] + ca1[j] * c[j] - ca2[j] + sa1[j] * s[j];
+            *o = v - fit;
+        }
+    }
 }
 
 /// Solves the symmetric positive-definite system G c = b in place (Cholesky); None if singular.
@@ -659,6 +761,115 @@ mod tests {
             e.compute(&x, fs, Some(600.0)),
             Err(NotApplicable::MeshAboveNyquist { .. })
         ));
+    }
+
+    /// The residual's two ratios by an independent least squares: the regressors built sample
+    /// by sample from sin and cos, the normal equations solved by nalgebra's LU.
+    fn direct_residual(x: &[f64], period_samples: f64) -> (f64, f64) {
+        let n = x.len();
+        let w = std::f64::consts::TAU / period_samples;
+        let nyquist_margin = std::f64::consts::PI * (1.0 - 4.0 / n as f64);
+        let harmonics = ((nyquist_margin / w).floor() as usize).clamp(1, 40);
+        let m = 2 * harmonics + 1;
+        let regressor = |t: usize, j: usize| -> f64 {
+            let h = j.div_ceil(2) as f64;
+            match j {
+                0 => 1.0,
+                _ if j % 2 == 1 => (h * w * t as f64).cos(),
+                _ => (h * w * t as f64).sin(),
+            }
+        };
+        let design = nalgebra::DMatrix::from_fn(n, m, regressor);
+        let y = nalgebra::DVector::from_column_slice(x);
+        let coef = (design.transpose() * &design)
+            .lu()
+            .solve(&(design.transpose() * &y))
+            .unwrap();
+        let residual: Vec<f64> = (&y - &design * coef).iter().copied().collect();
+        let mean = x.iter().sum::<f64>() / n as f64;
+        let signal: f64 = x.iter().map(|v| (v - mean).powi(2)).sum();
+        let periods = (n as f64 / period_samples).floor() as usize;
+        let mut per: Vec<f64> = (0..periods)
+            .map(|p| {
+                let a = (p as f64 * period_samples).round() as usize;
+                let b = (((p + 1) as f64 * period_samples).round() as usize).min(n);
+                residual[a..b].iter().map(|v| v * v).sum::<f64>() / (b - a) as f64
+            })
+            .collect();
+        per.sort_by(f64::total_cmp);
+        let energy: f64 = residual.iter().map(|r| r * r).sum();
+        (
+            (energy / signal).sqrt(),
+            (per[per.len() - 1] / per[per.len() / 2]).sqrt(),
+        )
+    }
+
+    #[test]
+    fn the_mesh_residual_equals_a_direct_least_squares_fit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+        // A mesh period of 35.09 samples (30 Hz, 19 teeth, 20 kHz), a short one near Nyquist's
+        // limit of harmonics, and a long one; windows of 1000 and 4000 samples.
+        for (n, period) in [(1000, 35.0877), (1000, 9.3), (4000, 35.0877), (1000, 160.4)] {
+            let x: Vec<f64> = (0..n)
+                .map(|t| {
+                    let phase = std::f64::consts::TAU * t as f64 / period;
+                    phase.sin()
+                        + 0.4 * (3.0 * phase + 0.7).cos()
+                        + 0.2 * rng.sample::<f64, _>(rand_distr::StandardNormal)
+                        + if t % 613 < 5 { 1.5 } else { 0.0 }
+                })
+                .collect();
+            let (residual, peak) = mesh_synchronous_residual(&x, period, &mut Vec::new());
+            let (want_residual, want_peak) = direct_residual(&x, period);
+            assert!(
+                (residual / want_residual - 1.0).abs() < 1e-9,
+                "n {n} period {period}: residual {residual} vs {want_residual}"
+            );
+            assert!(
+                (peak / want_peak - 1.0).abs() < 1e-9,
+                "n {n} period {period}: peak {peak} vs {want_peak}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_narrowed_computation_gives_the_same_bits_and_nan_for_the_rest() {
+        let fs = SampleRate::from_hz(20_000.0).unwrap();
+        let x: Vec<f64> = (0..1000)
+            .map(|t| {
+                let p = std::f64::consts::TAU * 570.0 * t as f64 / 20_000.0;
+                p.sin() + 0.3 * (2.0 * p).cos() + 0.05 * (0.37 * t as f64).sin()
+            })
+            .collect();
+        let e = engine();
+        let full = e.compute(&x, fs, Some(30.0)).unwrap();
+        for only in Indicator::ALL {
+            let needs = IndicatorNeeds::NONE.with(only);
+            let got = e
+                .compute_needed(&x, fs, Some(30.0), &mut Default::default(), needs)
+                .unwrap();
+            for i in Indicator::ALL {
+                if i == only {
+                    assert_eq!(got.get(i).to_bits(), full.get(i).to_bits(), "{only:?}");
+                } else if !needs.contains(i) {
+                    // Two are computed together (the TSA pair, FM0 and the sideband level).
+                    let paired = matches!(
+                        (only, i),
+                        (Indicator::TsaResidual, Indicator::TsaPeak)
+                            | (Indicator::TsaPeak, Indicator::TsaResidual)
+                    ) || (matches!(i, Indicator::Fm0 | Indicator::SidebandLevel)
+                        && only != Indicator::TsaResidual
+                        && only != Indicator::TsaPeak);
+                    assert!(
+                        got.get(i).is_nan() || (paired && got.get(i) == full.get(i)),
+                        "{only:?} asked, {i:?} = {}",
+                        got.get(i)
+                    );
+                }
+            }
+        }
+        assert!(full.fm4.is_finite() && full.tsa_peak.is_finite());
     }
 
     #[test]

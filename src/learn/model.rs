@@ -485,6 +485,11 @@ fn channel_extractor(
             found[to] = true;
         }
     }
+    let wanted: Vec<&str> = picks
+        .iter()
+        .map(|&(from, _)| names[from].as_str())
+        .collect();
+    let extractor = extractor.computing_only(channel, &wanted);
     Ok(ChannelExtractor { extractor, picks })
 }
 
