@@ -63,22 +63,21 @@ pub fn synchronous_part_in_place(x: &mut [f64], period_samples: f64) -> Option<S
     {
         return None;
     }
-    let w = TAU / period_samples;
     let harmonics = ((MAX_HARMONIC_FRACTION * period_samples).floor() as usize).max(1);
-    let mut chirp = ChirpZ::new(period_samples, n, harmonics);
-    let b = chirp.harmonic_projections(x);
-    let dirichlet = dirichlet_sums(n, w, 2 * harmonics);
-    let c = solve_toeplitz_cg(&dirichlet, &b, harmonics);
+    let mut plan = FitPlan::take(period_samples, n, harmonics);
+    let b = plan.chirp.harmonic_projections(x);
+    let c = solve_toeplitz_cg(&plan.dirichlet, &b, harmonics);
     let energy: f64 = {
         let mean = x.iter().sum::<f64>() / n as f64;
         x.iter().map(|v| (v - mean) * (v - mean)).sum()
     };
     let mut residual = 0.0;
-    chirp.synthesise(&c, |t, v| {
+    plan.chirp.synthesise(&c, |t, v| {
         let r = x[t] - v;
         residual += r * r;
         x[t] = v;
     });
+    plan.keep();
     let kept = (2 * harmonics + 1) as f64;
     Some(SynchronousFit {
         revolutions: n as f64 / period_samples,
@@ -86,6 +85,44 @@ pub fn synchronous_part_in_place(x: &mut [f64], period_samples: f64) -> Option<S
         noise_power: residual / (n as f64 - kept).max(1.0) * kept / n as f64,
         asynchronous_fraction: if energy > 0.0 { residual / energy } else { 0.0 },
     })
+}
+
+/// What the fit of a record of `n` samples at one period needs before it reads the record: the
+/// chirp-z transform's chirp and kernel spectrum and the Gram matrix's Dirichlet sums. The
+/// channels of a record are mostly averaged at the same refined speed, so each thread keeps
+/// its last plan: the second channel then skips a transform, `n` chirp steps and 2 K + 1
+/// Dirichlet sums, and no request allocates the transform's buffers afresh.
+struct FitPlan {
+    /// (period's bits, n, K) it was made for.
+    key: (u64, usize, usize),
+    chirp: ChirpZ,
+    dirichlet: Vec<Cx>,
+}
+
+thread_local! {
+    static LAST_PLAN: std::cell::RefCell<Option<FitPlan>> = const { std::cell::RefCell::new(None) };
+}
+
+impl FitPlan {
+    /// This thread's last plan if it was made for the same record length, period and
+    /// harmonics, else a new one.
+    fn take(period_samples: f64, n: usize, harmonics: usize) -> Self {
+        let key = (period_samples.to_bits(), n, harmonics);
+        let last = LAST_PLAN.with(|cell| cell.borrow_mut().take());
+        match last {
+            Some(plan) if plan.key == key => plan,
+            _ => Self {
+                key,
+                chirp: ChirpZ::new(period_samples, n, harmonics),
+                dirichlet: dirichlet_sums(n, TAU / period_samples, 2 * harmonics),
+            },
+        }
+    }
+
+    /// Keeps this plan as the thread's last.
+    fn keep(self) {
+        LAST_PLAN.with(|cell| *cell.borrow_mut() = Some(self));
+    }
 }
 
 /// Largest relative correction [`refine_shaft_speed`] makes to a given speed (a plant's speed
