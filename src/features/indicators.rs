@@ -649,7 +649,7 @@ fn synthesise_residual(x: &[f64], w: f64, coef: &[f64], buf: &mut Vec<f64>) {
         let mut s = [0.0; SYNTHESIS_BLOCK];
         for j in 0..xs.len() {
             let t = block * SYNTHESIS_BLOCK + j;
-            if t % PHASE_RESTART == 0 {
+            if t.is_multiple_of(PHASE_RESTART) {
                 (sin_t, cos_t) = (w * t as f64).sin_cos();
             }
             (c[j], s[j]) = (cos_t, sin_t);

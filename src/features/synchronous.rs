@@ -427,7 +427,7 @@ fn dirichlet_sums(n: usize, w: f64, max_m: usize) -> Vec<Cx> {
     let mut angles = [(1.0, 0.0); 3];
     (0..=max_m)
         .map(|m| {
-            if m % DIRICHLET_RESTART == 0 {
+            if m.is_multiple_of(DIRICHLET_RESTART) {
                 angles = factors.map(|f| exact(m as f64 * f));
             }
             let [half, whole, phase] = angles;
