@@ -254,15 +254,9 @@ pub fn mesh_comb_speed_in(
     debug_assert!(spectra.iter().all(|s| s.size == spectra[0].size));
     // The comb reads the 2x-padded spectrum: half the bins of the 4x one.
     let size = spectra[0].size / 2;
-    let mut prominence = vec![0.0; size / 2];
-    for s in spectra {
-        let p = normalised_power(s);
-        for (acc, v) in prominence.iter_mut().zip(p) {
-            *acc += v / spectra.len() as f64;
-        }
-    }
+    let mut prominence = Prominence::new(spectra);
     let bin_hz = sample_rate_hz / size as f64;
-    let best = best_comb(&prominence, bin_hz, sample_rate_hz, t, lo_hz, hi_hz);
+    let best = best_comb(&mut prominence, bin_hz, sample_rate_hz, t, lo_hz, hi_hz);
     if best.lines < MIN_COMB_LINES || best.prominence < MIN_LINE_PROMINENCE {
         return Err(SpeedError::NoMeshLine {
             lo_hz,
@@ -292,7 +286,7 @@ struct Comb {
 
 /// Scores every candidate speed in [lo_hz, hi_hz] over the prominence spectrum (stage 2).
 fn best_comb(
-    prominence: &[f64],
+    prominence: &mut Prominence<'_>,
     bin_hz: f64,
     sample_rate_hz: f64,
     teeth: f64,
@@ -325,7 +319,10 @@ fn best_comb(
             // call per harmonic and candidate was a tenth of the search).
             let k = ((line_hz / bin_hz + 0.5) as usize).clamp(1, last);
             if memo.0 != k {
-                let q = prominence[k - 1].max(prominence[k]).max(prominence[k + 1]);
+                let q = prominence
+                    .at(k - 1)
+                    .max(prominence.at(k))
+                    .max(prominence.at(k + 1));
                 let score = if q >= PRESENT_PROMINENCE {
                     w * (q / PRESENT_PROMINENCE).ln()
                 } else {
@@ -350,21 +347,62 @@ fn best_comb(
     best
 }
 
-/// One channel's Hann-windowed, 2x zero-padded power spectrum (bins 0..size/2 of that length)
-/// over its local noise floor: the median of each block of [`FLOOR_BLOCK_BINS`] bins.
-fn normalised_power(spectrum: &PaddedSpectrum) -> Vec<f64> {
-    let mut power: Vec<f64> = spectrum.half_padded().collect();
-    let mut block = Vec::with_capacity(FLOOR_BLOCK_BINS);
-    for chunk in power.chunks_mut(FLOOR_BLOCK_BINS) {
-        block.clear();
-        block.extend_from_slice(chunk);
-        let mid = block.len() / 2;
-        let floor = *block.select_nth_unstable_by(mid, f64::total_cmp).1;
-        // A silent block (all zeros) has no noise to stand above.
-        let floor = if floor > 0.0 { floor } else { f64::INFINITY };
-        chunk.iter_mut().for_each(|p| *p /= floor);
+/// The channels' mean prominence: each one's Hann-windowed, 2x zero-padded power spectrum
+/// over its local noise floor, the median of each block of [`FLOOR_BLOCK_BINS`] bins. A block
+/// is normalised when the comb first reads it: a search around a given speed reads about half
+/// of them (the floors' medians were a third of the speed stage).
+struct Prominence<'s> {
+    spectra: &'s [PaddedSpectrum],
+    values: Vec<f64>,
+    done: Vec<bool>,
+    /// One block of one channel, sorted in part for its median.
+    block: Vec<u64>,
+}
+
+impl<'s> Prominence<'s> {
+    fn new(spectra: &'s [PaddedSpectrum]) -> Self {
+        let bins = spectra.first().map_or(0, |s| s.size / 4);
+        Self {
+            spectra,
+            values: vec![0.0; bins],
+            done: vec![false; bins.div_ceil(FLOOR_BLOCK_BINS)],
+            block: Vec::with_capacity(FLOOR_BLOCK_BINS),
+        }
     }
-    power
+
+    fn len(&self) -> usize {
+        self.values.len()
+    }
+
+    /// The prominence of bin `k` (of the 2x-padded spectrum).
+    fn at(&mut self, k: usize) -> f64 {
+        let b = k / FLOOR_BLOCK_BINS;
+        if !self.done[b] {
+            self.normalise(b);
+            self.done[b] = true;
+        }
+        self.values[k]
+    }
+
+    /// Fills block `b`: every channel's power over its block median, averaged over channels.
+    fn normalise(&mut self, b: usize) {
+        let range = b * FLOOR_BLOCK_BINS..((b + 1) * FLOOR_BLOCK_BINS).min(self.values.len());
+        let count = self.spectra.len() as f64;
+        for s in self.spectra {
+            // The 2x spectrum is every other bin of the 4x one.
+            let power = |j: usize| s.power[2 * j];
+            // Powers are sums of squares (+0 or positive), whose bit patterns sort as they do.
+            self.block.clear();
+            self.block.extend(range.clone().map(|j| power(j).to_bits()));
+            let mid = self.block.len() / 2;
+            let floor = f64::from_bits(*self.block.select_nth_unstable(mid).1);
+            // A silent block (all zeros) has no noise to stand above.
+            let floor = if floor > 0.0 { floor } else { f64::INFINITY };
+            for j in range.clone() {
+                self.values[j] += power(j) / floor / count;
+            }
+        }
+    }
 }
 
 /// A shaft speed read from a tachometer channel.
@@ -440,4 +478,55 @@ fn slope(y: &[f64]) -> f64 {
         den += di * di;
     }
     num / den
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every bin's prominence the plain way: each channel's 2x spectrum normalised block by
+    /// block, in full, then averaged over the channels.
+    fn every_bin(spectra: &[PaddedSpectrum]) -> Vec<f64> {
+        let mut mean = vec![0.0; spectra[0].size / 4];
+        for s in spectra {
+            let mut power: Vec<f64> = s.half_padded().collect();
+            for chunk in power.chunks_mut(FLOOR_BLOCK_BINS) {
+                let mut block = chunk.to_vec();
+                let mid = block.len() / 2;
+                let floor = *block.select_nth_unstable_by(mid, f64::total_cmp).1;
+                let floor = if floor > 0.0 { floor } else { f64::INFINITY };
+                chunk.iter_mut().for_each(|p| *p /= floor);
+            }
+            for (m, p) in mean.iter_mut().zip(power) {
+                *m += p / spectra.len() as f64;
+            }
+        }
+        mean
+    }
+
+    #[test]
+    fn prominence_read_in_any_order_equals_the_full_normalisation() {
+        let channel = |phase: f64| -> Vec<f64> {
+            (0..3000)
+                .map(|t| {
+                    let a = 0.19 * t as f64 + phase;
+                    a.sin() + 0.2 * (2.0 * a).cos() + 1e-3 * ((t * t) % 17) as f64
+                })
+                .collect()
+        };
+        let spectra = [
+            PaddedSpectrum::of(&channel(0.3)),
+            PaddedSpectrum::of(&channel(1.1)),
+        ];
+        let want = every_bin(&spectra);
+        let mut lazy = Prominence::new(&spectra);
+        assert_eq!(lazy.len(), want.len());
+        // Backwards and strided, so blocks are filled out of order.
+        for k in (0..want.len()).rev().step_by(7).chain(0..want.len()) {
+            assert_eq!(lazy.at(k).to_bits(), want[k].to_bits(), "bin {k}");
+        }
+        let zeros = [PaddedSpectrum::of(&vec![0.0; 3000])];
+        let mut lazy = Prominence::new(&zeros);
+        assert!((0..lazy.len()).all(|k| lazy.at(k) == 0.0));
+    }
 }
