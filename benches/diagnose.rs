@@ -9,6 +9,8 @@
 //! the synchronous fit of every channel, from the search's spectra), `window_features` (every
 //! window's features), `predict` (every window through the SVMs) and `serialise` (the reply to
 //! JSON). Targets (issue 14): <= 3 ms for the 1 s record, <= 0.3 ms for the window.
+//! `record_1s_7_digits` is the 1 s record with its samples written to 7 significant digits, as a
+//! DAQ's 24-bit or float32 samples are (the JSON parse of 17-digit numbers is the slow case).
 
 use std::hint::black_box;
 use std::sync::atomic::AtomicBool;
@@ -134,6 +136,34 @@ fn diagnose_request(c: &mut Criterion) {
     let window = body_of(&model, 0.05);
     request_stages(c, &model, "record_1s", &record);
     request_stages(c, &model, "window_0.05s", &window);
+    // The same record as a DAQ of 24-bit or float32 samples writes it: 7 significant digits,
+    // not the 17 of a shortest round trip, which take serde_json's slow exact path.
+    let mut group = c.benchmark_group("diagnose_request/record_1s_7_digits");
+    let short = seven_digits(&record);
+    let cancel = AtomicBool::new(false);
+    group.bench_function("bytes_to_json", |b| {
+        b.iter(|| {
+            let reply = diagnose_bytes(&model, black_box(&short), &cancel).unwrap();
+            serde_json::to_vec(&reply).unwrap()
+        })
+    });
+    group.bench_function("parse", |b| {
+        b.iter(|| body::from_slice::<DiagnoseBody>(black_box(&short)).unwrap())
+    });
+    group.finish();
+}
+
+/// `body` with every sample rounded to 7 significant digits.
+fn seven_digits(body: &[u8]) -> Vec<u8> {
+    let DiagnoseBody::Single(mut request) = body::from_slice::<DiagnoseBody>(body).unwrap() else {
+        unreachable!("one record")
+    };
+    for channel in &mut request.channels {
+        for v in &mut channel.samples {
+            *v = format!("{v:.6e}").parse().unwrap();
+        }
+    }
+    serde_json::to_vec(&request).unwrap()
 }
 
 criterion_group!(benches, diagnose_request);
