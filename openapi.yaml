@@ -80,7 +80,9 @@ paths:
         speed); a given speed more than 0.5 % off the record's loses to it, with a warning. A
         channel of quantity `tachometer` (once-per-revolution pulses or a square wave, any unit)
         gives the speed directly. The response's `shaft_speed` says which speed was used and
-        where it came from; a record without a credible mesh line is a 422 `no-mesh-line`.
+        where it came from; a record without a credible mesh line is a 422 `no-mesh-line`, and
+        so is one whose speed was read from it (none given, or the given one too far off) when
+        most of its windows' features then lie outside the model's training range.
       parameters:
         - $ref: '#/components/parameters/ModelName'
       requestBody:

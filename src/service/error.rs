@@ -289,14 +289,17 @@ impl AppError {
     }
 }
 
-/// Values no sensor reports are `implausible-record`, a record without a readable speed
-/// `no-mesh-line`; every other refusal of a record is `unprocessable-input`.
+/// Values no sensor reports are `implausible-record`, a record without a readable (or a
+/// credible read) speed `no-mesh-line`; every other refusal of a record is
+/// `unprocessable-input`.
 fn diagnose_kind(e: &DiagnoseError) -> Kind {
     match e {
         DiagnoseError::ImplausibleValue { .. }
         | DiagnoseError::ImplausibleRecord { .. }
         | DiagnoseError::NonFiniteFeatures { .. } => Kind::ImplausibleRecord,
-        DiagnoseError::NoMeshLine { .. } => Kind::NoMeshLine,
+        DiagnoseError::NoMeshLine { .. } | DiagnoseError::SpeedNotCredible { .. } => {
+            Kind::NoMeshLine
+        }
         DiagnoseError::SpeedDrift { .. } | DiagnoseError::SpeedNotTracked { .. } => {
             Kind::SpeedDrift
         }

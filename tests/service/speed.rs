@@ -1,7 +1,7 @@
 //! The shaft speed of /diagnose: omitted, given a few per cent off, or from a tachometer, the
 //! records of the simulator are diagnosed at their true speed and the response says where it
-//! came from; a record without mesh lines is refused; a record whose speed drifts is
-//! order-tracked, or refused when it cannot be.
+//! came from; a record without mesh lines, or read at a speed its features belie, is refused;
+//! a record whose speed drifts is order-tracked, or refused when it cannot be.
 
 use serde_json::{json, Value};
 
@@ -156,6 +156,32 @@ async fn white_noise_has_no_mesh_line_and_is_refused() {
         r.assert_problem(422, "mesh line");
         assert_eq!(r.problem_type(), "urn:gearbox-diag:problem:no-mesh-line");
     }
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_record_outside_the_searched_speeds_is_refused_not_read_at_a_multiple() {
+    let server = Server::start(config("speed-outside")).await;
+    // The default model searches 20-42 Hz; a healthy 16 Hz record's lines read as a 32 Hz comb,
+    // at which every window's features lie outside the training range (it came back cracked).
+    let slow = server
+        .simulate(&json!({"crack_depth_mm": 0.0, "seed": 21, "snr_db": 20.0,
+                          "duration_s": 1.0, "speed_hz": 16.0}))
+        .await;
+    let mut omitted = slow.clone();
+    omitted.as_object_mut().unwrap().remove("shaft_speed_hz");
+    let r = server.post_json("/diagnose", "/diagnose", &omitted).await;
+    r.assert_problem(422, "not credible");
+    assert_eq!(r.problem_type(), "urn:gearbox-diag:problem:no-mesh-line");
+    // Given, the plant vouches for the speed: an answer, with the warning.
+    let r = server.post_json("/diagnose", "/diagnose", &slow).await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    assert_eq!(r.body["shaft_speed"]["source"], "given", "{}", r.body);
+    assert!(
+        r.body["warnings"].to_string().contains("outside the range"),
+        "{}",
+        r.body
+    );
     server.shutdown().await;
 }
 

@@ -14,10 +14,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use super::request::{DiagnoseBody, DiagnoseError, DiagnoseRequest, MAX_BATCH_RECORDS};
-use super::response::SpeedDrift;
 use super::response::{Anomaly, DiagnoseReply, DiagnoseResponse, Timing, Verdict, WindowResult};
+use super::response::{SpeedDrift, SpeedSource};
 use super::rules::{combine_windows, decide_class, median};
-use super::speed::averaged_speed_hz;
+use super::speed::{averaged_speed_hz, ChosenSpeed};
 use crate::features::synchronous::MAX_SPEED_CORRECTION;
 use crate::features::ChannelNoise;
 use crate::features::{ExtractScratch, SampleRate, Window};
@@ -135,6 +135,7 @@ impl DiagnosisModel {
             .iter()
             .filter(|f| self.outside_training_range(f))
             .count();
+        check_credible(chosen, outside, features.len())?;
         if outside > 0 {
             warnings.push(format!(
                 "{outside} of {} windows have features outside the range the model was trained \
@@ -307,4 +308,28 @@ fn check_tracked(drift: SpeedDrift, noise: &[ChannelNoise]) -> Result<(), Diagno
         )));
     }
     Ok(())
+}
+
+/// An estimated speed, checked against what the model knows: a record read at a speed that puts
+/// most of its windows outside the training range is refused. The comb search keeps to the
+/// trained range widened by 20 % (or 10 % around a given speed), so a record outside it is read
+/// at the multiple or fraction of its speed that falls inside; its features then lie far out,
+/// and the verdict, with only a warning, was a confident wrong one (a healthy 16 Hz record
+/// read at 32 Hz came back cracked). A given or tachometer speed keeps the warning alone: the
+/// plant vouches for it.
+fn check_credible(
+    chosen: Option<ChosenSpeed>,
+    outside: usize,
+    windows: usize,
+) -> Result<(), DiagnoseError> {
+    match chosen {
+        Some(c) if c.source == SpeedSource::Estimated && 2 * outside > windows => {
+            Err(DiagnoseError::SpeedNotCredible {
+                shaft_speed_hz: c.hz,
+                outside,
+                windows,
+            })
+        }
+        _ => Ok(()),
+    }
 }

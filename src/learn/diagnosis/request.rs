@@ -233,6 +233,25 @@ pub enum DiagnoseError {
         /// Why tracking failed.
         reason: String,
     },
+    /// The speed was read from the record (none given, or the given one too far off), and at
+    /// that speed most windows' features lie outside everything the model was trained on: the
+    /// search most likely took a comb of lines at a multiple or fraction of the true speed (a
+    /// healthy 16 Hz record outside the searched range read at 32 Hz came back cracked).
+    #[error(
+        "the shaft speed read from the record, {shaft_speed_hz:.4} Hz, is not credible: at it \
+         {outside} of {windows} windows have features outside the range the model was \
+         trained on, as when the mesh lines were taken at a multiple or fraction of the true \
+         speed; no verdict is given: send shaft_speed_hz (within 0.5 %) or a tachometer \
+         channel"
+    )]
+    SpeedNotCredible {
+        /// The estimated speed, Hz.
+        shaft_speed_hz: f64,
+        /// Windows outside the training range.
+        outside: usize,
+        /// Windows in the record.
+        windows: usize,
+    },
     /// A tachometer channel that gives no speed.
     #[error("channel `{channel}` (tachometer): {reason}")]
     BadTachometer {
