@@ -274,6 +274,10 @@ const NOISE_AWARE_NAMES: [&str; 2] = ["tsa_excess", "asynchronous_fraction"];
 /// averaged noise's expected share taken out (what is left is the crack's own energy, so its
 /// healthy baseline does not rise with the noise), and the record's noise level itself.
 fn noise_aware(x: &[f64], tsa_residual: f64, noise: ChannelNoise) -> [f64; 2] {
+    // A residual left out (NaN, see `IndicatorNeeds`) must not read as no excess.
+    if tsa_residual.is_nan() {
+        return [f64::NAN, noise.asynchronous_fraction];
+    }
     let n = x.len() as f64;
     let mean = x.iter().sum::<f64>() / n;
     let var = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;

@@ -599,7 +599,7 @@ const PHASE_RESTART: usize = 64;
 /// `s_t = x_t + 2 cos(h w) s_(t-1) - s_(t-2)`, two operations per sample and harmonic where a
 /// rotation of each harmonic's phasor took six. The harmonics are independent lanes, so the
 /// loop vectorises; the recurrence's rounding grows with the window's length, about 1e-13 of
-/// the projection over a thousand samples (`tests/features.rs` checks it against a direct sum).
+/// the projection over a thousand samples (the unit tests check it against a direct fit).
 fn harmonic_projections(x: &[f64], w: f64, harmonics: usize) -> Vec<f64> {
     let twice_cos: Vec<f64> = (1..=harmonics)
         .map(|h| 2.0 * (h as f64 * w).cos())

@@ -445,7 +445,9 @@ fn dirichlet_sums(n: usize, w: f64, max_m: usize) -> Vec<Cx> {
 
 /// Products with the Hermitian Toeplitz matrix `G[j][l] = t(l - j)` in O(m log m): `G` sits in
 /// a circulant of size L >= 2 m - 1, whose product is two FFTs of length L (m = 601 for a 30 Hz
-/// shaft at 20 kHz: 2 x 1,215-point FFTs instead of 361,201 complex multiply-adds).
+/// shaft at 20 kHz: 2 x 2048-point FFTs instead of 361,201 complex multiply-adds). A 2-3-5
+/// circulant (1,215 points) was faster, but its plan depended on what the thread had planned
+/// before, and a dataset's last bits then changed with the thread count (`tests/learn.rs`).
 struct ToeplitzProduct {
     m: usize,
     spectrum: Vec<Complex<f64>>,
@@ -459,7 +461,7 @@ impl ToeplitzProduct {
     fn new(m: usize, t: impl Fn(isize) -> Cx) -> Self {
         // Any circulant of size >= 2 m - 1 holds it; rustfft's 2-3-5 sizes are fast (1,215
         // points for m = 601, where the next power of two is 2,048).
-        let l = fast_fft_len(2 * m - 1);
+        let l = (2 * m).next_power_of_two();
         let (forward, inverse) = with_planner(|p| (p.plan_fft_forward(l), p.plan_fft_inverse(l)));
         // y_j = sum_l t(l - j) x_l = sum_l u(j - l) x_l with u(k) = t(-k): a convolution.
         let mut spectrum = vec![Complex::new(0.0, 0.0); l];

@@ -241,8 +241,9 @@ pub enum DiagnoseError {
         "the shaft speed read from the record, {shaft_speed_hz:.4} Hz, is not credible: at it \
          {outside} of {windows} windows have features outside the range the model was \
          trained on, as when the mesh lines were taken at a multiple or fraction of the true \
-         speed; no verdict is given: send shaft_speed_hz (within 0.5 %) or a tachometer \
-         channel"
+         speed (or the record is noisier, or its fault other, than anything trained); no \
+         verdict is given at a speed that may be wrong: send the shaft speed within 0.5 % \
+         (shaft_speed_hz) or a tachometer channel"
     )]
     SpeedNotCredible {
         /// The estimated speed, Hz.
