@@ -34,12 +34,20 @@ fn record(model: &DiagnosisModel) -> DiagnoseRequest {
                 name: ch.name.clone(),
                 quantity: "acceleration".into(),
                 unit: ch.unit.clone(),
+                // Ten mesh harmonics of 30 Hz x 19 teeth, so the speed search confirms the given
+                // speed (two lines and a pattern repeating every 1000 samples read as 29.5 Hz, at
+                // which a record is refused), and a little aperiodic noise.
                 samples: (0..n)
                     .map(|i| {
                         let t = i as f64 / rate;
-                        (c as f64 + 1.0) * (std::f64::consts::TAU * 570.0 * t).sin()
-                            + 0.3 * (std::f64::consts::TAU * 1140.0 * t).cos()
-                            + 0.05 * ((i * 7919 % 1000) as f64 / 1000.0 - 0.5)
+                        let mesh: f64 = (1..=10)
+                            .map(|h| {
+                                let h = h as f64;
+                                (std::f64::consts::TAU * 570.0 * h * t + h).sin() / h
+                            })
+                            .sum();
+                        let noise = ((i as f64 * 0.7549).sin() * 43_758.545).fract();
+                        (c as f64 + 1.0) * mesh + 0.05 * noise
                     })
                     .collect(),
             })
