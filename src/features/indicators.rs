@@ -195,8 +195,9 @@ impl GearIndicators {
 
 /// The indicators a caller reads; [`GearIndicatorEngine::compute_needed`] skips the work only
 /// the others need and leaves those NaN (FM0 and the sideband level come with any spectral one,
-/// the two TSA ratios with each other). A model reads a few of the seven (the shipped one FM0 and the two TSA
-/// ratios), and FM4 and NA4 alone cost two inverse transforms per window and channel.
+/// the two TSA ratios with each other). A model reads a few of the seven (the shipped one FM0
+/// and the two TSA ratios), and FM4 and NA4 alone cost two inverse transforms per window and
+/// channel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct IndicatorNeeds(u8);
 

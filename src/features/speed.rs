@@ -389,17 +389,16 @@ impl<'s> Prominence<'s> {
         let range = b * FLOOR_BLOCK_BINS..((b + 1) * FLOOR_BLOCK_BINS).min(self.values.len());
         let count = self.spectra.len() as f64;
         for s in self.spectra {
-            // The 2x spectrum is every other bin of the 4x one.
-            let power = |j: usize| s.power[2 * j];
+            let power = || s.half_padded().skip(range.start).take(range.len());
             // Powers are sums of squares (+0 or positive), whose bit patterns sort as they do.
             self.block.clear();
-            self.block.extend(range.clone().map(|j| power(j).to_bits()));
+            self.block.extend(power().map(f64::to_bits));
             let mid = self.block.len() / 2;
             let floor = f64::from_bits(*self.block.select_nth_unstable(mid).1);
             // A silent block (all zeros) has no noise to stand above.
             let floor = if floor > 0.0 { floor } else { f64::INFINITY };
-            for j in range.clone() {
-                self.values[j] += power(j) / floor / count;
+            for (v, p) in self.values[range.clone()].iter_mut().zip(power()) {
+                *v += p / floor / count;
             }
         }
     }

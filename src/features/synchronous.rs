@@ -459,8 +459,7 @@ struct ToeplitzProduct {
 
 impl ToeplitzProduct {
     fn new(m: usize, t: impl Fn(isize) -> Cx) -> Self {
-        // Any circulant of size >= 2 m - 1 holds it; rustfft's 2-3-5 sizes are fast (1,215
-        // points for m = 601, where the next power of two is 2,048).
+        // A power of two: its plan is the same whatever the thread planned before (see above).
         let l = (2 * m).next_power_of_two();
         let (forward, inverse) = with_planner(|p| (p.plan_fft_forward(l), p.plan_fft_inverse(l)));
         // y_j = sum_l t(l - j) x_l = sum_l u(j - l) x_l with u(k) = t(-k): a convolution.

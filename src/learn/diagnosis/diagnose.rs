@@ -129,13 +129,13 @@ impl DiagnosisModel {
                 ..response
             });
         }
-        let predictions: Vec<WindowPrediction> =
-            features.iter().map(|f| self.predict_features(f)).collect();
         let outside = features
             .iter()
             .filter(|f| self.outside_training_range(f))
             .count();
         check_credible(chosen, outside, features.len())?;
+        let predictions: Vec<WindowPrediction> =
+            features.iter().map(|f| self.predict_features(f)).collect();
         if outside > 0 {
             warnings.push(format!(
                 "{outside} of {} windows have features outside the range the model was trained \
