@@ -113,6 +113,37 @@ fn half_and_double_speed_are_rejected_inside_a_wide_range() {
 }
 
 #[test]
+fn a_record_above_the_range_is_flagged_as_read_at_a_fraction_of_its_speed() {
+    // [20, 42] Hz: at 50 Hz only the comb at 25 Hz (its even harmonics) and at 75 Hz only the
+    // one at 37.5 Hz fit; a given speed at half the truth is the same trap.
+    let amplitudes = [1.0, 0.7, 0.5, 0.6, 0.4];
+    for (speed, prior, comb_hz) in [
+        (50.0, wide(), 25.0),
+        (75.0, wide(), 37.5),
+        (60.0, SpeedPrior::Given(30.5), 30.0),
+    ] {
+        let x = comb(speed, &amplitudes, 0.5, 1.0, 13);
+        let e = estimate_shaft_speed(&[&x], FS, TEETH, prior).unwrap();
+        assert!(relative(e.comb_hz, comb_hz) < 1e-3, "{speed} Hz: {e:?}");
+        let multiple = e
+            .sub_multiple
+            .unwrap_or_else(|| panic!("{speed} Hz: {e:?}"));
+        assert_eq!(f64::from(multiple) * comb_hz, speed);
+        match e.faster_shaft(prior) {
+            Some(SpeedError::SubMultiple { likely_hz, .. }) => {
+                assert!(relative(likely_hz, speed) < 1e-3, "{speed} Hz: {likely_hz}")
+            }
+            other => panic!("{speed} Hz: {other:?}"),
+        }
+    }
+    // The same lines inside the range are the speed itself.
+    let x = comb(37.5, &amplitudes, 0.5, 1.0, 13);
+    let e = estimate_shaft_speed(&[&x], FS, TEETH, wide()).unwrap();
+    assert!(relative(e.shaft_speed_hz, 37.5) < 1e-4, "{e:?}");
+    assert_eq!((e.sub_multiple, e.faster_shaft(wide())), (None, None));
+}
+
+#[test]
 fn a_record_whose_fundamental_is_buried_gives_the_speed_from_its_second_harmonic() {
     // The 2nd mesh harmonic carries nearly everything; the fundamental is below the noise, the
     // 3rd and 4th are weak. At 30 Hz neither 15 nor 60 Hz lies in the range.

@@ -25,7 +25,17 @@
 //!    lines are explained.
 //! 3. **Credibility.** The winner must explain at least [`MIN_COMB_LINES`] lines, the strongest
 //!    of them [`MIN_LINE_PROMINENCE`] times above its floor; otherwise [`SpeedError::NoMeshLine`]
-//!    (white noise at every speed of the range stays below a prominence of about 15).
+//!    (white noise at every speed of the range stays below a prominence of about 15). When its
+//!    lines all sit at multiples `m h` (`m >= 2`) of its harmonics while at least two of the
+//!    harmonics between stay empty, the estimate says so ([`SpeedEstimate::sub_multiple`]):
+//!    on a steady record those are the mesh lines of a shaft at `m` times the comb's speed,
+//!    outside the range (inside it, that comb would have won), and the caller refuses the
+//!    record ([`SpeedEstimate::faster_shaft`]) rather than average it over `m` revolutions at
+//!    a fraction of its speed. The empty harmonics sit at fractional shaft orders when `T` is
+//!    not a multiple of `m`, so no gear fault fills them; when it is, a crack's shaft
+//!    harmonics can, and such a record is read as before. A drifting record's smeared lines
+//!    can show the same pattern at a comb off its mean speed, so only the caller, who checks
+//!    the drift, can tell.
 //! 4. **Refinement.** Each channel refines the comb's speed with
 //!    [`super::synchronous::refine_shaft_speed`] (4x padding, parabolic interpolation, to about
 //!    1e-6), and the channels' speeds are averaged.
@@ -119,6 +129,24 @@ pub struct SpeedEstimate {
     pub lines: usize,
     /// Mesh harmonics the comb was scored over.
     pub harmonics: usize,
+    /// `Some(m)`: the lines fill only the comb's harmonics that are multiples of `m >= 2`,
+    /// with at least two of the harmonics between empty (stage 3).
+    pub sub_multiple: Option<u32>,
+}
+
+impl SpeedEstimate {
+    /// The refusal of an estimate whose lines are those of a shaft [`Self::sub_multiple`]
+    /// times faster, searched with `prior`; `None` for any other estimate.
+    pub fn faster_shaft(&self, prior: SpeedPrior) -> Option<SpeedError> {
+        let (lo_hz, hi_hz) = prior.range_hz();
+        self.sub_multiple.map(|multiple| SpeedError::SubMultiple {
+            lo_hz,
+            hi_hz,
+            comb_hz: self.comb_hz,
+            multiple,
+            likely_hz: f64::from(multiple) * self.comb_hz,
+        })
+    }
 }
 
 /// Why no speed could be read from a record.
@@ -160,6 +188,26 @@ pub enum SpeedError {
     TooShort {
         /// Samples given.
         samples: usize,
+    },
+    /// The best comb's lines sit only at every `multiple`-th of its harmonics: the record's
+    /// shaft most likely turns `multiple` times faster, outside the searched range
+    /// ([`SpeedEstimate::faster_shaft`]).
+    #[error(
+        "the mesh lines found sit only at the harmonics of a comb at {comb_hz:.3} Hz that are \
+         multiples of {multiple}, so they are most likely those of a shaft turning at \
+         {likely_hz:.3} Hz, outside the searched {lo_hz:.3} to {hi_hz:.3} Hz"
+    )]
+    SubMultiple {
+        /// Lowest speed searched, Hz.
+        lo_hz: f64,
+        /// Highest speed searched, Hz.
+        hi_hz: f64,
+        /// The best comb's speed, Hz.
+        comb_hz: f64,
+        /// The step between the harmonics holding lines.
+        multiple: u32,
+        /// `multiple` x `comb_hz`, Hz.
+        likely_hz: f64,
     },
     /// A tachometer channel holds fewer than two rising edges (not one whole revolution).
     #[error(
@@ -271,6 +319,7 @@ pub fn mesh_comb_speed_in(
         prominence: best.prominence,
         lines: best.lines,
         harmonics: best.harmonics,
+        sub_multiple: best.sub_multiple(),
     })
 }
 
@@ -282,6 +331,28 @@ struct Comb {
     prominence: f64,
     lines: usize,
     harmonics: usize,
+    /// Bit `h - 1` set: harmonic `h` holds a line.
+    present: u32,
+}
+
+impl Comb {
+    /// The largest `m >= 2` whose multiples hold every line, if at least two of the scored
+    /// harmonics between them are empty (stage 3).
+    fn sub_multiple(&self) -> Option<u32> {
+        let m = (0..self.harmonics as u32)
+            .filter(|h| self.present & (1 << h) != 0)
+            .fold(0, |g, h| gcd(g, h + 1));
+        let between = self.harmonics as u32 - self.harmonics as u32 / m.max(1);
+        (m >= 2 && between >= 2).then_some(m)
+    }
+}
+
+fn gcd(a: u32, b: u32) -> u32 {
+    if b == 0 {
+        a
+    } else {
+        gcd(b, a % b)
+    }
 }
 
 /// Scores every candidate speed in [lo_hz, hi_hz] over the prominence spectrum (stage 2).
@@ -335,6 +406,7 @@ fn best_comb(
             if q >= PRESENT_PROMINENCE {
                 comb.lines += 1;
                 comb.score += score;
+                comb.present |= 1 << h;
             }
             comb.prominence = comb.prominence.max(q);
         }

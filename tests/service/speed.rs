@@ -173,6 +173,22 @@ async fn a_record_outside_the_searched_speeds_is_refused_not_read_at_a_multiple(
     let r = server.post_json("/diagnose", "/diagnose", &omitted).await;
     r.assert_problem(422, "not credible");
     assert_eq!(r.problem_type(), "urn:gearbox-diag:problem:no-mesh-line");
+    // A 50 Hz record's lines are the even harmonics of a 25 Hz comb (it was answered at 25 Hz,
+    // averaged over two revolutions, with no warning).
+    let fast = server
+        .simulate(&json!({"crack_depth_mm": 0.0, "seed": 22, "snr_db": 20.0,
+                          "duration_s": 1.0, "speed_hz": 50.0}))
+        .await;
+    let mut omitted = fast.clone();
+    omitted.as_object_mut().unwrap().remove("shaft_speed_hz");
+    let r = server.post_json("/diagnose", "/diagnose", &omitted).await;
+    r.assert_problem(422, "multiples of 2");
+    assert_eq!(r.problem_type(), "urn:gearbox-diag:problem:no-mesh-line");
+    let detail = r.body["detail"].as_str().unwrap();
+    let likely: f64 = detail.split("turning at ").nth(1).unwrap()[..6]
+        .parse()
+        .unwrap();
+    assert!((likely / 50.0 - 1.0).abs() < 1e-3, "{detail}");
     // Given, the plant vouches for the speed: an answer, with the warning.
     let r = server.post_json("/diagnose", "/diagnose", &slow).await;
     assert_eq!(r.status, 200, "{}", r.body);

@@ -14,7 +14,10 @@
 //!   a model that knows no trained range refuses (`MissingShaftSpeed`) rather than guess.
 //!
 //! A record in which no credible comb of mesh lines is found is refused (`NoMeshLine`, 422):
-//! a verdict at an unverified speed could be confidently wrong.
+//! a verdict at an unverified speed could be confidently wrong. So is a steady record whose
+//! lines fill only every m-th harmonic of the comb found: the lines of a shaft m times faster
+//! ([`SpeedEstimate::faster_shaft`]), once averaged over m revolutions at a fraction of its
+//! speed with no warning.
 //!
 //! A record whose speed drifts, the mesh lines of its parts (up to four), each searched around
 //! the chosen speed, giving speeds more than [`MAX_SPEED_DRIFT`] apart (a +-2 % fluctuation made
@@ -125,8 +128,8 @@ impl DiagnosisModel {
             teeth,
         };
         let mut warnings = Vec::new();
-        let chosen = match (record.tachometer_hz, given) {
-            (Some(tach), _) => search.tachometer(tach, given, &mut warnings),
+        let (chosen, faster) = match (record.tachometer_hz, given) {
+            (Some(tach), _) => (search.tachometer(tach, given, &mut warnings), None),
             (None, Some(g)) => search.around_given(g, &mut warnings)?,
             (None, None) => {
                 let prior =
@@ -139,11 +142,13 @@ impl DiagnosisModel {
                             ),
                         }
                     })?;
-                ChosenSpeed {
-                    hz: search.run(prior, None)?.shaft_speed_hz,
+                let e = search.run(prior, None)?;
+                let chosen = ChosenSpeed {
+                    hz: e.shaft_speed_hz,
                     source: SpeedSource::Estimated,
                     given_hz: None,
-                }
+                };
+                (chosen, e.faster_shaft(prior))
             }
         };
         if f64::from(teeth) * chosen.hz >= fs / 2.0 {
@@ -153,6 +158,11 @@ impl DiagnosisModel {
             });
         }
         let drift = drift_of(&search.parts(chosen.hz));
+        // Lines at every m-th harmonic only are a faster shaft's on a steady record; on a
+        // drifting one, a comb off the mean speed can show them, and tracking follows the lines.
+        if let (Some(reason), None) = (faster, drift) {
+            return Err(DiagnoseError::NoMeshLine { reason });
+        }
         if let Some(drift) = drift {
             if !config.synchronous_average {
                 return Err(drift_error(drift, MAX_SPEED_DRIFT));
@@ -285,19 +295,23 @@ impl Search<'_> {
         }
     }
 
-    /// A given speed, kept if the mesh lines confirm it, else replaced by theirs.
+    /// A given speed, kept if the mesh lines confirm it, else replaced by theirs; with the
+    /// refusal due if those lines are a faster shaft's ([`SpeedEstimate::faster_shaft`]).
     fn around_given(
         &self,
         given: f64,
         warnings: &mut Vec<String>,
-    ) -> Result<ChosenSpeed, DiagnoseError> {
-        let e = self.run(SpeedPrior::Given(given), Some(given))?;
+    ) -> Result<(ChosenSpeed, Option<SpeedError>), DiagnoseError> {
+        let prior = SpeedPrior::Given(given);
+        let e = self.run(prior, Some(given))?;
+        let faster = e.faster_shaft(prior);
         if relative(e.shaft_speed_hz, given) <= MAX_SPEED_CORRECTION {
-            return Ok(ChosenSpeed {
+            let chosen = ChosenSpeed {
                 hz: given,
                 source: SpeedSource::Given,
                 given_hz: Some(given),
-            });
+            };
+            return Ok((chosen, faster));
         }
         warnings.push(format!(
             "shaft_speed_hz {given} Hz is {:+.2} % off the {:.4} Hz the mesh lines of the record \
@@ -306,10 +320,11 @@ impl Search<'_> {
             e.shaft_speed_hz,
             100.0 * MAX_SPEED_CORRECTION
         ));
-        Ok(ChosenSpeed {
+        let chosen = ChosenSpeed {
             hz: e.shaft_speed_hz,
             source: SpeedSource::Estimated,
             given_hz: Some(given),
-        })
+        };
+        Ok((chosen, faster))
     }
 }
