@@ -356,6 +356,13 @@ fn gcd(a: u32, b: u32) -> u32 {
 }
 
 /// Scores every candidate speed in [lo_hz, hi_hz] over the prominence spectrum (stage 2).
+///
+/// Harmonic by harmonic rather than candidate by candidate: only a bin holding a line adds to
+/// a score, and the candidates whose harmonic falls in that bin form one run of the grid, so
+/// the search touches the few loud bins instead of every candidate's every harmonic (that was
+/// a third of the speed stage). Each score gains its harmonics' terms in the same order as
+/// [`CombGrid::comb_at`] adds them, so the winner and its score are the same bits as scoring
+/// each candidate in turn.
 fn best_comb(
     prominence: &mut Prominence<'_>,
     bin_hz: f64,
@@ -364,59 +371,166 @@ fn best_comb(
     lo_hz: f64,
     hi_hz: f64,
 ) -> Comb {
-    let step = 0.5 * bin_hz / (MAX_COMB_HARMONICS as f64 * teeth);
-    let candidates = ((hi_hz - lo_hz) / step).ceil() as usize + 1;
-    let weights: Vec<f64> = (1..=MAX_COMB_HARMONICS)
-        .map(|h| 1.0 / (h as f64).sqrt())
-        .collect();
-    let last = prominence.len().saturating_sub(2);
-    // Neighbouring candidates mostly read the same bin for a harmonic (the grid moves the
-    // highest one by half a bin per step, the lower ones by less), so each harmonic's
-    // contribution is kept with its bin and recomputed only when the bin changes.
-    let mut memo = [(usize::MAX, 0.0, 0.0); MAX_COMB_HARMONICS];
-    let mut best = Comb::default();
-    for i in 0..candidates {
-        let f = (lo_hz + i as f64 * step).min(hi_hz);
+    let grid = CombGrid::new(
+        prominence.len(),
+        bin_hz,
+        sample_rate_hz,
+        teeth,
+        lo_hz,
+        hi_hz,
+    );
+    let mut score = vec![0.0; grid.candidates];
+    let mut lines = vec![0u8; grid.candidates];
+    let mut loud = Vec::new();
+    for h in 0..MAX_COMB_HARMONICS {
+        let end = grid.below_limit(h);
+        if end == 0 {
+            break;
+        }
+        let weight = harmonic_weight(h);
+        let (first, last) = (grid.bin(h, 0), grid.bin(h, end - 1));
+        loud.clear();
+        prominence.loud_bins(first - 1, last + 1, &mut loud);
+        // A bin is scored when it or a neighbour is loud; `next` keeps each bin once.
+        let mut next = first;
+        for &l in &loud {
+            for k in l.saturating_sub(1).max(next)..=(l + 1).min(last) {
+                let term =
+                    weight * (CombGrid::line_prominence(prominence, k) / PRESENT_PROMINENCE).ln();
+                let run = grid.first_at(h, k, end)..grid.first_at(h, k + 1, end);
+                score[run.clone()].iter_mut().for_each(|s| *s += term);
+                lines[run].iter_mut().for_each(|n| *n += 1);
+                next = k + 1;
+            }
+        }
+    }
+    // A comb of one line is any tone: it competes only while no comb has two.
+    let rank = |i: usize| (usize::from(lines[i]) >= MIN_COMB_LINES, score[i]);
+    let best = (1..grid.candidates).fold(0, |best, i| if rank(i) > rank(best) { i } else { best });
+    grid.comb_at(best, prominence)
+}
+
+/// Weight of harmonic `h + 1` in a comb's score.
+fn harmonic_weight(h: usize) -> f64 {
+    1.0 / ((h + 1) as f64).sqrt()
+}
+
+/// The candidate speeds of a search: `lo_hz + i step` for `i < candidates` (the last one capped
+/// at `hi_hz`), the step moving the highest harmonic by half a bin.
+struct CombGrid {
+    lo_hz: f64,
+    hi_hz: f64,
+    step: f64,
+    candidates: usize,
+    teeth: f64,
+    bin_hz: f64,
+    /// Harmonics at or above this frequency are not scored, Hz.
+    limit_hz: f64,
+    /// Highest bin read as a line's centre (its right neighbour is the spectrum's last).
+    last: usize,
+}
+
+impl CombGrid {
+    fn new(
+        bins: usize,
+        bin_hz: f64,
+        sample_rate_hz: f64,
+        teeth: f64,
+        lo_hz: f64,
+        hi_hz: f64,
+    ) -> Self {
+        let step = 0.5 * bin_hz / (MAX_COMB_HARMONICS as f64 * teeth);
+        Self {
+            lo_hz,
+            hi_hz,
+            step,
+            candidates: ((hi_hz - lo_hz) / step).ceil() as usize + 1,
+            teeth,
+            bin_hz,
+            limit_hz: MAX_HARMONIC_FRACTION * sample_rate_hz,
+            last: bins.saturating_sub(2),
+        }
+    }
+
+    fn speed_hz(&self, i: usize) -> f64 {
+        (self.lo_hz + i as f64 * self.step).min(self.hi_hz)
+    }
+
+    /// Harmonic `h + 1` of candidate `i`, Hz (rising with `i` and with `h`).
+    fn line_hz(&self, h: usize, i: usize) -> f64 {
+        (h + 1) as f64 * self.teeth * self.speed_hz(i)
+    }
+
+    /// The bin nearest harmonic `h + 1` of candidate `i` (never falling as `i` rises). Line
+    /// frequencies are positive, so `+ 0.5` then truncation rounds (a libm call per harmonic
+    /// and candidate was a tenth of the search).
+    fn bin(&self, h: usize, i: usize) -> usize {
+        ((self.line_hz(h, i) / self.bin_hz + 0.5) as usize).clamp(1, self.last)
+    }
+
+    /// How many candidates, from the first, have harmonic `h + 1` below the limit.
+    fn below_limit(&self, h: usize) -> usize {
+        let (mut lo, mut hi) = (0, self.candidates);
+        while lo < hi {
+            let mid = lo + (hi - lo) / 2;
+            if self.line_hz(h, mid) < self.limit_hz {
+                lo = mid + 1;
+            } else {
+                hi = mid;
+            }
+        }
+        lo
+    }
+
+    /// The first candidate below `end` whose harmonic `h + 1` falls in bin `k` or above (`end`
+    /// if none): guessed by inverting [`Self::bin`], then stepped to the exact boundary.
+    fn first_at(&self, h: usize, k: usize, end: usize) -> usize {
+        let guess = ((k as f64 - 0.5) * self.bin_hz / ((h + 1) as f64 * self.teeth) - self.lo_hz)
+            / self.step;
+        let mut i = if guess > 0.0 {
+            (guess.ceil() as usize).min(end)
+        } else {
+            0
+        };
+        while i > 0 && self.bin(h, i - 1) >= k {
+            i -= 1;
+        }
+        while i < end && self.bin(h, i) < k {
+            i += 1;
+        }
+        i
+    }
+
+    /// The strongest prominence of bin `k` and its neighbours: a line's, wherever it falls
+    /// between bins.
+    fn line_prominence(prominence: &mut Prominence<'_>, k: usize) -> f64 {
+        prominence
+            .at(k - 1)
+            .max(prominence.at(k))
+            .max(prominence.at(k + 1))
+    }
+
+    /// Candidate `i` scored over its harmonics in turn.
+    fn comb_at(&self, i: usize, prominence: &mut Prominence<'_>) -> Comb {
         let mut comb = Comb {
-            speed_hz: f,
+            speed_hz: self.speed_hz(i),
             ..Comb::default()
         };
-        for (h, (w, memo)) in weights.iter().zip(memo.iter_mut()).enumerate() {
-            let line_hz = (h + 1) as f64 * teeth * f;
-            if line_hz >= MAX_HARMONIC_FRACTION * sample_rate_hz {
+        for h in 0..MAX_COMB_HARMONICS {
+            if self.line_hz(h, i) >= self.limit_hz {
                 break;
             }
-            // Nearest bin (line_hz > 0; `+ 0.5` then truncation is the inline rounding, a libm
-            // call per harmonic and candidate was a tenth of the search).
-            let k = ((line_hz / bin_hz + 0.5) as usize).clamp(1, last);
-            if memo.0 != k {
-                let q = prominence
-                    .at(k - 1)
-                    .max(prominence.at(k))
-                    .max(prominence.at(k + 1));
-                let score = if q >= PRESENT_PROMINENCE {
-                    w * (q / PRESENT_PROMINENCE).ln()
-                } else {
-                    0.0
-                };
-                *memo = (k, q, score);
-            }
-            let (_, q, score) = *memo;
+            let q = Self::line_prominence(prominence, self.bin(h, i));
             comb.harmonics += 1;
             if q >= PRESENT_PROMINENCE {
                 comb.lines += 1;
-                comb.score += score;
+                comb.score += harmonic_weight(h) * (q / PRESENT_PROMINENCE).ln();
                 comb.present |= 1 << h;
             }
             comb.prominence = comb.prominence.max(q);
         }
-        // A comb of one line is any tone: it competes only while no comb has two.
-        let rank = |c: &Comb| (c.lines >= MIN_COMB_LINES, c.score);
-        if i == 0 || rank(&comb) > rank(&best) {
-            best = comb;
-        }
+        comb
     }
-    best
 }
 
 /// The channels' mean prominence: each one's Hann-windowed, 2x zero-padded power spectrum
@@ -448,12 +562,24 @@ impl<'s> Prominence<'s> {
 
     /// The prominence of bin `k` (of the 2x-padded spectrum).
     fn at(&mut self, k: usize) -> f64 {
-        let b = k / FLOOR_BLOCK_BINS;
+        self.ensure(k / FLOOR_BLOCK_BINS);
+        self.values[k]
+    }
+
+    /// Appends the bins from `lo` to `hi` (inclusive) whose prominence reaches
+    /// [`PRESENT_PROMINENCE`], in order.
+    fn loud_bins(&mut self, lo: usize, hi: usize, out: &mut Vec<usize>) {
+        for b in lo / FLOOR_BLOCK_BINS..=hi / FLOOR_BLOCK_BINS {
+            self.ensure(b);
+        }
+        out.extend((lo..=hi).filter(|&k| self.values[k] >= PRESENT_PROMINENCE));
+    }
+
+    fn ensure(&mut self, b: usize) {
         if !self.done[b] {
             self.normalise(b);
             self.done[b] = true;
         }
-        self.values[k]
     }
 
     /// Fills block `b`: every channel's power over its block median, averaged over channels.
@@ -573,6 +699,79 @@ mod tests {
             }
         }
         mean
+    }
+
+    /// The search the plain way: every candidate scored over its harmonics in turn, the first
+    /// of the best kept.
+    fn every_candidate(prominence: &mut Prominence<'_>, grid: &CombGrid) -> Comb {
+        let rank = |c: &Comb| (c.lines >= MIN_COMB_LINES, c.score);
+        let mut best = grid.comb_at(0, prominence);
+        for i in 1..grid.candidates {
+            let comb = grid.comb_at(i, prominence);
+            if rank(&comb) > rank(&best) {
+                best = comb;
+            }
+        }
+        best
+    }
+
+    /// A record at 20 kHz: the mesh lines of `speed_hz` (19 teeth) with `shaft` lines at every
+    /// shaft harmonic, over pseudo-random noise.
+    fn mesh_record(speed_hz: f64, shaft: f64, noise: f64, n: usize, seed: u64) -> Vec<f64> {
+        let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+        (0..n)
+            .map(|t| {
+                let time = t as f64 / 20_000.0;
+                let mesh: f64 = (1..=8)
+                    .map(|h| {
+                        (std::f64::consts::TAU * (19 * h) as f64 * speed_hz * time).sin() / h as f64
+                    })
+                    .sum();
+                let sidebands: f64 = (1..150)
+                    .map(|k| (std::f64::consts::TAU * k as f64 * speed_hz * time + k as f64).sin())
+                    .sum();
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let u = (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+                mesh + shaft * sidebands + noise * u
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_harmonic_major_search_finds_the_same_comb_as_scoring_every_candidate() {
+        let cases = [
+            (30.0, 0.0, 1.0, 20_000, 20.0, 42.0),
+            (33.3, 0.02, 3.0, 12_000, 20.0, 42.0),
+            (27.1, 0.0, 20.0, 5_000, 24.0, 30.0),
+            (50.0, 0.0, 0.5, 8_000, 20.0, 42.0),
+            (40.0, 0.05, 0.2, 4_000, 36.0, 44.0),
+            (30.0, 0.0, 1e3, 6_000, 20.0, 42.0),
+        ];
+        for (i, (speed, shaft, noise, n, lo, hi)) in cases.into_iter().enumerate() {
+            let x = mesh_record(speed, shaft, noise, n, i as u64);
+            let y = mesh_record(speed, shaft, 1.5 * noise, n, 100 + i as u64);
+            let spectra = [PaddedSpectrum::of(&x), PaddedSpectrum::of(&y)];
+            let bin_hz = 20_000.0 / (spectra[0].size / 2) as f64;
+            let mut prominence = Prominence::new(&spectra);
+            let fast = best_comb(&mut prominence, bin_hz, 20_000.0, 19.0, lo, hi);
+            let grid = CombGrid::new(prominence.len(), bin_hz, 20_000.0, 19.0, lo, hi);
+            let plain = every_candidate(&mut Prominence::new(&spectra), &grid);
+            let bits = |c: &Comb| {
+                (
+                    c.speed_hz.to_bits(),
+                    c.score.to_bits(),
+                    c.prominence.to_bits(),
+                    c.lines,
+                    c.harmonics,
+                    c.present,
+                )
+            };
+            assert_eq!(bits(&fast), bits(&plain), "case {i}: {fast:?} vs {plain:?}");
+            assert!(grid.candidates > 1000, "case {i}");
+            assert!(noise > 3.0 || fast.lines >= 4, "case {i}: {fast:?}");
+        }
     }
 
     #[test]
