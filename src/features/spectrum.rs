@@ -33,10 +33,11 @@ impl PaddedSpectrum {
     pub fn of(x: &[f64]) -> Self {
         let n = x.len();
         let size = (4 * n).next_power_of_two().max(4);
-        let mut power = vec![0.0; size / 2];
-        if n >= 2 {
-            SCRATCH.with(|cell| cell.borrow_mut().power_into(x, size, &mut power));
-        }
+        let power = if n >= 2 {
+            SCRATCH.with(|cell| cell.borrow_mut().power(x, size))
+        } else {
+            vec![0.0; size / 2]
+        };
         Self {
             samples: n,
             size,
@@ -83,8 +84,10 @@ pub(super) fn with_planner<R>(f: impl FnOnce(&mut FftPlanner<f64>) -> R) -> R {
 }
 
 impl Scratch {
-    /// `power[k] = |X_k|^2`, X the `size`-point DFT of the windowed, mean-removed, zero-padded x.
-    fn power_into(&mut self, x: &[f64], size: usize, power: &mut [f64]) {
+    /// `|X_k|^2` for `k < size / 2`, X the `size`-point DFT of the windowed, mean-removed,
+    /// zero-padded x (each buffer written once: zeroing them first was a tenth of the speed
+    /// stage's memory traffic).
+    fn power(&mut self, x: &[f64], size: usize) -> Vec<f64> {
         let n = x.len();
         let half = size / 2;
         let fft: Arc<dyn Fft<f64>> = with_planner(|p| p.plan_fft_forward(half));
@@ -96,12 +99,13 @@ impl Scratch {
         let mean = x.iter().sum::<f64>() / n as f64;
         // z_j = y_2j + i y_2j+1 of the windowed record y (zero beyond n).
         self.buf.clear();
+        self.buf
+            .extend(x.chunks(2).zip(hann.chunks(2)).map(|(pair, w)| {
+                let re = (pair[0] - mean) * w[0];
+                let im = pair.get(1).map_or(0.0, |v| (v - mean) * w[1]);
+                Complex::new(re, im)
+            }));
         self.buf.resize(half, Complex::new(0.0, 0.0));
-        for (j, pair) in x.chunks(2).enumerate() {
-            let re = (pair[0] - mean) * hann[2 * j];
-            let im = pair.get(1).map_or(0.0, |v| (v - mean) * hann[2 * j + 1]);
-            self.buf[j] = Complex::new(re, im);
-        }
         let len = fft.get_inplace_scratch_len();
         if self.fft_scratch.len() < len {
             self.fft_scratch.resize(len, Complex::new(0.0, 0.0));
@@ -122,17 +126,18 @@ impl Scratch {
             let odd = (z - mirror) * Complex::new(0.0, -0.5);
             (even + twiddle * odd).norm_sqr()
         };
-        power[0] = combine(self.buf[0], self.buf[0].conj(), twiddles[0]);
+        let mut power = Vec::with_capacity(half);
+        power.push(combine(self.buf[0], self.buf[0].conj(), twiddles[0]));
         // Z_{M-k} for k = 1..M runs backwards over buf[1..M].
         let mirrors = self.buf[1..].iter().rev();
-        for (((p, z), m), t) in power[1..]
-            .iter_mut()
-            .zip(&self.buf[1..])
-            .zip(mirrors)
-            .zip(&twiddles[1..])
-        {
-            *p = combine(*z, m.conj(), *t);
-        }
+        power.extend(
+            self.buf[1..]
+                .iter()
+                .zip(mirrors)
+                .zip(&twiddles[1..])
+                .map(|((z, m), t)| combine(*z, m.conj(), *t)),
+        );
+        power
     }
 }
 

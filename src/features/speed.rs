@@ -587,7 +587,10 @@ impl<'s> Prominence<'s> {
         let range = b * FLOOR_BLOCK_BINS..((b + 1) * FLOOR_BLOCK_BINS).min(self.values.len());
         let count = self.spectra.len() as f64;
         for s in self.spectra {
-            let power = || s.half_padded().skip(range.start).take(range.len());
+            // The even bins of the 4x spectrum (`PaddedSpectrum::half_padded`), as a slice
+            // walk the compiler unrolls (the iterator's steps were a tenth of the stage).
+            let padded = &s.power[2 * range.start..2 * range.end];
+            let power = || padded.chunks_exact(2).map(|pair| pair[0]);
             // Powers are sums of squares (+0 or positive), whose bit patterns sort as they do.
             self.block.clear();
             self.block.extend(power().map(f64::to_bits));
