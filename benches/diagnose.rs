@@ -10,13 +10,15 @@
 //! window's features), `predict` (every window through the SVMs) and `serialise` (the reply to
 //! JSON). Targets (issue 14): <= 3 ms for the 1 s record, <= 0.3 ms for the window.
 //! `record_1s_7_digits` is the 1 s record with its samples written to 7 significant digits, as a
-//! DAQ's 24-bit or float32 samples are (the JSON parse of 17-digit numbers is the slow case).
+//! DAQ's 24-bit or float32 samples are (the JSON parse of 17-digit numbers is the slow case);
+//! `record_1s_base64` the same doubles as base64 of their little-endian bytes.
 
 use std::hint::black_box;
 use std::sync::atomic::AtomicBool;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use gearbox_diag::features::{ExtractScratch, SampleRate, Window};
+use gearbox_diag::learn::diagnosis::samples;
 use gearbox_diag::learn::scenario::{plan_runs, record_request, simulate_runs};
 use gearbox_diag::learn::{default_model, DiagnoseBody, DiagnosisModel, TrainingConfig};
 use gearbox_diag::service::body;
@@ -151,6 +153,29 @@ fn diagnose_request(c: &mut Criterion) {
         b.iter(|| body::from_slice::<DiagnoseBody>(black_box(&short)).unwrap())
     });
     group.finish();
+    // The same doubles as base64 of their little-endian bytes: no number to parse.
+    let mut group = c.benchmark_group("diagnose_request/record_1s_base64");
+    let encoded = base64_samples(&record);
+    group.bench_function("bytes_to_json", |b| {
+        b.iter(|| {
+            let reply = diagnose_bytes(&model, black_box(&encoded), &cancel).unwrap();
+            serde_json::to_vec(&reply).unwrap()
+        })
+    });
+    group.bench_function("parse", |b| {
+        b.iter(|| body::from_slice::<DiagnoseBody>(black_box(&encoded)).unwrap())
+    });
+    group.finish();
+}
+
+/// `body` with every channel's samples as base64 of little-endian doubles.
+fn base64_samples(body: &[u8]) -> Vec<u8> {
+    let mut value: serde_json::Value = serde_json::from_slice(body).unwrap();
+    for channel in value["channels"].as_array_mut().unwrap() {
+        let samples: Vec<f64> = serde_json::from_value(channel["samples"].take()).unwrap();
+        channel["samples"] = serde_json::Value::String(samples::to_base64(&samples));
+    }
+    serde_json::to_vec(&value).unwrap()
 }
 
 /// `body` with every sample rounded to 7 significant digits.

@@ -6,6 +6,8 @@ use axum::http::Method;
 use reqwest::header::CONTENT_TYPE;
 use serde_json::{json, Value};
 
+use gearbox_diag::learn::diagnosis::samples::to_base64;
+
 use crate::support::{assert_still_serving, config, Server};
 
 /// (what, content type, body, status, problem kind, a word the detail must contain)
@@ -227,6 +229,36 @@ fn bad_diagnose_requests(window: &Value) -> Vec<Case> {
             "batch",
         ),
         (
+            "samples neither an array nor base64",
+            Some(json_ct),
+            with(&|w| w["channels"][0]["samples"] = json!("not base64!")),
+            422,
+            "invalid-shape",
+            "must be base64",
+        ),
+        (
+            "base64 samples that end inside a double",
+            Some(json_ct),
+            with(&|w| w["channels"][0]["samples"] = json!("AAAAAAAA")),
+            422,
+            "invalid-shape",
+            "not a multiple of 8",
+        ),
+        (
+            // JSON cannot carry a NaN; eight bytes can.
+            "base64 samples holding a NaN",
+            Some(json_ct),
+            with(&|w| {
+                let mut samples: Vec<f64> =
+                    serde_json::from_value(w["channels"][1]["samples"].clone()).unwrap();
+                samples[5] = f64::NAN;
+                w["channels"][1]["samples"] = json!(to_base64(&samples));
+            }),
+            422,
+            "unprocessable-input",
+            "sample 5 is not a finite number",
+        ),
+        (
             "wrong content type",
             Some("text/plain"),
             window.to_string(),
@@ -276,6 +308,31 @@ async fn bad_diagnose_input_gets_a_precise_4xx_and_the_server_stays_healthy() {
     }
 
     assert_still_serving(&server, &window).await;
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn samples_sent_as_base64_get_the_answer_of_their_array() {
+    let server = Server::start(config("base64-samples")).await;
+    for (depth, seed) in [(0.0, 4), (3.1, 5)] {
+        let window = server.window(depth, seed).await;
+        let mut encoded = window.clone();
+        for channel in encoded["channels"].as_array_mut().unwrap() {
+            let samples: Vec<f64> = serde_json::from_value(channel["samples"].clone()).unwrap();
+            channel["samples"] = json!(to_base64(&samples));
+        }
+        let plain = server.post_json("/diagnose", "/diagnose", &window).await;
+        let binary = server.post_json("/diagnose", "/diagnose", &encoded).await;
+        assert_eq!(plain.status, 200, "{}", plain.body);
+        let answer = |body: &Value| {
+            let mut body = body.clone();
+            let fields = body.as_object_mut().unwrap();
+            fields.remove("request_id");
+            fields.remove("timing");
+            body
+        };
+        assert_eq!(answer(&binary.body), answer(&plain.body), "{depth} mm");
+    }
     server.shutdown().await;
 }
 

@@ -1,6 +1,7 @@
 //! Diagnosis: everything `POST /diagnose` does, parse to apply, in a few files.
 //!
 //! - [`request`]: the body (one record or a batch) and [`DiagnoseError`], why one is refused;
+//! - [`samples`]: a channel's samples, a JSON array or base64 of little-endian doubles;
 //! - [`contract`]: the model's [`InputContract`], checked once against a request, which comes
 //!   out as a [`PreparedRecord`](contract::PreparedRecord) (channels in order, units converted,
 //!   resampled, at least one window);
@@ -22,6 +23,7 @@ pub mod plausibility;
 pub mod request;
 pub mod response;
 pub mod rules;
+pub mod samples;
 pub mod speed;
 
 pub use contract::{ContractChannel, InputContract, MAX_SAMPLES_PER_CHANNEL};

@@ -21,7 +21,9 @@ pub struct ChannelRecord {
     pub quantity: String,
     /// Unit of the samples, e.g. `m/s^2`.
     pub unit: String,
-    /// The samples, equally spaced at the request's sample rate.
+    /// The samples, equally spaced at the request's sample rate: a JSON array, or base64 of
+    /// little-endian doubles ([`super::samples`]); written as an array.
+    #[serde(deserialize_with = "super::samples::deserialize")]
     pub samples: Vec<f64>,
 }
 
