@@ -615,7 +615,7 @@ components:
         quantity: {type: string, example: acceleration, description: 'The model''s quantity for its channels; `tachometer` for a once-per-revolution pulse channel (any unit), which gives the shaft speed.'}
         unit: {type: string, example: m/s^2}
         samples:
-          description: 'The samples at the record''s rate: a JSON array of numbers, or the same doubles as base64 (standard alphabet, padding optional) of their little-endian IEEE-754 bytes, 8 per sample, which spares the server the parse of 17-digit numbers (the slowest stage of a 1 s record). Either form is checked the same way (finite, within the quantity''s bound).'
+          description: 'The samples at the record''s rate: a JSON array of numbers, or the same doubles as base64 (standard alphabet, on one line, padding optional) of their little-endian IEEE-754 bytes, 8 per sample, which spares the server the parse of 17-digit numbers (the slowest stage of a 1 s record). Either form is checked the same way (finite, within the quantity''s bound). Responses (`/simulate`) always write the array.'
           oneOf:
             - type: array
               items: {type: number}

@@ -2,10 +2,13 @@
 """The dashboard in headless Chromium; `scripts/browser-test` starts the server and says what
 is checked. Usage: browser.py BASE_URL TOKEN REAL_DATA_DIR SCREENSHOT_DIR. Exits 1 on a failure."""
 
+import base64
 import json
 import os
+import struct
 import sys
 import time
+import urllib.request
 
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
@@ -106,6 +109,27 @@ try:
         shown = by_id("verdict").text
         check(expected in shown and not by_id("problem").is_displayed() and "depth" not in shown.splitlines()[0],
               f"{name} (held-out load 90; a broken tooth has no depth): {shown.splitlines()[0] if shown else by_id('problem').text}")
+
+    # A JSON record whose samples are base64 of little-endian doubles: diagnosed and plotted.
+    sim = BASE + "/simulate?seed=6&snr_db=20&duration_s=1&speed_hz=30&crack_depth_mm=3.1"
+    record = json.load(urllib.request.urlopen(sim))
+    for channel in record["channels"]:
+        x = channel["samples"]
+        channel["samples"] = base64.b64encode(struct.pack(f"<{len(x)}d", *x)).decode()
+    path = os.path.join(SHOTS, "record-base64.json")
+    with open(path, "w") as f:
+        json.dump(record, f)
+    driver.get_log("browser")  # drops the earlier entries (the deliberate 422 above)
+    set_value("file-model", "default")
+    by_id("file").send_keys(os.path.abspath(path))
+    old = by_id("verdict").text
+    by_id("file-go").click()
+    wait.until(lambda d: by_id("verdict").text != old or by_id("problem").is_displayed())
+    shown = by_id("verdict").text
+    charts = [len(by_id(c).find_elements(By.TAG_NAME, "path")) for c in ("chart-spectrum", "chart-tsa")]
+    severe = [e for e in driver.get_log("browser") if e.get("level") == "SEVERE"]
+    check("Cracked" in shown and all(n > 0 for n in charts) and not severe,
+          f"a record with base64 samples: {shown.splitlines()[0] if shown else by_id('problem').text}, charts {charts}, console {severe}")
 
     # Admin: token typed in, a retrain started and cancelled.
     set_value("token", TOKEN)

@@ -129,7 +129,7 @@ fn a_record_above_the_range_is_flagged_as_read_at_a_fraction_of_its_speed() {
             .sub_multiple
             .unwrap_or_else(|| panic!("{speed} Hz: {e:?}"));
         assert_eq!(f64::from(multiple) * comb_hz, speed);
-        match e.faster_shaft(prior) {
+        match e.sub_multiple_refusal(prior) {
             Some(SpeedError::SubMultiple { likely_hz, .. }) => {
                 assert!(relative(likely_hz, speed) < 1e-3, "{speed} Hz: {likely_hz}")
             }
@@ -140,7 +140,10 @@ fn a_record_above_the_range_is_flagged_as_read_at_a_fraction_of_its_speed() {
     let x = comb(37.5, &amplitudes, 0.5, 1.0, 13);
     let e = estimate_shaft_speed(&[&x], FS, TEETH, wide()).unwrap();
     assert!(relative(e.shaft_speed_hz, 37.5) < 1e-4, "{e:?}");
-    assert_eq!((e.sub_multiple, e.faster_shaft(wide())), (None, None));
+    assert_eq!(
+        (e.sub_multiple, e.sub_multiple_refusal(wide())),
+        (None, None)
+    );
 }
 
 #[test]

@@ -27,11 +27,12 @@
 //!    of them [`MIN_LINE_PROMINENCE`] times above its floor; otherwise [`SpeedError::NoMeshLine`]
 //!    (white noise at every speed of the range stays below a prominence of about 15). When its
 //!    lines all sit at multiples `m h` (`m >= 2`) of its harmonics while at least two of the
-//!    harmonics between stay empty, the estimate says so ([`SpeedEstimate::sub_multiple`]):
-//!    on a steady record those are the mesh lines of a shaft at `m` times the comb's speed,
-//!    outside the range (inside it, that comb would have won), and the caller refuses the
-//!    record ([`SpeedEstimate::faster_shaft`]) rather than average it over `m` revolutions at
-//!    a fraction of its speed. The empty harmonics sit at fractional shaft orders when `T` is
+//!    harmonics between are empty (below [`EMPTY_PROMINENCE`], so a weak line between keeps
+//!    it quiet), the estimate says so ([`SpeedEstimate::sub_multiple`]): on a steady record
+//!    those are the mesh lines of a shaft at `m` times the comb's speed, outside the range
+//!    (inside it, that comb would have won), and the caller refuses or warns
+//!    ([`SpeedEstimate::sub_multiple_refusal`]) rather than average it over `m` revolutions
+//!    at a fraction of its speed unsaid. The empty harmonics sit at fractional shaft orders when `T` is
 //!    not a multiple of `m`, so no gear fault fills them; when it is, a crack's shaft
 //!    harmonics can, and such a record is read as before. A drifting record's smeared lines
 //!    can show the same pattern at a comb off its mean speed, so only the caller, who checks
@@ -64,6 +65,12 @@ pub const PRESENT_PROMINENCE: f64 = 10.0;
 
 /// Prominence the strongest line of the winning comb needs for the estimate to be credible.
 pub const MIN_LINE_PROMINENCE: f64 = 30.0;
+
+/// Prominence below which a harmonic counts as empty for [`SpeedEstimate::sub_multiple`]:
+/// half of [`PRESENT_PROMINENCE`], so a weak line there (not quite present) is not taken for
+/// a gap. Noise reaches it in about one harmonic in ten on one channel (three bins of
+/// exponential powers over their median), far less on two averaged channels.
+pub const EMPTY_PROMINENCE: f64 = 0.5 * PRESENT_PROMINENCE;
 
 /// Mesh lines the winning comb must explain (one line could be any tone).
 pub const MIN_COMB_LINES: usize = 2;
@@ -130,21 +137,24 @@ pub struct SpeedEstimate {
     /// Mesh harmonics the comb was scored over.
     pub harmonics: usize,
     /// `Some(m)`: the lines fill only the comb's harmonics that are multiples of `m >= 2`,
-    /// with at least two of the harmonics between empty (stage 3).
+    /// and at least two of the harmonics between are empty (stage 3).
     pub sub_multiple: Option<u32>,
 }
 
 impl SpeedEstimate {
-    /// The refusal of an estimate whose lines are those of a shaft [`Self::sub_multiple`]
-    /// times faster, searched with `prior`; `None` for any other estimate.
-    pub fn faster_shaft(&self, prior: SpeedPrior) -> Option<SpeedError> {
+    /// Why this estimate, searched with `prior`, is most likely a fraction of the shaft's
+    /// speed: its lines are those of a shaft [`Self::sub_multiple`] times faster, above the
+    /// searched range. `None` for any other estimate.
+    pub fn sub_multiple_refusal(&self, prior: SpeedPrior) -> Option<SpeedError> {
         let (lo_hz, hi_hz) = prior.range_hz();
-        self.sub_multiple.map(|multiple| SpeedError::SubMultiple {
+        let multiple = self.sub_multiple?;
+        let likely_hz = f64::from(multiple) * self.shaft_speed_hz;
+        (likely_hz > hi_hz).then_some(SpeedError::SubMultiple {
             lo_hz,
             hi_hz,
             comb_hz: self.comb_hz,
             multiple,
-            likely_hz: f64::from(multiple) * self.comb_hz,
+            likely_hz,
         })
     }
 }
@@ -191,7 +201,7 @@ pub enum SpeedError {
     },
     /// The best comb's lines sit only at every `multiple`-th of its harmonics: the record's
     /// shaft most likely turns `multiple` times faster, outside the searched range
-    /// ([`SpeedEstimate::faster_shaft`]).
+    /// ([`SpeedEstimate::sub_multiple_refusal`]).
     #[error(
         "the mesh lines found sit only at the harmonics of a comb at {comb_hz:.3} Hz that are \
          multiples of {multiple}, so they are most likely those of a shaft turning at \
@@ -333,20 +343,23 @@ struct Comb {
     harmonics: usize,
     /// Bit `h - 1` set: harmonic `h` holds a line.
     present: u32,
+    /// The strongest of the scored harmonics that hold no line.
+    loudest_gap: f64,
 }
 
 impl Comb {
     /// The largest `m >= 2` whose multiples hold every line, if at least two of the scored
-    /// harmonics between them are empty (stage 3).
+    /// harmonics lie between them and all those are empty (stage 3).
     fn sub_multiple(&self) -> Option<u32> {
         let m = (0..self.harmonics as u32)
             .filter(|h| self.present & (1 << h) != 0)
             .fold(0, |g, h| gcd(g, h + 1));
         let between = self.harmonics as u32 - self.harmonics as u32 / m.max(1);
-        (m >= 2 && between >= 2).then_some(m)
+        (m >= 2 && between >= 2 && self.loudest_gap < EMPTY_PROMINENCE).then_some(m)
     }
 }
 
+/// Greatest common divisor (`gcd(0, b) = b`, so a fold from 0 starts at the first value).
 fn gcd(a: u32, b: u32) -> u32 {
     if b == 0 {
         a
@@ -362,7 +375,9 @@ fn gcd(a: u32, b: u32) -> u32 {
 /// the search touches the few loud bins instead of every candidate's every harmonic (that was
 /// a third of the speed stage). Each score gains its harmonics' terms in the same order as
 /// [`CombGrid::comb_at`] adds them, so the winner and its score are the same bits as scoring
-/// each candidate in turn.
+/// each candidate in turn. The scores take 9 bytes a candidate: 240 kB for a 1 s record over
+/// 20-42 Hz, 16 MB for the longest record a request may hold (1.2 M samples), the size of half
+/// of one channel's spectrum.
 fn best_comb(
     prominence: &mut Prominence<'_>,
     bin_hz: f64,
@@ -452,6 +467,7 @@ impl CombGrid {
         }
     }
 
+    /// Candidate `i`'s speed, Hz.
     fn speed_hz(&self, i: usize) -> f64 {
         (self.lo_hz + i as f64 * self.step).min(self.hi_hz)
     }
@@ -526,6 +542,8 @@ impl CombGrid {
                 comb.lines += 1;
                 comb.score += harmonic_weight(h) * (q / PRESENT_PROMINENCE).ln();
                 comb.present |= 1 << h;
+            } else {
+                comb.loudest_gap = comb.loudest_gap.max(q);
             }
             comb.prominence = comb.prominence.max(q);
         }
@@ -575,6 +593,7 @@ impl<'s> Prominence<'s> {
         out.extend((lo..=hi).filter(|&k| self.values[k] >= PRESENT_PROMINENCE));
     }
 
+    /// Normalises block `b` unless done.
     fn ensure(&mut self, b: usize) {
         if !self.done[b] {
             self.normalise(b);
@@ -704,8 +723,9 @@ mod tests {
         mean
     }
 
-    /// The search the plain way: every candidate scored over its harmonics in turn, the first
-    /// of the best kept.
+    /// The search the plain way: every candidate scored over its harmonics in turn (by
+    /// `comb_at`, the search's former inner loop without its memo of bins), the first of the
+    /// best kept.
     fn every_candidate(prominence: &mut Prominence<'_>, grid: &CombGrid) -> Comb {
         let rank = |c: &Comb| (c.lines >= MIN_COMB_LINES, c.score);
         let mut best = grid.comb_at(0, prominence);
@@ -769,6 +789,7 @@ mod tests {
                     c.lines,
                     c.harmonics,
                     c.present,
+                    c.loudest_gap.to_bits(),
                 )
             };
             assert_eq!(bits(&fast), bits(&plain), "case {i}: {fast:?} vs {plain:?}");

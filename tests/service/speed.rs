@@ -189,6 +189,19 @@ async fn a_record_outside_the_searched_speeds_is_refused_not_read_at_a_multiple(
         .parse()
         .unwrap();
     assert!((likely / 50.0 - 1.0).abs() < 1e-3, "{detail}");
+    // Given at half its speed, which the lines confirm: the plant's speed keeps its answer,
+    // with the doubt as a warning.
+    let mut half = fast.clone();
+    half["shaft_speed_hz"] = json!(25.0);
+    let r = server.post_json("/diagnose", "/diagnose", &half).await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    assert_eq!(r.body["shaft_speed"]["source"], "given", "{}", r.body);
+    let warnings = r.body["warnings"].to_string();
+    assert!(
+        warnings.contains("multiples of 2") && warnings.contains("turning at 50.0"),
+        "{}",
+        r.body
+    );
     // Given, the plant vouches for the speed: an answer, with the warning.
     let r = server.post_json("/diagnose", "/diagnose", &slow).await;
     assert_eq!(r.status, 200, "{}", r.body);

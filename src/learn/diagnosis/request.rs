@@ -181,7 +181,9 @@ pub enum DiagnoseError {
     },
     /// The shaft speed cannot be read from the record: no comb of mesh lines stands credibly
     /// above the noise where the speed was searched (a wrong sensor, a wrong given speed's
-    /// neighbourhood, or no gear in the record); a verdict at a guessed speed would be a guess.
+    /// neighbourhood, or no gear in the record), or the lines found are those of a shaft
+    /// faster than the searched range ([`SpeedError::SubMultiple`]); a verdict at a guessed
+    /// speed would be a guess.
     #[error(
         "{reason}; the record's shaft speed cannot be read from its mesh lines, so no \
              verdict is given (send shaft_speed_hz or a tachometer channel if the gear is \

@@ -14,10 +14,13 @@
 //!   a model that knows no trained range refuses (`MissingShaftSpeed`) rather than guess.
 //!
 //! A record in which no credible comb of mesh lines is found is refused (`NoMeshLine`, 422):
-//! a verdict at an unverified speed could be confidently wrong. So is a steady record whose
-//! lines fill only every m-th harmonic of the comb found: the lines of a shaft m times faster
-//! ([`SpeedEstimate::faster_shaft`]), once averaged over m revolutions at a fraction of its
-//! speed with no warning.
+//! a verdict at an unverified speed could be confidently wrong. So is a record read from its
+//! lines alone (source `estimated`) that is steady, checked over its parts, and whose lines fill
+//! only every m-th harmonic of the comb found: the lines of a shaft m times faster
+//! ([`SpeedEstimate::sub_multiple_refusal`]), once averaged over m revolutions at a fraction of
+//! its speed with no warning. A given speed the lines confirm, a tachometer's, or a record too
+//! short to check for drift keeps its answer, with that reason as a warning; a drifting record
+//! is order-tracked (its smeared lines can show the pattern at a comb off its mean speed).
 //!
 //! A record whose speed drifts, the mesh lines of its parts (up to four), each searched around
 //! the chosen speed, giving speeds more than [`MAX_SPEED_DRIFT`] apart (a +-2 % fluctuation made
@@ -148,7 +151,7 @@ impl DiagnosisModel {
                     source: SpeedSource::Estimated,
                     given_hz: None,
                 };
-                (chosen, e.faster_shaft(prior))
+                (chosen, e.sub_multiple_refusal(prior))
             }
         };
         if f64::from(teeth) * chosen.hz >= fs / 2.0 {
@@ -157,11 +160,17 @@ impl DiagnosisModel {
                 pinion_teeth: teeth,
             });
         }
-        let drift = drift_of(&search.parts(chosen.hz));
-        // Lines at every m-th harmonic only are a faster shaft's on a steady record; on a
-        // drifting one, a comb off the mean speed can show them, and tracking follows the lines.
+        let parts = search.parts(chosen.hz);
+        let drift = drift_of(&parts);
         if let (Some(reason), None) = (faster, drift) {
-            return Err(DiagnoseError::NoMeshLine { reason });
+            if chosen.source == SpeedSource::Estimated && parts.len() >= 2 {
+                return Err(DiagnoseError::NoMeshLine { reason });
+            }
+            warnings.push(format!(
+                "{reason}; the record is diagnosed at {:.4} Hz, so its verdict holds only if \
+                 that is the shaft's speed",
+                chosen.hz
+            ));
         }
         if let Some(drift) = drift {
             if !config.synchronous_average {
@@ -270,16 +279,25 @@ impl Search<'_> {
 
     /// The tachometer's speed, cross-checked against the mesh lines and the given speed.
     fn tachometer(&self, tach: f64, given: Option<f64>, warnings: &mut Vec<String>) -> ChosenSpeed {
-        match self.run(SpeedPrior::Given(tach), None) {
-            Ok(e) if relative(e.shaft_speed_hz, tach) > MAX_SPEED_CORRECTION => {
-                warnings.push(format!(
+        let prior = SpeedPrior::Given(tach);
+        let checked = self.run(prior, None);
+        let faster = checked
+            .as_ref()
+            .ok()
+            .and_then(|e| e.sub_multiple_refusal(prior));
+        match (checked, faster) {
+            (Ok(_), Some(reason)) => warnings.push(format!(
+                "the tachometer gives {tach:.4} Hz but {reason}; the tachometer's speed is used \
+                 (check its pulses per revolution)"
+            )),
+            (Ok(e), None) if relative(e.shaft_speed_hz, tach) > MAX_SPEED_CORRECTION => warnings
+                .push(format!(
                     "the tachometer gives {tach:.4} Hz but the mesh lines of the record say \
                      {:.4} Hz; the tachometer's speed is used (check its pulses per revolution)",
                     e.shaft_speed_hz
-                ))
-            }
-            Ok(_) => {}
-            Err(e) => warnings.push(format!(
+                )),
+            (Ok(_), None) => {}
+            (Err(e), _) => warnings.push(format!(
                 "the tachometer's {tach:.4} Hz could not be cross-checked: {e}"
             )),
         }
@@ -296,7 +314,8 @@ impl Search<'_> {
     }
 
     /// A given speed, kept if the mesh lines confirm it, else replaced by theirs; with the
-    /// refusal due if those lines are a faster shaft's ([`SpeedEstimate::faster_shaft`]).
+    /// reason to doubt both if those lines are a faster shaft's
+    /// ([`SpeedEstimate::sub_multiple_refusal`]).
     fn around_given(
         &self,
         given: f64,
@@ -304,7 +323,7 @@ impl Search<'_> {
     ) -> Result<(ChosenSpeed, Option<SpeedError>), DiagnoseError> {
         let prior = SpeedPrior::Given(given);
         let e = self.run(prior, Some(given))?;
-        let faster = e.faster_shaft(prior);
+        let faster = e.sub_multiple_refusal(prior);
         if relative(e.shaft_speed_hz, given) <= MAX_SPEED_CORRECTION {
             let chosen = ChosenSpeed {
                 hz: given,

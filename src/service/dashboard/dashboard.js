@@ -237,8 +237,19 @@ function fft(re, im) {
   }
 }
 
+// A channel's samples as numbers: a JSON array as it is, or the base64 form the API also takes
+// (little-endian doubles, 8 bytes each), decoded for the plots.
+function sampleValues(channel) {
+  if (typeof channel.samples !== "string") return channel.samples;
+  const bytes = Uint8Array.from(atob(channel.samples), (c) => c.charCodeAt(0));
+  const view = new DataView(bytes.buffer);
+  const values = new Float64Array(Math.floor(bytes.length / 8));
+  for (let i = 0; i < values.length; i++) values[i] = view.getFloat64(8 * i, true);
+  return Array.from(values);
+}
+
 function drawSpectrum(channel, fs, shaft, teeth) {
-  const x = channel.samples;
+  const x = sampleValues(channel);
   let n = 1;
   while (n * 2 <= Math.min(x.length, 65536)) n *= 2;
   const mean = x.slice(0, n).reduce((a, b) => a + b, 0) / n;
@@ -273,7 +284,7 @@ function drawSynchronousAverage(channel, fs, shaft, teeth) {
     $("chart-tsa").replaceChildren();
     return;
   }
-  const x = channel.samples, bins = 256;
+  const x = sampleValues(channel), bins = 256;
   const perRev = fs / shaft;
   const revs = Math.floor((x.length - 1) / perRev);
   if (revs < 1) {
