@@ -394,31 +394,7 @@ fn best_comb(
         lo_hz,
         hi_hz,
     );
-    let mut score = vec![0.0; grid.candidates];
-    let mut lines = vec![0u8; grid.candidates];
-    let mut loud = Vec::new();
-    for h in 0..MAX_COMB_HARMONICS {
-        let end = grid.below_limit(h);
-        if end == 0 {
-            break;
-        }
-        let weight = harmonic_weight(h);
-        let (first, last) = (grid.bin(h, 0), grid.bin(h, end - 1));
-        loud.clear();
-        prominence.loud_bins(first - 1, last + 1, &mut loud);
-        // A bin is scored when it or a neighbour is loud; `next` keeps each bin once.
-        let mut next = first;
-        for &l in &loud {
-            for k in l.saturating_sub(1).max(next)..=(l + 1).min(last) {
-                let term =
-                    weight * (CombGrid::line_prominence(prominence, k) / PRESENT_PROMINENCE).ln();
-                let run = grid.first_at(h, k, end)..grid.first_at(h, k + 1, end);
-                score[run.clone()].iter_mut().for_each(|s| *s += term);
-                lines[run].iter_mut().for_each(|n| *n += 1);
-                next = k + 1;
-            }
-        }
-    }
+    let (score, lines) = grid.scores(prominence);
     // A comb of one line is any tone: it competes only while no comb has two.
     let rank = |i: usize| (usize::from(lines[i]) >= MIN_COMB_LINES, score[i]);
     let best = (1..grid.candidates).fold(0, |best, i| if rank(i) > rank(best) { i } else { best });
@@ -515,6 +491,37 @@ impl CombGrid {
             i += 1;
         }
         i
+    }
+
+    /// Every candidate's score and count of lines, harmonic by harmonic (see [`best_comb`]):
+    /// the terms of the bins holding a line, each added over its run of candidates.
+    fn scores(&self, prominence: &mut Prominence<'_>) -> (Vec<f64>, Vec<u8>) {
+        let mut score = vec![0.0; self.candidates];
+        let mut lines = vec![0u8; self.candidates];
+        let mut loud = Vec::new();
+        for h in 0..MAX_COMB_HARMONICS {
+            let end = self.below_limit(h);
+            if end == 0 {
+                break;
+            }
+            let weight = harmonic_weight(h);
+            let (first, last) = (self.bin(h, 0), self.bin(h, end - 1));
+            loud.clear();
+            prominence.loud_bins(first - 1, last + 1, &mut loud);
+            // A bin is scored when it or a neighbour is loud; `next` keeps each bin once.
+            let mut next = first;
+            for &l in &loud {
+                for k in l.saturating_sub(1).max(next)..=(l + 1).min(last) {
+                    let term = weight
+                        * (CombGrid::line_prominence(prominence, k) / PRESENT_PROMINENCE).ln();
+                    let run = self.first_at(h, k, end)..self.first_at(h, k + 1, end);
+                    score[run.clone()].iter_mut().for_each(|s| *s += term);
+                    lines[run].iter_mut().for_each(|n| *n += 1);
+                    next = k + 1;
+                }
+            }
+        }
+        (score, lines)
     }
 
     /// The strongest prominence of bin `k` and its neighbours: a line's, wherever it falls
@@ -793,6 +800,18 @@ mod tests {
                 )
             };
             assert_eq!(bits(&fast), bits(&plain), "case {i}: {fast:?} vs {plain:?}");
+            // Every candidate, not only the winner (a line lost at a run's edge rarely moves
+            // the winner, which sits on the peaks).
+            let (score, lines) = grid.scores(&mut Prominence::new(&spectra));
+            let mut each = Prominence::new(&spectra);
+            for c in 0..grid.candidates {
+                let comb = grid.comb_at(c, &mut each);
+                assert_eq!(
+                    (score[c].to_bits(), usize::from(lines[c])),
+                    (comb.score.to_bits(), comb.lines),
+                    "case {i}, candidate {c}"
+                );
+            }
             assert!(grid.candidates > 1000, "case {i}");
             assert!(noise > 3.0 || fast.lines >= 4, "case {i}: {fast:?}");
         }
