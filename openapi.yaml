@@ -83,9 +83,10 @@ paths:
         where it came from; a record without a credible mesh line is a 422 `no-mesh-line`, and
         so is one whose speed was read from it (none given, or the given one too far off) when
         most of its windows' features then lie outside the model's training range, or whose
-        mesh lines fill only every second (third, ...) harmonic of the best comb found: those
-        are the lines of a shaft turning that many times faster than the searched range (the
-        detail names the likely speed).
+        mesh lines fill only every second (third, ...) harmonic of the best comb found, or
+        stand halfway between its harmonics too: those are the lines of a shaft turning that
+        many times faster, or half as fast, as the searched range allows (the detail names the
+        likely speed).
       parameters:
         - $ref: '#/components/parameters/ModelName'
       requestBody:

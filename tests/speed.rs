@@ -129,7 +129,7 @@ fn a_record_above_the_range_is_flagged_as_read_at_a_fraction_of_its_speed() {
             .sub_multiple
             .unwrap_or_else(|| panic!("{speed} Hz: {e:?}"));
         assert_eq!(f64::from(multiple) * comb_hz, speed);
-        match e.sub_multiple_refusal(prior) {
+        match e.multiple_refusal(prior) {
             Some(SpeedError::SubMultiple { likely_hz, .. }) => {
                 assert!(relative(likely_hz, speed) < 1e-3, "{speed} Hz: {likely_hz}")
             }
@@ -140,10 +140,34 @@ fn a_record_above_the_range_is_flagged_as_read_at_a_fraction_of_its_speed() {
     let x = comb(37.5, &amplitudes, 0.5, 1.0, 13);
     let e = estimate_shaft_speed(&[&x], FS, TEETH, wide()).unwrap();
     assert!(relative(e.shaft_speed_hz, 37.5) < 1e-4, "{e:?}");
-    assert_eq!(
-        (e.sub_multiple, e.sub_multiple_refusal(wide())),
-        (None, None)
-    );
+    assert_eq!((e.sub_multiple, e.multiple_refusal(wide())), (None, None));
+}
+
+#[test]
+fn a_record_below_the_range_is_flagged_as_read_at_twice_its_speed() {
+    // [20, 42] Hz: a 16 Hz record's even mesh harmonics make a comb at 32 Hz, its odd ones
+    // stand halfway between that comb's harmonics; a speed given at twice the truth likewise.
+    let amplitudes = [1.0, 0.7, 0.5, 0.6, 0.4, 0.5, 0.3, 0.4];
+    for (speed, prior) in [(16.0, wide()), (29.3, SpeedPrior::Given(58.6))] {
+        let x = comb(speed, &amplitudes, 0.5, 1.0, 17);
+        let e = estimate_shaft_speed(&[&x], FS, TEETH, prior).unwrap();
+        assert!(
+            relative(e.shaft_speed_hz, 2.0 * speed) < 1e-4,
+            "{speed} Hz: {e:?}"
+        );
+        assert!(e.half_speed, "{speed} Hz: {e:?}");
+        match e.multiple_refusal(prior) {
+            Some(SpeedError::HalfSpeed { likely_hz, .. }) => {
+                assert!(relative(likely_hz, speed) < 1e-4, "{speed} Hz: {likely_hz}")
+            }
+            other => panic!("{speed} Hz: {other:?}"),
+        }
+    }
+    // An even tooth count: the halves are whole shaft orders, where a crack puts lines, so
+    // they say nothing.
+    let x = comb(16.0, &amplitudes, 0.5, 1.0, 17);
+    let e = estimate_shaft_speed(&[&x], FS, 38, SpeedPrior::Given(16.5)).unwrap();
+    assert!(!e.half_speed, "{e:?}");
 }
 
 #[test]
@@ -226,4 +250,6 @@ fn shaft_harmonics_of_a_cracked_pinion_do_not_make_a_comb_of_their_own() {
     }
     let e = estimate_shaft_speed(&[&x], FS, TEETH, wide()).unwrap();
     assert!(relative(e.shaft_speed_hz, speed) < 1e-4, "{e:?}");
+    // Its shaft harmonics sit at whole orders: neither the gaps nor the halves are mistaken.
+    assert!(!e.half_speed && e.sub_multiple.is_none(), "{e:?}");
 }

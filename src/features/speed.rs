@@ -31,8 +31,11 @@
 //!    it quiet), the estimate says so ([`SpeedEstimate::sub_multiple`]): on a steady record
 //!    those are the mesh lines of a shaft at `m` times the comb's speed, outside the range
 //!    (inside it, that comb would have won), and the caller refuses or warns
-//!    ([`SpeedEstimate::sub_multiple_refusal`]) rather than average it over `m` revolutions
-//!    at a fraction of its speed unsaid. The empty harmonics sit at fractional shaft orders when `T` is
+//!    ([`SpeedEstimate::multiple_refusal`]) rather than average it over `m` revolutions
+//!    at a fraction of its speed unsaid. Likewise, for a pinion of an odd tooth count, when the
+//!    halves between its harmonics hold a credible comb of lines too (they sit at half-integer
+//!    shaft orders, which no pinion fault fills), the comb is most likely at twice the shaft's
+//!    speed ([`SpeedEstimate::half_speed`]). The empty harmonics sit at fractional shaft orders when `T` is
 //!    not a multiple of `m`, so no gear fault fills them; when it is, a crack's shaft
 //!    harmonics can, and such a record is read as before. A drifting record's smeared lines
 //!    can show the same pattern at a comb off its mean speed, so only the caller, who checks
@@ -71,6 +74,17 @@ pub const MIN_LINE_PROMINENCE: f64 = 30.0;
 /// a gap. Noise reaches it in about one harmonic in ten on one channel (three bins of
 /// exponential powers over their median), far less on two averaged channels.
 pub const EMPTY_PROMINENCE: f64 = 0.5 * PRESENT_PROMINENCE;
+
+/// Power, relative to the comb's strongest line, from which a line counts as a mesh line
+/// when the pattern of a comb's lines is judged ([`SpeedEstimate::sub_multiple`],
+/// [`SpeedEstimate::half_speed`]): 30 dB. A shaft at a multiple or a fraction of the comb's
+/// speed puts mesh harmonics within a few tens of dB of each other; a noise-free record shows
+/// leakage 90 dB below its lines, yet far above its floor.
+pub const STRONG_LINE_RATIO: f64 = 1e-3;
+
+/// Power, relative to the comb's strongest line, below which a harmonic also counts as empty
+/// (for a noise-free record, whose floor is leakage): 50 dB.
+pub const EMPTY_LINE_RATIO: f64 = 1e-5;
 
 /// Mesh lines the winning comb must explain (one line could be any tone).
 pub const MIN_COMB_LINES: usize = 2;
@@ -139,23 +153,37 @@ pub struct SpeedEstimate {
     /// `Some(m)`: the lines fill only the comb's harmonics that are multiples of `m >= 2`,
     /// and at least two of the harmonics between are empty (stage 3).
     pub sub_multiple: Option<u32>,
+    /// The halves between the comb's harmonics (odd multiples of half its mesh frequency)
+    /// hold a credible comb of lines of their own, for a pinion of an odd tooth count
+    /// (stage 3): the comb is most likely at twice the shaft's speed.
+    pub half_speed: bool,
 }
 
 impl SpeedEstimate {
-    /// Why this estimate, searched with `prior`, is most likely a fraction of the shaft's
-    /// speed: its lines are those of a shaft [`Self::sub_multiple`] times faster, above the
-    /// searched range. `None` for any other estimate.
-    pub fn sub_multiple_refusal(&self, prior: SpeedPrior) -> Option<SpeedError> {
+    /// Why this estimate, searched with `prior`, is most likely not the shaft's speed but a
+    /// multiple or a fraction of it: its lines are those of a shaft [`Self::sub_multiple`]
+    /// times faster, above the searched range, or of one at half its speed
+    /// ([`Self::half_speed`]), below it. `None` for any other estimate.
+    pub fn multiple_refusal(&self, prior: SpeedPrior) -> Option<SpeedError> {
         let (lo_hz, hi_hz) = prior.range_hz();
-        let multiple = self.sub_multiple?;
-        let likely_hz = f64::from(multiple) * self.shaft_speed_hz;
-        (likely_hz > hi_hz).then_some(SpeedError::SubMultiple {
+        let faster = self.sub_multiple.and_then(|multiple| {
+            let likely_hz = f64::from(multiple) * self.shaft_speed_hz;
+            (likely_hz > hi_hz).then_some(SpeedError::SubMultiple {
+                lo_hz,
+                hi_hz,
+                comb_hz: self.comb_hz,
+                multiple,
+                likely_hz,
+            })
+        });
+        let likely_hz = 0.5 * self.shaft_speed_hz;
+        let slower = (self.half_speed && likely_hz < lo_hz).then_some(SpeedError::HalfSpeed {
             lo_hz,
             hi_hz,
             comb_hz: self.comb_hz,
-            multiple,
             likely_hz,
-        })
+        });
+        faster.or(slower)
     }
 }
 
@@ -201,7 +229,7 @@ pub enum SpeedError {
     },
     /// The best comb's lines sit only at every `multiple`-th of its harmonics: the record's
     /// shaft most likely turns `multiple` times faster, outside the searched range
-    /// ([`SpeedEstimate::sub_multiple_refusal`]).
+    /// ([`SpeedEstimate::multiple_refusal`]).
     #[error(
         "the mesh lines found sit only at the harmonics of a comb at {comb_hz:.3} Hz that are \
          multiples of {multiple}, so they are most likely those of a shaft turning at \
@@ -217,6 +245,24 @@ pub enum SpeedError {
         /// The step between the harmonics holding lines.
         multiple: u32,
         /// `multiple` x `comb_hz`, Hz.
+        likely_hz: f64,
+    },
+    /// Lines stand halfway between the best comb's harmonics too: the record's shaft most
+    /// likely turns at half the comb's speed, below the searched range
+    /// ([`SpeedEstimate::multiple_refusal`]).
+    #[error(
+        "the record holds mesh lines halfway between the harmonics of the comb found at \
+         {comb_hz:.3} Hz as well, so they are most likely those of a shaft turning at \
+         {likely_hz:.3} Hz, below the searched {lo_hz:.3} to {hi_hz:.3} Hz"
+    )]
+    HalfSpeed {
+        /// Lowest speed searched, Hz.
+        lo_hz: f64,
+        /// Highest speed searched, Hz.
+        hi_hz: f64,
+        /// The best comb's speed, Hz.
+        comb_hz: f64,
+        /// Half the estimated speed, Hz.
         likely_hz: f64,
     },
     /// A tachometer channel holds fewer than two rising edges (not one whole revolution).
@@ -330,6 +376,7 @@ pub fn mesh_comb_speed_in(
         lines: best.lines,
         harmonics: best.harmonics,
         sub_multiple: best.sub_multiple(),
+        half_speed: best.half_speed(teeth),
     })
 }
 
@@ -341,21 +388,50 @@ struct Comb {
     prominence: f64,
     lines: usize,
     harmonics: usize,
-    /// Bit `h - 1` set: harmonic `h` holds a line.
-    present: u32,
-    /// The strongest of the scored harmonics that hold no line.
-    loudest_gap: f64,
+    /// Prominence at harmonic `h + 1`, for `h < harmonics`.
+    at_harmonic: [f64; MAX_COMB_HARMONICS],
+    /// Prominence halfway between harmonics `h + 1/2`, for `h < harmonics`.
+    at_half: [f64; MAX_COMB_HARMONICS],
 }
 
 impl Comb {
-    /// The largest `m >= 2` whose multiples hold every line, if at least two of the scored
-    /// harmonics lie between them and all those are empty (stage 3).
+    /// A mesh line for judging the comb's pattern: present, and within
+    /// [`STRONG_LINE_RATIO`] of the comb's strongest.
+    fn strong(&self, q: f64) -> bool {
+        q >= PRESENT_PROMINENCE && q >= STRONG_LINE_RATIO * self.prominence
+    }
+
+    /// No line at all: below [`EMPTY_PROMINENCE`], or [`EMPTY_LINE_RATIO`] below the strongest.
+    fn empty(&self, q: f64) -> bool {
+        q < EMPTY_PROMINENCE || q < EMPTY_LINE_RATIO * self.prominence
+    }
+
+    /// The largest `m >= 2` whose multiples hold every strong line (two at least), if at
+    /// least two of the scored harmonics lie between them and all those are empty (stage 3).
     fn sub_multiple(&self) -> Option<u32> {
-        let m = (0..self.harmonics as u32)
-            .filter(|h| self.present & (1 << h) != 0)
-            .fold(0, |g, h| gcd(g, h + 1));
-        let between = self.harmonics as u32 - self.harmonics as u32 / m.max(1);
-        (m >= 2 && between >= 2 && self.loudest_gap < EMPTY_PROMINENCE).then_some(m)
+        let scored = &self.at_harmonic[..self.harmonics];
+        let strong = || (1..).zip(scored).filter(|(_, &q)| self.strong(q));
+        let m = strong().fold(0, |g, (h, _)| gcd(g, h));
+        let mut between = (1..).zip(scored).filter(|(h, _)| m > 0 && h % m != 0);
+        let gaps = between.clone().count();
+        (m >= 2
+            && strong().count() >= MIN_COMB_LINES
+            && gaps >= 2
+            && between.all(|(_, &q)| self.empty(q)))
+        .then_some(m)
+    }
+
+    /// Whether the halves between the harmonics hold a credible comb of their own (as many
+    /// lines, as strong, as a winning comb needs, each within [`STRONG_LINE_RATIO`] of the
+    /// comb's strongest), for a pinion of `teeth` (stage 3). Only for an odd
+    /// tooth count: the halves then sit at half-integer shaft orders, which no pinion fault
+    /// fills; for an even one a crack's shaft harmonics sit there.
+    fn half_speed(&self, teeth: u32) -> bool {
+        let halves = &self.at_half[..self.harmonics];
+        let strongest = halves.iter().copied().fold(0.0, f64::max);
+        teeth % 2 == 1
+            && halves.iter().filter(|&&q| self.strong(q)).count() >= MIN_COMB_LINES
+            && strongest >= MIN_LINE_PROMINENCE
     }
 }
 
@@ -548,11 +624,14 @@ impl CombGrid {
             if q >= PRESENT_PROMINENCE {
                 comb.lines += 1;
                 comb.score += harmonic_weight(h) * (q / PRESENT_PROMINENCE).ln();
-                comb.present |= 1 << h;
-            } else {
-                comb.loudest_gap = comb.loudest_gap.max(q);
             }
+            comb.at_harmonic[h] = q;
             comb.prominence = comb.prominence.max(q);
+        }
+        for h in 0..comb.harmonics {
+            let half_hz = (h as f64 + 0.5) * self.teeth * comb.speed_hz;
+            let k = ((half_hz / self.bin_hz + 0.5) as usize).clamp(1, self.last);
+            comb.at_half[h] = Self::line_prominence(prominence, k);
         }
         comb
     }
@@ -795,8 +874,8 @@ mod tests {
                     c.prominence.to_bits(),
                     c.lines,
                     c.harmonics,
-                    c.present,
-                    c.loudest_gap.to_bits(),
+                    c.at_harmonic.map(f64::to_bits),
+                    c.at_half.map(f64::to_bits),
                 )
             };
             assert_eq!(bits(&fast), bits(&plain), "case {i}: {fast:?} vs {plain:?}");

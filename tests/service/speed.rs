@@ -162,13 +162,30 @@ async fn white_noise_has_no_mesh_line_and_is_refused() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_record_outside_the_searched_speeds_is_refused_not_read_at_a_multiple() {
     let server = Server::start(config("speed-outside")).await;
-    // The default model searches 20-42 Hz; a healthy 16 Hz record's lines read as a 32 Hz comb,
-    // at which every window's features lie outside the training range (it came back cracked).
+    // The default model searches 20-42 Hz; a healthy 16 Hz record's lines read as a 32 Hz comb
+    // (it came back cracked), its odd mesh harmonics halfway between that comb's.
     let slow = server
         .simulate(&json!({"crack_depth_mm": 0.0, "seed": 21, "snr_db": 20.0,
                           "duration_s": 1.0, "speed_hz": 16.0}))
         .await;
     let mut omitted = slow.clone();
+    omitted.as_object_mut().unwrap().remove("shaft_speed_hz");
+    let r = server.post_json("/diagnose", "/diagnose", &omitted).await;
+    r.assert_problem(422, "halfway between");
+    assert_eq!(r.problem_type(), "urn:gearbox-diag:problem:no-mesh-line");
+    let likely = |detail: &str| -> f64 {
+        let tail = detail.split("turning at ").nth(1).unwrap();
+        tail[..tail.find(' ').unwrap()].parse().unwrap()
+    };
+    let detail = r.body["detail"].as_str().unwrap();
+    assert!((likely(detail) / 16.0 - 1.0).abs() < 1e-3, "{detail}");
+    // A 12 Hz record reads as a 36 Hz comb (every third mesh harmonic), with nothing halfway:
+    // caught by the model's check instead, every window outside the training range.
+    let slower = server
+        .simulate(&json!({"crack_depth_mm": 0.0, "seed": 23, "snr_db": 20.0,
+                          "duration_s": 1.0, "speed_hz": 12.0}))
+        .await;
+    let mut omitted = slower.clone();
     omitted.as_object_mut().unwrap().remove("shaft_speed_hz");
     let r = server.post_json("/diagnose", "/diagnose", &omitted).await;
     r.assert_problem(422, "not credible");
@@ -185,10 +202,7 @@ async fn a_record_outside_the_searched_speeds_is_refused_not_read_at_a_multiple(
     r.assert_problem(422, "multiples of 2");
     assert_eq!(r.problem_type(), "urn:gearbox-diag:problem:no-mesh-line");
     let detail = r.body["detail"].as_str().unwrap();
-    let likely: f64 = detail.split("turning at ").nth(1).unwrap()[..6]
-        .parse()
-        .unwrap();
-    assert!((likely / 50.0 - 1.0).abs() < 1e-3, "{detail}");
+    assert!((likely(detail) / 50.0 - 1.0).abs() < 1e-3, "{detail}");
     // Given at half its speed, which the lines confirm: the plant's speed keeps its answer,
     // with the doubt as a warning.
     let mut half = fast.clone();

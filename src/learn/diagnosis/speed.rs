@@ -16,9 +16,10 @@
 //! A record in which no credible comb of mesh lines is found is refused (`NoMeshLine`, 422):
 //! a verdict at an unverified speed could be confidently wrong. So is a record read from its
 //! lines alone (source `estimated`) that is steady, checked over its parts, and whose lines fill
-//! only every m-th harmonic of the comb found: the lines of a shaft m times faster
-//! ([`SpeedEstimate::sub_multiple_refusal`]), once averaged over m revolutions at a fraction of
-//! its speed with no warning. A given speed the lines confirm, a tachometer's, or a record too
+//! only every m-th harmonic of the comb found (the lines of a shaft m times faster, once
+//! averaged over m revolutions at a fraction of its speed with no warning), or, for a pinion
+//! of an odd tooth count, also halfway between them (a shaft at half the comb's speed):
+//! [`SpeedEstimate::multiple_refusal`]. A given speed the lines confirm, a tachometer's, or a record too
 //! short to check for drift keeps its answer, with that reason as a warning; a drifting record
 //! is order-tracked (its smeared lines can show the pattern at a comb off its mean speed).
 //!
@@ -131,7 +132,7 @@ impl DiagnosisModel {
             teeth,
         };
         let mut warnings = Vec::new();
-        let (chosen, faster) = match (record.tachometer_hz, given) {
+        let (chosen, doubt) = match (record.tachometer_hz, given) {
             (Some(tach), _) => (search.tachometer(tach, given, &mut warnings), None),
             (None, Some(g)) => search.around_given(g, &mut warnings)?,
             (None, None) => {
@@ -151,7 +152,7 @@ impl DiagnosisModel {
                     source: SpeedSource::Estimated,
                     given_hz: None,
                 };
-                (chosen, e.sub_multiple_refusal(prior))
+                (chosen, e.multiple_refusal(prior))
             }
         };
         if f64::from(teeth) * chosen.hz >= fs / 2.0 {
@@ -162,7 +163,7 @@ impl DiagnosisModel {
         }
         let parts = search.parts(chosen.hz);
         let drift = drift_of(&parts);
-        if let (Some(reason), None) = (faster, drift) {
+        if let (Some(reason), None) = (doubt, drift) {
             if chosen.source == SpeedSource::Estimated && parts.len() >= 2 {
                 return Err(DiagnoseError::NoMeshLine { reason });
             }
@@ -281,11 +282,11 @@ impl Search<'_> {
     fn tachometer(&self, tach: f64, given: Option<f64>, warnings: &mut Vec<String>) -> ChosenSpeed {
         let prior = SpeedPrior::Given(tach);
         let checked = self.run(prior, None);
-        let faster = checked
+        let doubt = checked
             .as_ref()
             .ok()
-            .and_then(|e| e.sub_multiple_refusal(prior));
-        match (checked, faster) {
+            .and_then(|e| e.multiple_refusal(prior));
+        match (checked, doubt) {
             (Ok(_), Some(reason)) => warnings.push(format!(
                 "the tachometer gives {tach:.4} Hz but {reason}; the tachometer's speed is used \
                  (check its pulses per revolution)"
@@ -314,8 +315,8 @@ impl Search<'_> {
     }
 
     /// A given speed, kept if the mesh lines confirm it, else replaced by theirs; with the
-    /// reason to doubt both if those lines are a faster shaft's
-    /// ([`SpeedEstimate::sub_multiple_refusal`]).
+    /// reason to doubt both if those lines are a faster or a slower shaft's
+    /// ([`SpeedEstimate::multiple_refusal`]).
     fn around_given(
         &self,
         given: f64,
@@ -323,14 +324,14 @@ impl Search<'_> {
     ) -> Result<(ChosenSpeed, Option<SpeedError>), DiagnoseError> {
         let prior = SpeedPrior::Given(given);
         let e = self.run(prior, Some(given))?;
-        let faster = e.sub_multiple_refusal(prior);
+        let doubt = e.multiple_refusal(prior);
         if relative(e.shaft_speed_hz, given) <= MAX_SPEED_CORRECTION {
             let chosen = ChosenSpeed {
                 hz: given,
                 source: SpeedSource::Given,
                 given_hz: Some(given),
             };
-            return Ok((chosen, faster));
+            return Ok((chosen, doubt));
         }
         warnings.push(format!(
             "shaft_speed_hz {given} Hz is {:+.2} % off the {:.4} Hz the mesh lines of the record \
@@ -344,6 +345,6 @@ impl Search<'_> {
             source: SpeedSource::Estimated,
             given_hz: Some(given),
         };
-        Ok((chosen, faster))
+        Ok((chosen, doubt))
     }
 }
