@@ -122,25 +122,33 @@ fn a_record_above_the_range_is_flagged_as_read_at_a_fraction_of_its_speed() {
         (75.0, wide(), 37.5),
         (60.0, SpeedPrior::Given(30.5), 30.0),
     ] {
-        let x = comb(speed, &amplitudes, 0.5, 1.0, 13);
-        let e = estimate_shaft_speed(&[&x], FS, TEETH, prior).unwrap();
-        assert!(relative(e.comb_hz, comb_hz) < 1e-3, "{speed} Hz: {e:?}");
-        let multiple = e
-            .sub_multiple
-            .unwrap_or_else(|| panic!("{speed} Hz: {e:?}"));
-        assert_eq!(f64::from(multiple) * comb_hz, speed);
-        match e.multiple_refusal(prior) {
-            Some(SpeedError::SubMultiple { likely_hz, .. }) => {
-                assert!(relative(likely_hz, speed) < 1e-3, "{speed} Hz: {likely_hz}")
+        // With noise, and without (the floor is then leakage, far below the lines).
+        for noise in [0.5, 0.0] {
+            let x = comb(speed, &amplitudes, noise, 1.0, 13);
+            let e = estimate_shaft_speed(&[&x], FS, TEETH, prior).unwrap();
+            assert!(relative(e.comb_hz, comb_hz) < 1e-3, "{speed} Hz: {e:?}");
+            let multiple = e
+                .sub_multiple
+                .unwrap_or_else(|| panic!("{speed} Hz: {e:?}"));
+            assert_eq!(f64::from(multiple) * comb_hz, speed);
+            match e.multiple_refusal(prior) {
+                Some(SpeedError::SubMultiple { likely_hz, .. }) => {
+                    assert!(relative(likely_hz, speed) < 1e-3, "{speed} Hz: {likely_hz}")
+                }
+                other => panic!("{speed} Hz: {other:?}"),
             }
-            other => panic!("{speed} Hz: {other:?}"),
         }
     }
     // The same lines inside the range are the speed itself.
-    let x = comb(37.5, &amplitudes, 0.5, 1.0, 13);
-    let e = estimate_shaft_speed(&[&x], FS, TEETH, wide()).unwrap();
-    assert!(relative(e.shaft_speed_hz, 37.5) < 1e-4, "{e:?}");
-    assert_eq!((e.sub_multiple, e.multiple_refusal(wide())), (None, None));
+    for noise in [0.5, 0.0] {
+        let x = comb(37.5, &amplitudes, noise, 1.0, 13);
+        let e = estimate_shaft_speed(&[&x], FS, TEETH, wide()).unwrap();
+        assert!(relative(e.shaft_speed_hz, 37.5) < 1e-4, "{e:?}");
+        assert_eq!(
+            (e.sub_multiple, e.half_speed, e.multiple_refusal(wide())),
+            (None, false, None)
+        );
+    }
 }
 
 #[test]
@@ -149,18 +157,20 @@ fn a_record_below_the_range_is_flagged_as_read_at_twice_its_speed() {
     // stand halfway between that comb's harmonics; a speed given at twice the truth likewise.
     let amplitudes = [1.0, 0.7, 0.5, 0.6, 0.4, 0.5, 0.3, 0.4];
     for (speed, prior) in [(16.0, wide()), (29.3, SpeedPrior::Given(58.6))] {
-        let x = comb(speed, &amplitudes, 0.5, 1.0, 17);
-        let e = estimate_shaft_speed(&[&x], FS, TEETH, prior).unwrap();
-        assert!(
-            relative(e.shaft_speed_hz, 2.0 * speed) < 1e-4,
-            "{speed} Hz: {e:?}"
-        );
-        assert!(e.half_speed, "{speed} Hz: {e:?}");
-        match e.multiple_refusal(prior) {
-            Some(SpeedError::HalfSpeed { likely_hz, .. }) => {
-                assert!(relative(likely_hz, speed) < 1e-4, "{speed} Hz: {likely_hz}")
+        for noise in [0.5, 0.0] {
+            let x = comb(speed, &amplitudes, noise, 1.0, 17);
+            let e = estimate_shaft_speed(&[&x], FS, TEETH, prior).unwrap();
+            assert!(
+                relative(e.shaft_speed_hz, 2.0 * speed) < 1e-4,
+                "{speed} Hz: {e:?}"
+            );
+            assert!(e.half_speed, "{speed} Hz: {e:?}");
+            match e.multiple_refusal(prior) {
+                Some(SpeedError::HalfSpeed { likely_hz, .. }) => {
+                    assert!(relative(likely_hz, speed) < 1e-4, "{speed} Hz: {likely_hz}")
+                }
+                other => panic!("{speed} Hz: {other:?}"),
             }
-            other => panic!("{speed} Hz: {other:?}"),
         }
     }
     // An even tooth count: the halves are whole shaft orders, where a crack puts lines, so
