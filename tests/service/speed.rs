@@ -127,6 +127,21 @@ async fn a_close_speed_is_refined_and_a_tachometer_gives_the_speed() {
         "{}",
         r.body
     );
+
+    // Two pulses per revolution: twice the speed, which a comb confirms on the even mesh
+    // harmonics; the odd ones halfway between give it away, in a warning.
+    let twice: Vec<f64> = (0..n)
+        .map(|i| f64::from(u8::from((i as f64 / FS * TRUE_HZ * 2.0).fract() < 0.1)))
+        .collect();
+    tach["channels"][last]["samples"] = json!(twice);
+    let r = server.post_json("/diagnose", "/diagnose", &tach).await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    let warnings = r.body["warnings"].to_string();
+    assert!(
+        warnings.contains("halfway between") && warnings.contains("pulses per revolution"),
+        "{}",
+        r.body
+    );
     server.shutdown().await;
 }
 
