@@ -140,30 +140,24 @@ fn diagnose_request(c: &mut Criterion) {
     request_stages(c, &model, "window_0.05s", &window);
     // The same record as a DAQ of 24-bit or float32 samples writes it: 7 significant digits,
     // not the 17 of a shortest round trip, which take serde_json's slow exact path.
-    let mut group = c.benchmark_group("diagnose_request/record_1s_7_digits");
-    let short = seven_digits(&record);
-    let cancel = AtomicBool::new(false);
-    group.bench_function("bytes_to_json", |b| {
-        b.iter(|| {
-            let reply = diagnose_bytes(&model, black_box(&short), &cancel).unwrap();
-            serde_json::to_vec(&reply).unwrap()
-        })
-    });
-    group.bench_function("parse", |b| {
-        b.iter(|| body::from_slice::<DiagnoseBody>(black_box(&short)).unwrap())
-    });
-    group.finish();
+    whole_and_parse(c, &model, "record_1s_7_digits", &seven_digits(&record));
     // The same doubles as base64 of their little-endian bytes: no number to parse.
-    let mut group = c.benchmark_group("diagnose_request/record_1s_base64");
-    let encoded = base64_samples(&record);
+    whole_and_parse(c, &model, "record_1s_base64", &base64_samples(&record));
+}
+
+/// The whole request and its parse alone, for a body that differs from `record_1s` only in how
+/// its samples are written.
+fn whole_and_parse(c: &mut Criterion, model: &DiagnosisModel, name: &str, bytes: &[u8]) {
+    let cancel = AtomicBool::new(false);
+    let mut group = c.benchmark_group(format!("diagnose_request/{name}"));
     group.bench_function("bytes_to_json", |b| {
         b.iter(|| {
-            let reply = diagnose_bytes(&model, black_box(&encoded), &cancel).unwrap();
+            let reply = diagnose_bytes(model, black_box(bytes), &cancel).unwrap();
             serde_json::to_vec(&reply).unwrap()
         })
     });
     group.bench_function("parse", |b| {
-        b.iter(|| body::from_slice::<DiagnoseBody>(black_box(&encoded)).unwrap())
+        b.iter(|| body::from_slice::<DiagnoseBody>(black_box(bytes)).unwrap())
     });
     group.finish();
 }

@@ -30,16 +30,16 @@
 //!    harmonics between are empty (below [`EMPTY_PROMINENCE`], so a weak line between keeps
 //!    it quiet), the estimate says so ([`SpeedEstimate::sub_multiple`]): on a steady record
 //!    those are the mesh lines of a shaft at `m` times the comb's speed, outside the range
-//!    (inside it, that comb would have won), and the caller refuses or warns
-//!    ([`SpeedEstimate::multiple_refusal`]) rather than average it over `m` revolutions
-//!    at a fraction of its speed unsaid. Likewise, for a pinion of an odd tooth count, when the
-//!    halves between its harmonics hold a credible comb of lines too (they sit at half-integer
-//!    shaft orders, which no pinion fault fills), the comb is most likely at twice the shaft's
-//!    speed ([`SpeedEstimate::half_speed`]). The empty harmonics sit at fractional shaft orders when `T` is
-//!    not a multiple of `m`, so no gear fault fills them; when it is, a crack's shaft
-//!    harmonics can, and such a record is read as before. A drifting record's smeared lines
-//!    can show the same pattern at a comb off its mean speed, so only the caller, who checks
-//!    the drift, can tell.
+//!    (inside it, that comb would have won). The empty harmonics sit at fractional shaft
+//!    orders when `T` is not a multiple of `m`, so no gear fault fills them; when it is, a
+//!    crack's shaft harmonics can, and such a record is read as before. Likewise, for a pinion
+//!    of an odd tooth count, when the halves between its harmonics hold a credible comb of
+//!    lines too (they sit at half-integer shaft orders, which no pinion fault fills), the comb
+//!    is most likely at twice the shaft's speed ([`SpeedEstimate::half_speed`]). Either way
+//!    the caller refuses or warns ([`SpeedEstimate::multiple_refusal`]) rather than average
+//!    the record at a multiple or fraction of its speed unsaid; a drifting record's smeared
+//!    lines can show the same patterns at a comb off its mean speed, so only the caller, who
+//!    checks the drift, can tell.
 //! 4. **Refinement.** Each channel refines the comb's speed with
 //!    [`super::synchronous::refine_shaft_speed`] (4x padding, parabolic interpolation, to about
 //!    1e-6), and the channels' speeds are averaged.
@@ -533,7 +533,12 @@ impl CombGrid {
     /// frequencies are positive, so `+ 0.5` then truncation rounds (a libm call per harmonic
     /// and candidate was a tenth of the search).
     fn bin(&self, h: usize, i: usize) -> usize {
-        ((self.line_hz(h, i) / self.bin_hz + 0.5) as usize).clamp(1, self.last)
+        self.nearest_bin(self.line_hz(h, i))
+    }
+
+    /// The bin nearest a positive frequency `hz`, within the bins a line is read at.
+    fn nearest_bin(&self, hz: f64) -> usize {
+        ((hz / self.bin_hz + 0.5) as usize).clamp(1, self.last)
     }
 
     /// How many candidates, from the first, have harmonic `h + 1` below the limit.
@@ -630,8 +635,7 @@ impl CombGrid {
         }
         for h in 0..comb.harmonics {
             let half_hz = (h as f64 + 0.5) * self.teeth * comb.speed_hz;
-            let k = ((half_hz / self.bin_hz + 0.5) as usize).clamp(1, self.last);
-            comb.at_half[h] = Self::line_prominence(prominence, k);
+            comb.at_half[h] = Self::line_prominence(prominence, self.nearest_bin(half_hz));
         }
         comb
     }

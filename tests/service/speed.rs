@@ -5,7 +5,7 @@
 
 use serde_json::{json, Value};
 
-use crate::support::{config, Server};
+use crate::support::{config, Reply, Server};
 
 /// The simulator's default speed, Hz.
 const TRUE_HZ: f64 = 30.0;
@@ -174,18 +174,25 @@ async fn white_noise_has_no_mesh_line_and_is_refused() {
     server.shutdown().await;
 }
 
+/// A healthy 1 s record at `speed_hz` (20 dB) as simulated, and the reply to it sent without
+/// its speed.
+async fn healthy_without_speed(server: &Server, speed_hz: f64, seed: u64) -> (Value, Reply) {
+    let record = server
+        .simulate(&json!({"crack_depth_mm": 0.0, "seed": seed, "snr_db": 20.0,
+                          "duration_s": 1.0, "speed_hz": speed_hz}))
+        .await;
+    let reply = server
+        .post_json("/diagnose", "/diagnose", &with_speed(&record, None))
+        .await;
+    (record, reply)
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_record_outside_the_searched_speeds_is_refused_not_read_at_a_multiple() {
     let server = Server::start(config("speed-outside")).await;
     // The default model searches 20-42 Hz; a healthy 16 Hz record's lines read as a 32 Hz comb
     // (it came back cracked), its odd mesh harmonics halfway between that comb's.
-    let slow = server
-        .simulate(&json!({"crack_depth_mm": 0.0, "seed": 21, "snr_db": 20.0,
-                          "duration_s": 1.0, "speed_hz": 16.0}))
-        .await;
-    let mut omitted = slow.clone();
-    omitted.as_object_mut().unwrap().remove("shaft_speed_hz");
-    let r = server.post_json("/diagnose", "/diagnose", &omitted).await;
+    let (slow, r) = healthy_without_speed(&server, 16.0, 21).await;
     r.assert_problem(422, "halfway between");
     assert_eq!(r.problem_type(), "urn:gearbox-diag:problem:no-mesh-line");
     let likely = |detail: &str| -> f64 {
@@ -196,24 +203,12 @@ async fn a_record_outside_the_searched_speeds_is_refused_not_read_at_a_multiple(
     assert!((likely(detail) / 16.0 - 1.0).abs() < 1e-3, "{detail}");
     // A 12 Hz record reads as a 36 Hz comb (every third mesh harmonic), with nothing halfway:
     // caught by the model's check instead, every window outside the training range.
-    let slower = server
-        .simulate(&json!({"crack_depth_mm": 0.0, "seed": 23, "snr_db": 20.0,
-                          "duration_s": 1.0, "speed_hz": 12.0}))
-        .await;
-    let mut omitted = slower.clone();
-    omitted.as_object_mut().unwrap().remove("shaft_speed_hz");
-    let r = server.post_json("/diagnose", "/diagnose", &omitted).await;
+    let (_, r) = healthy_without_speed(&server, 12.0, 23).await;
     r.assert_problem(422, "not credible");
     assert_eq!(r.problem_type(), "urn:gearbox-diag:problem:no-mesh-line");
     // A 50 Hz record's lines are the even harmonics of a 25 Hz comb (it was answered at 25 Hz,
     // averaged over two revolutions, with no warning).
-    let fast = server
-        .simulate(&json!({"crack_depth_mm": 0.0, "seed": 22, "snr_db": 20.0,
-                          "duration_s": 1.0, "speed_hz": 50.0}))
-        .await;
-    let mut omitted = fast.clone();
-    omitted.as_object_mut().unwrap().remove("shaft_speed_hz");
-    let r = server.post_json("/diagnose", "/diagnose", &omitted).await;
+    let (fast, r) = healthy_without_speed(&server, 50.0, 22).await;
     r.assert_problem(422, "multiples of 2");
     assert_eq!(r.problem_type(), "urn:gearbox-diag:problem:no-mesh-line");
     let detail = r.body["detail"].as_str().unwrap();

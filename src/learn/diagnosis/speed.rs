@@ -15,13 +15,14 @@
 //!
 //! A record in which no credible comb of mesh lines is found is refused (`NoMeshLine`, 422):
 //! a verdict at an unverified speed could be confidently wrong. So is a record read from its
-//! lines alone (source `estimated`) that is steady, checked over its parts, and whose lines fill
-//! only every m-th harmonic of the comb found (the lines of a shaft m times faster, once
+//! lines alone (source `estimated`) that is steady, checked over its parts, and whose lines
+//! fill only every m-th harmonic of the comb found (the lines of a shaft m times faster, once
 //! averaged over m revolutions at a fraction of its speed with no warning), or, for a pinion
-//! of an odd tooth count, also halfway between them (a shaft at half the comb's speed):
-//! [`SpeedEstimate::multiple_refusal`]. A given speed the lines confirm, a tachometer's, or a record too
-//! short to check for drift keeps its answer, with that reason as a warning; a drifting record
-//! is order-tracked (its smeared lines can show the pattern at a comb off its mean speed).
+//! of an odd tooth count, stand halfway between them too (a shaft at half the comb's speed):
+//! [`SpeedEstimate::multiple_refusal`]. A given speed the lines confirm, a tachometer's, or a
+//! record too short to check for drift keeps its answer, with that reason as a warning; a
+//! drifting record is order-tracked (its smeared lines can show the pattern at a comb off its
+//! mean speed).
 //!
 //! A record whose speed drifts, the mesh lines of its parts (up to four), each searched around
 //! the chosen speed, giving speeds more than [`MAX_SPEED_DRIFT`] apart (a +-2 % fluctuation made
@@ -281,24 +282,23 @@ impl Search<'_> {
     /// The tachometer's speed, cross-checked against the mesh lines and the given speed.
     fn tachometer(&self, tach: f64, given: Option<f64>, warnings: &mut Vec<String>) -> ChosenSpeed {
         let prior = SpeedPrior::Given(tach);
-        let checked = self.run(prior, None);
-        let doubt = checked
-            .as_ref()
-            .ok()
-            .and_then(|e| e.multiple_refusal(prior));
-        match (checked, doubt) {
-            (Ok(_), Some(reason)) => warnings.push(format!(
-                "the tachometer gives {tach:.4} Hz but {reason}; the tachometer's speed is used \
-                 (check its pulses per revolution)"
-            )),
-            (Ok(e), None) if relative(e.shaft_speed_hz, tach) > MAX_SPEED_CORRECTION => warnings
-                .push(format!(
-                    "the tachometer gives {tach:.4} Hz but the mesh lines of the record say \
-                     {:.4} Hz; the tachometer's speed is used (check its pulses per revolution)",
-                    e.shaft_speed_hz
-                )),
-            (Ok(_), None) => {}
-            (Err(e), _) => warnings.push(format!(
+        match self.run(prior, None) {
+            Ok(e) => {
+                if let Some(reason) = e.multiple_refusal(prior) {
+                    warnings.push(format!(
+                        "the tachometer gives {tach:.4} Hz but {reason}; the tachometer's speed \
+                         is used (check its pulses per revolution)"
+                    ))
+                } else if relative(e.shaft_speed_hz, tach) > MAX_SPEED_CORRECTION {
+                    warnings.push(format!(
+                        "the tachometer gives {tach:.4} Hz but the mesh lines of the record say \
+                         {:.4} Hz; the tachometer's speed is used (check its pulses per \
+                         revolution)",
+                        e.shaft_speed_hz
+                    ))
+                }
+            }
+            Err(e) => warnings.push(format!(
                 "the tachometer's {tach:.4} Hz could not be cross-checked: {e}"
             )),
         }
