@@ -38,6 +38,7 @@ use rustfft::num_complex::Complex;
 use rustfft::{Fft, FftPlanner};
 use thiserror::Error;
 
+use super::simd::avx_dispatch;
 use super::statistics::{kurtosis, ratio};
 use super::window::{FeatureError, SampleRate};
 
@@ -590,11 +591,12 @@ pub fn mesh_synchronous_residual(x: &[f64], period_samples: f64, buf: &mut Vec<f
 
 /// Samples per block of [`synthesise_residual`]: its lanes (the Clenshaw recurrence runs over
 /// the harmonics, serially, so the block's samples are what vectorises).
-const SYNTHESIS_BLOCK: usize = 4;
+const SYNTHESIS_BLOCK: usize = 8;
 
 /// Samples between exact restarts of the per-sample phase rotation in [`synthesise_residual`].
 const PHASE_RESTART: usize = 64;
 
+avx_dispatch! {
 /// `[sum x, sum x cos(h w t), sum x sin(h w t)]` for h = 1..=harmonics, in the regressors'
 /// order (0, then cos and sin of each harmonic), by one Goertzel recurrence per harmonic:
 /// `s_t = x_t + 2 cos(h w) s_(t-1) - s_(t-2)`, two operations per sample and harmonic where a
@@ -630,7 +632,9 @@ fn harmonic_projections(x: &[f64], w: f64, harmonics: usize) -> Vec<f64> {
     }
     proj
 }
+}
 
+avx_dispatch! {
 /// `buf[t] = x[t] - fit(t)`, the fit `coef[0] + sum_h coef[2h-1] cos(h w t) + coef[2h] sin(h w
 /// t)`, by Clenshaw's recurrence over the harmonics at each sample (two operations per
 /// harmonic), [`SYNTHESIS_BLOCK`] samples at a time. Each sample's cos and sin of `w t` come
@@ -681,37 +685,48 @@ fn synthesise_residual(x: &[f64], w: f64, coef: &[f64], buf: &mut Vec<f64>) {
         }
     }
 }
+}
 
 /// Solves the symmetric positive-definite system G c = b in place (Cholesky); None if singular.
+///
+/// The factor is kept as U = L^T in the upper triangle, so that every update runs along a
+/// contiguous row and vectorises; each element still takes its products in the order of the
+/// textbook column-by-column factorisation, so the bits are those of that loop.
 fn cholesky_solve(g: &mut [f64], b: &[f64], m: usize) -> Option<Vec<f64>> {
     for j in 0..m {
-        let mut d = g[j * m + j];
+        // Row j of U: (G[j][i] - sum_k U[k][j] U[k][i]) / U[j][j] for i >= j, k < j.
+        let (done, rest) = g.split_at_mut(j * m);
+        let row = &mut rest[j..m];
         for k in 0..j {
-            d -= g[j * m + k] * g[j * m + k];
+            let above = &done[k * m + j..k * m + m];
+            let scale = above[0];
+            for (r, u) in row.iter_mut().zip(above) {
+                *r -= u * scale;
+            }
         }
-        if d <= 1e-12 * g[0].abs().max(1.0) {
+        let corner = if j == 0 { row[0] } else { done[0] };
+        if row[0] <= 1e-12 * corner.abs().max(1.0) {
             return None;
         }
-        let d = d.sqrt();
-        g[j * m + j] = d;
-        for i in j + 1..m {
-            let mut v = g[i * m + j];
-            for k in 0..j {
-                v -= g[i * m + k] * g[j * m + k];
-            }
-            g[i * m + j] = v / d;
+        let d = row[0].sqrt();
+        row[0] = d;
+        for r in &mut row[1..] {
+            *r /= d;
         }
     }
+    // L y = b, a column of L (a row of U) at a time; then U c = y, a row at a time.
     let mut y = b.to_vec();
-    for i in 0..m {
-        for k in 0..i {
-            y[i] -= g[i * m + k] * y[k];
+    for k in 0..m {
+        y[k] /= g[k * m + k];
+        let (solved, rest) = y.split_at_mut(k + 1);
+        let yk = solved[k];
+        for (v, u) in rest.iter_mut().zip(&g[k * m + k + 1..k * m + m]) {
+            *v -= u * yk;
         }
-        y[i] /= g[i * m + i];
     }
     for i in (0..m).rev() {
         for k in i + 1..m {
-            y[i] -= g[k * m + i] * y[k];
+            y[i] -= g[i * m + k] * y[k];
         }
         y[i] /= g[i * m + i];
     }
@@ -807,20 +822,10 @@ mod tests {
 
     #[test]
     fn the_mesh_residual_equals_a_direct_least_squares_fit() {
-        use rand::{Rng, SeedableRng};
-        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
         // A mesh period of 35.09 samples (30 Hz, 19 teeth, 20 kHz), a short one near Nyquist's
         // limit of harmonics, and a long one; windows of 1000 and 4000 samples.
         for (n, period) in [(1000, 35.0877), (1000, 9.3), (4000, 35.0877), (1000, 160.4)] {
-            let x: Vec<f64> = (0..n)
-                .map(|t| {
-                    let phase = std::f64::consts::TAU * t as f64 / period;
-                    phase.sin()
-                        + 0.4 * (3.0 * phase + 0.7).cos()
-                        + 0.2 * rng.sample::<f64, _>(rand_distr::StandardNormal)
-                        + if t % 613 < 5 { 1.5 } else { 0.0 }
-                })
-                .collect();
+            let x = test_window(n, period, 11 + n as u64);
             let (residual, peak) = mesh_synchronous_residual(&x, period, &mut Vec::new());
             let (want_residual, want_peak) = direct_residual(&x, period);
             assert!(
@@ -871,6 +876,98 @@ mod tests {
             }
         }
         assert!(full.fm4.is_finite() && full.tsa_peak.is_finite());
+    }
+
+    /// A window of the kind the residual sees: mesh harmonics, a once-per-revolution bump and
+    /// noise.
+    fn test_window(n: usize, period: f64, seed: u64) -> Vec<f64> {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        (0..n)
+            .map(|t| {
+                let phase = std::f64::consts::TAU * t as f64 / period;
+                phase.sin()
+                    + 0.4 * (3.0 * phase + 0.7).cos()
+                    + 0.2 * rng.sample::<f64, _>(rand_distr::StandardNormal)
+                    + if t % 613 < 5 { 1.5 } else { 0.0 }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_avx_copies_give_the_bits_of_the_baseline() {
+        // Lengths that leave partial synthesis blocks and a short last phase restart.
+        for (n, period) in [(1000, 35.0877), (1003, 9.3), (4001, 35.0877), (77, 20.0)] {
+            let x = test_window(n, period, n as u64);
+            let (mut fast, mut base) = (Vec::new(), Vec::new());
+            let got = mesh_synchronous_residual(&x, period, &mut fast);
+            let want = super::super::simd::portable_only(|| {
+                mesh_synchronous_residual(&x, period, &mut base)
+            });
+            assert_eq!(got.0.to_bits(), want.0.to_bits(), "n {n}: residual");
+            assert_eq!(got.1.to_bits(), want.1.to_bits(), "n {n}: peak");
+            let bits = |v: &[f64]| v.iter().map(|r| r.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&fast), bits(&base), "n {n}: residual samples");
+            assert!(got.0 > 0.0 && got.1 > 0.0);
+        }
+    }
+
+    /// The column-by-column Cholesky factorisation and the two triangular solves as a textbook
+    /// writes them, on the lower triangle.
+    fn textbook_cholesky_solve(g: &mut [f64], b: &[f64], m: usize) -> Vec<f64> {
+        for j in 0..m {
+            let mut d = g[j * m + j];
+            for k in 0..j {
+                d -= g[j * m + k] * g[j * m + k];
+            }
+            let d = d.sqrt();
+            g[j * m + j] = d;
+            for i in j + 1..m {
+                let mut v = g[i * m + j];
+                for k in 0..j {
+                    v -= g[i * m + k] * g[j * m + k];
+                }
+                g[i * m + j] = v / d;
+            }
+        }
+        let mut y = b.to_vec();
+        for i in 0..m {
+            for k in 0..i {
+                y[i] -= g[i * m + k] * y[k];
+            }
+            y[i] /= g[i * m + i];
+        }
+        for i in (0..m).rev() {
+            for k in i + 1..m {
+                y[i] -= g[k * m + i] * y[k];
+            }
+            y[i] /= g[i * m + i];
+        }
+        y
+    }
+
+    #[test]
+    fn the_row_wise_cholesky_gives_the_textbook_bits() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        for m in [1, 2, 7, 35, 81] {
+            // A B^T B + m I: symmetric positive definite.
+            let a: Vec<f64> = (0..m * m).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let mut g = vec![0.0; m * m];
+            for i in 0..m {
+                for j in 0..m {
+                    g[i * m + j] = (0..m).map(|k| a[k * m + i] * a[k * m + j]).sum::<f64>()
+                        + if i == j { m as f64 } else { 0.0 };
+                }
+            }
+            let b: Vec<f64> = (0..m).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let got = cholesky_solve(&mut g.clone(), &b, m).unwrap();
+            let want = textbook_cholesky_solve(&mut g, &b, m);
+            let bits = |v: &[f64]| v.iter().map(|r| r.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got), bits(&want), "m {m}");
+        }
+        // Singular: refused.
+        assert!(cholesky_solve(&mut [1.0, 1.0, 1.0, 1.0], &[1.0, 1.0], 2).is_none());
     }
 
     #[test]

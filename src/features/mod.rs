@@ -18,6 +18,7 @@
 //! - [`order_tracking`]: the same average for a record whose speed drifts: the shaft phase
 //!   from the mesh lines, the record resampled at uniform shaft angle.
 //! - [`indicators`]: FM0, FM4, NA4, energy ratio and sideband level.
+//! - [`simd`]: the hot kernels' AVX copies, picked at run time (the same bits as the baseline).
 //! - [`extractor`]: [`FeatureConfig`] -> [`FeatureExtractor`], one window in, one named
 //!   feature vector out.
 
@@ -27,6 +28,7 @@ pub mod kde;
 pub mod legendre;
 pub mod order_tracking;
 pub mod phase_space;
+pub mod simd;
 pub mod spectrum;
 pub mod speed;
 pub mod statistics;

@@ -443,14 +443,33 @@ fn dirichlet_sums(n: usize, w: f64, max_m: usize) -> Vec<Cx> {
         .collect()
 }
 
-/// Products with the Hermitian Toeplitz matrix `G[j][l] = t(l - j)` in O(m log m): `G` sits in
-/// a circulant of size L >= 2 m - 1, whose product is two FFTs of length L (m = 601 for a 30 Hz
-/// shaft at 20 kHz: 2 x 2048-point FFTs instead of 361,201 complex multiply-adds). A 2-3-5
-/// circulant (1,215 points) was faster, but its plan depended on what the thread had planned
-/// before, and a dataset's last bits then changed with the thread count (`tests/learn.rs`).
+/// Products with the Hermitian Toeplitz matrix `G[j][l] = t(l - j)` in O(m log m), for the
+/// conjugate-symmetric vectors of the fit (`v[K - k] = conj v[K + k]`, a real signal's
+/// harmonics; conjugate gradients keep every iterate so). `G` sits in a circulant of size
+/// L >= 2 m - 1 (m = 601 for a 30 Hz shaft at 20 kHz: L = 2,048), centred on harmonic 0.
+/// There both the circulant's kernel and the vector are Hermitian, so their spectra are real,
+/// and the product is two FFTs of L / 2 points instead of two of L:
+/// - the vector's real spectrum V at the even and odd bins is one complex FFT of L / 2 points
+///   of `v(k) (1 + i exp(-i pi k / (L / 2)))`, `z[n] = V[2n] + i V[2n+1]`;
+/// - `R = U V` with the kernel's real spectrum U;
+/// - the inverse FFT of `R[2n] + i R[2n+1]` is `A + i B`, A and B the inverse transforms of the
+///   even and odd bins (each Hermitian, so they separate), and the product's harmonic k is
+///   `(A[k] + exp(i pi k / (L / 2)) B[k]) / L`.
+///
+/// A power of two: its plan is the same whatever the thread planned before (a 2-3-5 circulant's
+/// plan depended on it, and a dataset's last bits then changed with the thread count,
+/// `tests/learn.rs`).
 struct ToeplitzProduct {
-    m: usize,
-    spectrum: Vec<Complex<f64>>,
+    /// Harmonics K (the vectors hold 2 K + 1).
+    harmonics: usize,
+    /// The kernel's real spectrum at the even bins and at the odd bins, over L.
+    even: Vec<f64>,
+    odd: Vec<f64>,
+    /// Per harmonic k = 0..=K: `1 + i exp(-i pi k / (L / 2))` and `1 + i exp(i pi k / (L / 2))`,
+    /// the input's factors at +k and -k, and `exp(i pi k / (L / 2))`, the output's.
+    up: Vec<Complex<f64>>,
+    down: Vec<Complex<f64>>,
+    back: Vec<Complex<f64>>,
     forward: std::sync::Arc<dyn rustfft::Fft<f64>>,
     inverse: std::sync::Arc<dyn rustfft::Fft<f64>>,
     buf: Vec<Complex<f64>>,
@@ -459,57 +478,97 @@ struct ToeplitzProduct {
 
 impl ToeplitzProduct {
     fn new(m: usize, t: impl Fn(isize) -> Cx) -> Self {
-        // A power of two: its plan is the same whatever the thread planned before (see above).
+        let harmonics = (m - 1) / 2;
         let l = (2 * m).next_power_of_two();
-        let (forward, inverse) = with_planner(|p| (p.plan_fft_forward(l), p.plan_fft_inverse(l)));
+        let half = l / 2;
+        let (full, forward, inverse) = with_planner(|p| {
+            (
+                p.plan_fft_forward(l),
+                p.plan_fft_forward(half),
+                p.plan_fft_inverse(half),
+            )
+        });
         // y_j = sum_l t(l - j) x_l = sum_l u(j - l) x_l with u(k) = t(-k): a convolution.
-        let mut spectrum = vec![Complex::new(0.0, 0.0); l];
+        let mut kernel = vec![Complex::new(0.0, 0.0); l];
         for k in 0..m {
             let u = t(-(k as isize));
-            spectrum[k] = Complex::new(u.0, u.1);
+            kernel[k] = Complex::new(u.0, u.1);
             if k > 0 {
                 let u = t(k as isize);
-                spectrum[l - k] = Complex::new(u.0, u.1);
+                kernel[l - k] = Complex::new(u.0, u.1);
             }
         }
+        full.process(&mut kernel);
+        let scale = 1.0 / l as f64;
+        // Real, as u is Hermitian (its imaginary parts are rounding).
+        let even = kernel.iter().step_by(2).map(|c| c.re * scale).collect();
+        let odd = kernel
+            .iter()
+            .skip(1)
+            .step_by(2)
+            .map(|c| c.re * scale)
+            .collect();
+        let back: Vec<Complex<f64>> = (0..=harmonics)
+            .map(|k| {
+                let (s, c) = (PI * k as f64 / half as f64).sin_cos();
+                Complex::new(c, s)
+            })
+            .collect();
+        let i = Complex::new(0.0, 1.0);
+        let up = back.iter().map(|b| 1.0 + i * b.conj()).collect();
+        let down = back.iter().map(|b| 1.0 + i * b).collect();
         let scratch_len = forward
             .get_inplace_scratch_len()
             .max(inverse.get_inplace_scratch_len());
-        let mut scratch = vec![Complex::new(0.0, 0.0); scratch_len];
-        forward.process_with_scratch(&mut spectrum, &mut scratch);
-        let scale = 1.0 / l as f64;
-        spectrum.iter_mut().for_each(|c| *c *= scale);
         Self {
-            m,
-            spectrum,
+            harmonics,
+            even,
+            odd,
+            up,
+            down,
+            back,
             forward,
             inverse,
-            buf: vec![Complex::new(0.0, 0.0); l],
-            scratch,
+            buf: vec![Complex::new(0.0, 0.0); half],
+            scratch: vec![Complex::new(0.0, 0.0); scratch_len],
         }
     }
 
+    /// `out = G v` for harmonics 0..=K, given `v` at harmonics 0..=K (the rest is their
+    /// conjugate).
     fn apply(&mut self, v: &[Cx], out: &mut [Cx]) {
-        self.buf
-            .iter_mut()
-            .for_each(|c| *c = Complex::new(0.0, 0.0));
-        for (b, x) in self.buf.iter_mut().zip(v) {
-            *b = Complex::new(x.0, x.1);
+        let half = self.buf.len();
+        self.buf.fill(Complex::new(0.0, 0.0));
+        for (k, (&(re, im), (up, down))) in v
+            .iter()
+            .zip(self.up.iter().zip(&self.down))
+            .enumerate()
+            .take(self.harmonics + 1)
+        {
+            self.buf[k] = Complex::new(re, im) * up;
+            if k > 0 {
+                self.buf[half - k] = Complex::new(re, -im) * down;
+            }
         }
         self.forward
             .process_with_scratch(&mut self.buf, &mut self.scratch);
-        for (b, s) in self.buf.iter_mut().zip(&self.spectrum) {
-            *b *= *s;
+        for ((z, e), o) in self.buf.iter_mut().zip(&self.even).zip(&self.odd) {
+            *z = Complex::new(z.re * e, z.im * o);
         }
         self.inverse
             .process_with_scratch(&mut self.buf, &mut self.scratch);
-        for (o, b) in out.iter_mut().zip(&self.buf[..self.m]) {
-            *o = (b.re, b.im);
+        for (k, (o, back)) in out.iter_mut().zip(&self.back).enumerate() {
+            let (z, mirror) = (self.buf[k], self.buf[(half - k) % half].conj());
+            let (a, b) = ((z + mirror) * 0.5, (z - mirror) * Complex::new(0.0, -0.5));
+            let y = a + back * b;
+            *o = (y.re, y.im);
         }
     }
 }
 
-/// Solves `G c = b`, `G[j][l] = D(l - j)` (D(-m) = conj D(m)), by conjugate gradients.
+/// Solves `G c = b`, `G[j][l] = D(l - j)` (D(-m) = conj D(m)), by conjugate gradients on the
+/// harmonics 0..=K alone: `b` and so every iterate are conjugate-symmetric (see
+/// [`ToeplitzProduct`]), and the inner products count each harmonic k >= 1 twice.
 fn solve_toeplitz_cg(dirichlet: &[Cx], b: &[Cx], harmonics: usize) -> Vec<Cx> {
     let m = 2 * harmonics + 1;
     let d = |k: isize| -> Cx {
@@ -520,46 +579,73 @@ fn solve_toeplitz_cg(dirichlet: &[Cx], b: &[Cx], harmonics: usize) -> Vec<Cx> {
         }
     };
     let mut toeplitz = ToeplitzProduct::new(m, d);
-    let mut matvec = |v: &[Cx], out: &mut [Cx]| toeplitz.apply(v, out);
-    let dot =
-        |a: &[Cx], b: &[Cx]| -> f64 { a.iter().zip(b).map(|(x, y)| x.0 * y.0 + x.1 * y.1).sum() };
+    let b = &b[harmonics..];
+    let n = harmonics + 1;
     let diag = dirichlet[0].0;
     let mut c: Vec<Cx> = b.iter().map(|v| (v.0 / diag, v.1 / diag)).collect();
-    let mut gc = vec![(0.0, 0.0); m];
-    matvec(&c, &mut gc);
+    let mut gc = vec![(0.0, 0.0); n];
+    toeplitz.apply(&c, &mut gc);
     let mut r: Vec<Cx> = b
         .iter()
         .zip(&gc)
         .map(|(x, y)| (x.0 - y.0, x.1 - y.1))
         .collect();
     let mut p = r.clone();
-    let mut rr = dot(&r, &r);
-    let tol = 1e-24 * dot(b, b).max(f64::MIN_POSITIVE);
-    let mut gp = vec![(0.0, 0.0); m];
+    let mut rr = symmetric_dot(&r, &r);
+    let tol = 1e-24 * symmetric_dot(b, b).max(f64::MIN_POSITIVE);
+    let mut gp = vec![(0.0, 0.0); n];
     for _ in 0..4 * m.min(100) {
         if rr <= tol {
             break;
         }
-        matvec(&p, &mut gp);
-        let pgp = dot(&p, &gp);
+        toeplitz.apply(&p, &mut gp);
+        let pgp = symmetric_dot(&p, &gp);
         if pgp <= 0.0 {
             break;
         }
         let alpha = rr / pgp;
-        for i in 0..m {
-            c[i].0 += alpha * p[i].0;
-            c[i].1 += alpha * p[i].1;
-            r[i].0 -= alpha * gp[i].0;
-            r[i].1 -= alpha * gp[i].1;
+        for ((c, r), (p, gp)) in c.iter_mut().zip(r.iter_mut()).zip(p.iter().zip(&gp)) {
+            c.0 += alpha * p.0;
+            c.1 += alpha * p.1;
+            r.0 -= alpha * gp.0;
+            r.1 -= alpha * gp.1;
         }
-        let rr_new = dot(&r, &r);
+        let rr_new = symmetric_dot(&r, &r);
         let beta = rr_new / rr;
         rr = rr_new;
-        for i in 0..m {
-            p[i] = (r[i].0 + beta * p[i].0, r[i].1 + beta * p[i].1);
+        for (p, r) in p.iter_mut().zip(&r) {
+            *p = (r.0 + beta * p.0, r.1 + beta * p.1);
         }
     }
-    c
+    let mut full = vec![(0.0, 0.0); m];
+    for (k, &v) in c.iter().enumerate() {
+        full[harmonics + k] = v;
+        full[harmonics - k] = if k == 0 { v } else { conj(v) };
+    }
+    full
+}
+
+/// The real inner product of two conjugate-symmetric vectors from their harmonics 0..=K,
+/// in four lanes (a serial sum of 600 terms was a fifth of a short record's fit).
+fn symmetric_dot(a: &[Cx], b: &[Cx]) -> f64 {
+    let term = |x: &Cx, y: &Cx| x.0 * y.0 + x.1 * y.1;
+    let (Some(a0), Some(b0)) = (a.first(), b.first()) else {
+        return 0.0;
+    };
+    let (ca, cb) = (a[1..].chunks_exact(4), b[1..].chunks_exact(4));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| term(x, y))
+        .sum();
+    let mut lanes = [0.0; 4];
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            lanes[k] += term(&x[k], &y[k]);
+        }
+    }
+    term(a0, b0) + 2.0 * (lanes.iter().sum::<f64>() + tail)
 }
 
 #[cfg(test)]
@@ -654,6 +740,58 @@ mod tests {
                 assert!(
                     err < 1e-9 * n as f64,
                     "n {n} m {m}: {re},{im} vs {want_re},{want_im}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_toeplitz_product_equals_the_direct_sum() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        // m = 601: 30 Hz at 20 kHz; 3 the fewest harmonics; 513 just past a power of two.
+        for m in [3, 5, 513, 601] {
+            let k_max = (m - 1) / 2;
+            let d: Vec<Cx> = (0..m)
+                .map(|k| {
+                    let im = if k == 0 {
+                        0.0
+                    } else {
+                        rng.gen_range(-1.0..1.0)
+                    };
+                    (
+                        rng.gen_range(-1.0..1.0) + if k == 0 { m as f64 } else { 0.0 },
+                        im,
+                    )
+                })
+                .collect();
+            let t = |k: isize| {
+                if k >= 0 {
+                    d[k as usize]
+                } else {
+                    conj(d[(-k) as usize])
+                }
+            };
+            let mut v = vec![(0.0, 0.0); m];
+            v[k_max] = (rng.gen_range(-1.0..1.0), 0.0);
+            for k in 1..=k_max {
+                let c = (rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
+                v[k_max + k] = c;
+                v[k_max - k] = conj(c);
+            }
+            let mut got = vec![(0.0, 0.0); k_max + 1];
+            ToeplitzProduct::new(m, t).apply(&v[k_max..], &mut got);
+            for (j, got) in (k_max..m).zip(&got) {
+                let (mut re, mut im) = (0.0, 0.0);
+                for (l, x) in v.iter().enumerate() {
+                    let g = t(l as isize - j as isize);
+                    re += g.0 * x.0 - g.1 * x.1;
+                    im += g.0 * x.1 + g.1 * x.0;
+                }
+                let err = ((got.0 - re).powi(2) + (got.1 - im).powi(2)).sqrt();
+                assert!(
+                    err < 1e-11 * m as f64,
+                    "m {m} j {j}: {got:?} vs ({re}, {im})"
                 );
             }
         }
