@@ -67,16 +67,21 @@ pub fn synchronous_part_in_place(x: &mut [f64], period_samples: f64) -> Option<S
     let mut plan = FitPlan::take(period_samples, n, harmonics);
     let b = plan.chirp.harmonic_projections(x);
     let c = solve_toeplitz_cg(&plan.dirichlet, &b, harmonics);
-    let energy: f64 = {
-        let mean = x.iter().sum::<f64>() / n as f64;
-        x.iter().map(|v| (v - mean) * (v - mean)).sum()
-    };
-    let mut residual = 0.0;
+    // Sums in four lanes: one serial chain of 20,000 adds is 25 us, and a 1 s record took
+    // three per channel.
+    let mean = super::sum(x) / n as f64;
+    let mut lanes = [0.0; 4];
+    for (t, v) in x.iter().enumerate() {
+        lanes[t % 4] += (v - mean) * (v - mean);
+    }
+    let energy: f64 = lanes.iter().sum();
+    let mut lanes = [0.0; 4];
     plan.chirp.synthesise(&c, |t, v| {
         let r = x[t] - v;
-        residual += r * r;
+        lanes[t % 4] += r * r;
         x[t] = v;
     });
+    let residual: f64 = lanes.iter().sum();
     plan.keep();
     let kept = (2 * harmonics + 1) as f64;
     Some(SynchronousFit {
@@ -351,7 +356,7 @@ impl ChirpZ {
         self.inverse
             .process_with_scratch(&mut self.buf, &mut self.scratch);
         let mut b = vec![(0.0, 0.0); 2 * harmonics + 1];
-        b[harmonics] = (x[..n].iter().sum(), 0.0);
+        b[harmonics] = (super::sum(&x[..n]), 0.0);
         for k in 1..=harmonics {
             let v = self.chirp[k].conj() * self.buf[k];
             b[harmonics + k] = (v.re, v.im);
