@@ -176,10 +176,15 @@ async fn white_noise_has_no_mesh_line_and_is_refused() {
 
 /// A healthy 1 s record at `speed_hz` (20 dB) as simulated, and the reply to it sent without
 /// its speed.
-async fn healthy_without_speed(server: &Server, speed_hz: f64, seed: u64) -> (Value, Reply) {
+async fn healthy_without_speed(
+    server: &Server,
+    speed_hz: f64,
+    duration_s: f64,
+    seed: u64,
+) -> (Value, Reply) {
     let record = server
         .simulate(&json!({"crack_depth_mm": 0.0, "seed": seed, "snr_db": 20.0,
-                          "duration_s": 1.0, "speed_hz": speed_hz}))
+                          "duration_s": duration_s, "speed_hz": speed_hz}))
         .await;
     let reply = server
         .post_json("/diagnose", "/diagnose", &with_speed(&record, None))
@@ -192,7 +197,7 @@ async fn a_record_outside_the_searched_speeds_is_refused_not_read_at_a_multiple(
     let server = Server::start(config("speed-outside")).await;
     // The default model searches 20-42 Hz; a healthy 16 Hz record's lines read as a 32 Hz comb
     // (it came back cracked), its odd mesh harmonics halfway between that comb's.
-    let (slow, r) = healthy_without_speed(&server, 16.0, 21).await;
+    let (slow, r) = healthy_without_speed(&server, 16.0, 1.0, 21).await;
     r.assert_problem(422, "halfway between");
     assert_eq!(r.problem_type(), "urn:gearbox-diag:problem:no-mesh-line");
     let likely = |detail: &str| -> f64 {
@@ -203,12 +208,12 @@ async fn a_record_outside_the_searched_speeds_is_refused_not_read_at_a_multiple(
     assert!((likely(detail) / 16.0 - 1.0).abs() < 1e-3, "{detail}");
     // A 12 Hz record reads as a 36 Hz comb (every third mesh harmonic), with nothing halfway:
     // caught by the model's check instead, every window outside the training range.
-    let (_, r) = healthy_without_speed(&server, 12.0, 23).await;
+    let (_, r) = healthy_without_speed(&server, 12.0, 1.0, 23).await;
     r.assert_problem(422, "not credible");
     assert_eq!(r.problem_type(), "urn:gearbox-diag:problem:no-mesh-line");
     // A 50 Hz record's lines are the even harmonics of a 25 Hz comb (it was answered at 25 Hz,
     // averaged over two revolutions, with no warning).
-    let (fast, r) = healthy_without_speed(&server, 50.0, 22).await;
+    let (fast, r) = healthy_without_speed(&server, 50.0, 1.0, 22).await;
     r.assert_problem(422, "multiples of 2");
     assert_eq!(r.problem_type(), "urn:gearbox-diag:problem:no-mesh-line");
     let detail = r.body["detail"].as_str().unwrap();
@@ -226,6 +231,16 @@ async fn a_record_outside_the_searched_speeds_is_refused_not_read_at_a_multiple(
         "{}",
         r.body
     );
+    // One 0.05 s window of it, too short to check for drift and too short for a drift to
+    // smear it into the pattern: refused as well (it was answered at 25 Hz, cracked). A window
+    // inside the range is answered.
+    let (_, r) = healthy_without_speed(&server, 50.0, 0.05, 22).await;
+    r.assert_problem(422, "multiples of 2");
+    let detail = r.body["detail"].as_str().unwrap();
+    assert!((likely(detail) / 50.0 - 1.0).abs() < 1e-2, "{detail}");
+    let (_, r) = healthy_without_speed(&server, 30.0, 0.05, 22).await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    assert_eq!(r.body["shaft_speed"]["source"], "estimated", "{}", r.body);
     // Given, the plant vouches for the speed: an answer, with the warning.
     let r = server.post_json("/diagnose", "/diagnose", &slow).await;
     assert_eq!(r.status, 200, "{}", r.body);

@@ -15,14 +15,15 @@
 //!
 //! A record in which no credible comb of mesh lines is found is refused (`NoMeshLine`, 422):
 //! a verdict at an unverified speed could be confidently wrong. So is a record read from its
-//! lines alone (source `estimated`) that is steady, checked over its parts, and whose lines
-//! fill only every m-th harmonic of the comb found (the lines of a shaft m times faster, once
-//! averaged over m revolutions at a fraction of its speed with no warning), or, for a pinion
-//! of an odd tooth count, stand halfway between them too (a shaft at half the comb's speed):
-//! [`SpeedEstimate::multiple_refusal`]. A given speed the lines confirm, a tachometer's, or a
-//! record too short to check for drift keeps its answer, with that reason as a warning; a
-//! drifting record is order-tracked (its smeared lines can show the pattern at a comb off its
-//! mean speed).
+//! lines alone (source `estimated`) that is steady, checked over its parts or too short to be
+//! checked (under 2 x [`MIN_DRIFT_PART_S`]), and whose lines fill only every m-th harmonic of
+//! the comb found (the lines of a shaft m times faster, once averaged over m revolutions at a
+//! fraction of its speed with no warning), or, for a pinion of an odd tooth count, stand
+//! halfway between them too (a shaft at half the comb's speed):
+//! [`SpeedEstimate::multiple_refusal`]. A given speed the lines confirm or a tachometer's
+//! keeps its answer, with that reason as a warning; a drifting record is order-tracked (its
+//! smeared lines can show the pattern at a comb off its mean speed; a record too short to be
+//! checked is too short for that smear).
 //!
 //! A record whose speed drifts, the mesh lines of its parts (up to four), each searched around
 //! the chosen speed, giving speeds more than [`MAX_SPEED_DRIFT`] apart (a +-2 % fluctuation made
@@ -165,7 +166,10 @@ impl DiagnosisModel {
         let parts = search.parts(chosen.hz);
         let drift = drift_of(&parts);
         if let (Some(reason), None) = (doubt, drift) {
-            if chosen.source == SpeedSource::Estimated && parts.len() >= 2 {
+            // Steady over its parts, or too short for a drift to smear its lines into the
+            // pattern (a 0.05 s window of a 50 Hz shaft read at 25 Hz came back cracked).
+            let steady = parts.len() >= 2 || search.part_count() < 2;
+            if chosen.source == SpeedSource::Estimated && steady {
                 return Err(DiagnoseError::NoMeshLine { reason });
             }
             warnings.push(format!(
@@ -258,13 +262,11 @@ impl Search<'_> {
     /// cut in two. A part without credible mesh lines is left out (the whole record's search has
     /// judged the record).
     fn parts(&self, around_hz: f64) -> Vec<f64> {
-        let n = self.channels.iter().map(|c| c.len()).min().unwrap_or(0);
-        let fit = (n as f64 / (MIN_DRIFT_PART_S * self.fs)).floor() as usize;
-        let count = fit.min(MAX_DRIFT_PARTS);
+        let count = self.part_count();
         if count < 2 {
             return Vec::new();
         }
-        let len = n / count;
+        let len = self.samples() / count;
         (0..count)
             .filter_map(|k| {
                 let parts: Vec<&[f64]> = self
@@ -277,6 +279,17 @@ impl Search<'_> {
                     .map(|e| e.shaft_speed_hz)
             })
             .collect()
+    }
+
+    /// Samples of the shortest channel.
+    fn samples(&self) -> usize {
+        self.channels.iter().map(|c| c.len()).min().unwrap_or(0)
+    }
+
+    /// Parts the drift check cuts the record in (below 2 it is not checked).
+    fn part_count(&self) -> usize {
+        let fit = (self.samples() as f64 / (MIN_DRIFT_PART_S * self.fs)).floor() as usize;
+        fit.min(MAX_DRIFT_PARTS)
     }
 
     /// The tachometer's speed, cross-checked against the mesh lines and the given speed.
