@@ -3,11 +3,12 @@
 //!
 //! The crate is built for baseline x86-64 so that its binary runs on any plant's machine; its
 //! own loops therefore vectorise two doubles wide, while rustfft picks AVX at run time. The
-//! kernels here get the same: [`avx_dispatch!`] wraps a function body so that an AVX copy runs
-//! where the CPU has AVX. Only `avx` is enabled, never `fma`: without fused multiply-adds the
-//! compiler keeps every operation and its order, so both copies give the same bits (the tests
-//! check this with [`portable_only`]), and a model trained on one machine scores the same on
-//! another.
+//! kernels here get the same: `avx_dispatch!` wraps a function body so that an AVX copy runs
+//! where the CPU has AVX. Rust gives the compiler no licence to fuse a multiply and an add or to
+//! reorder a sum (no fast-math flags), so both copies do the same operations in the same order
+//! and give the same bits (the tests check this with [`portable_only`]): a model trained on one
+//! machine scores the same on another. Only `avx` is enabled, not `fma`, to keep it so should
+//! that licence ever come with the feature.
 
 use std::cell::Cell;
 
@@ -18,10 +19,15 @@ thread_local! {
 /// Runs `f` with the kernels of [`avx_dispatch!`] taking their baseline copy on this thread
 /// (to compare the two copies).
 pub fn portable_only<R>(f: impl FnOnce() -> R) -> R {
-    let before = PORTABLE_ONLY.with(|c| c.replace(true));
-    let out = f();
-    PORTABLE_ONLY.with(|c| c.set(before));
-    out
+    /// Restores the thread's setting, also when `f` panics.
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            PORTABLE_ONLY.with(|c| c.set(self.0));
+        }
+    }
+    let _restore = Restore(PORTABLE_ONLY.with(|c| c.replace(true)));
+    f()
 }
 
 /// Whether this thread may run the AVX copies and the CPU has AVX.

@@ -174,8 +174,8 @@ async fn white_noise_has_no_mesh_line_and_is_refused() {
     server.shutdown().await;
 }
 
-/// A healthy 1 s record at `speed_hz` (20 dB) as simulated, and the reply to it sent without
-/// its speed.
+/// A healthy record of `duration_s` at `speed_hz` (20 dB) as simulated, and the reply to it sent
+/// without its speed.
 async fn healthy_without_speed(
     server: &Server,
     speed_hz: f64,
@@ -238,9 +238,16 @@ async fn a_record_outside_the_searched_speeds_is_refused_not_read_at_a_multiple(
     r.assert_problem(422, "multiples of 2");
     let detail = r.body["detail"].as_str().unwrap();
     assert!((likely(detail) / 50.0 - 1.0).abs() < 1e-2, "{detail}");
+    // (A window cannot pin the speed to the 1e-5 the average needs, so the training-range
+    // check may refuse it; the pattern check must not.)
     let (_, r) = healthy_without_speed(&server, 30.0, 0.05, 22).await;
-    assert_eq!(r.status, 200, "{}", r.body);
-    assert_eq!(r.body["shaft_speed"]["source"], "estimated", "{}", r.body);
+    let detail = r.body["detail"].as_str().unwrap_or_default();
+    assert!(
+        r.status == 200 || (r.status == 422 && detail.contains("not credible")),
+        "{}",
+        r.body
+    );
+    assert!(!detail.contains("turning at"), "{}", r.body);
     // Given, the plant vouches for the speed: an answer, with the warning.
     let r = server.post_json("/diagnose", "/diagnose", &slow).await;
     assert_eq!(r.status, 200, "{}", r.body);

@@ -16,7 +16,8 @@
 //! A record in which no credible comb of mesh lines is found is refused (`NoMeshLine`, 422):
 //! a verdict at an unverified speed could be confidently wrong. So is a record read from its
 //! lines alone (source `estimated`) that is steady, checked over its parts or too short to be
-//! checked (under 2 x [`MIN_DRIFT_PART_S`]), and whose lines fill only every m-th harmonic of
+//! checked (under 2 x [`MIN_DRIFT_PART_S`]; a longer one with fewer than two parts of credible
+//! lines gets the warning), and whose lines fill only every m-th harmonic of
 //! the comb found (the lines of a shaft m times faster, once averaged over m revolutions at a
 //! fraction of its speed with no warning), or, for a pinion of an odd tooth count, stand
 //! halfway between them too (a shaft at half the comb's speed):
