@@ -340,7 +340,7 @@ impl ChirpZ {
         }
     }
 
-    /// `b_k = sum_t x[t] exp(-i k w t)` for k = -K..=K, stored at index k + K.
+    /// `b_k = sum_t x[t] exp(-i k w t)` for k = 0..=K (those for -k are their conjugates).
     fn harmonic_projections(&mut self, x: &[f64]) -> Vec<Cx> {
         let (n, harmonics) = (self.n, self.harmonics);
         // b_k = conj(chirp(k)) sum_t [x_t conj(chirp(t))] chirp(k - t).
@@ -355,27 +355,25 @@ impl ChirpZ {
         }
         self.inverse
             .process_with_scratch(&mut self.buf, &mut self.scratch);
-        let mut b = vec![(0.0, 0.0); 2 * harmonics + 1];
-        b[harmonics] = (super::sum(&x[..n]), 0.0);
-        for k in 1..=harmonics {
+        let mut b = Vec::with_capacity(harmonics + 1);
+        b.push((super::sum(&x[..n]), 0.0));
+        b.extend((1..=harmonics).map(|k| {
             let v = self.chirp[k].conj() * self.buf[k];
-            b[harmonics + k] = (v.re, v.im);
-            b[harmonics - k] = (v.re, -v.im);
-        }
+            (v.re, v.im)
+        }));
         b
     }
 
     /// Calls `sink(t, value)` with the fitted series `c0 + 2 Re sum_k c_k exp(i k w t)` (a real
-    /// signal: c_{-k} = conj c_k) at every sample t < n of the record.
+    /// signal: c_{-k} = conj c_k), given `c` for k = 0..=K, at every sample t < n of the record.
     fn synthesise(&mut self, c: &[Cx], mut sink: impl FnMut(usize, f64)) {
-        let (n, harmonics) = (self.n, self.harmonics);
+        let n = self.n;
         let len = self.buf.len();
         // conj(y_t) = conj(chirp(t)) sum_k [conj(c_k) conj(chirp(k))] chirp(t - k), j = t - k in
         // -K..n: the projection kernel reversed, whose spectrum is the kernel's at -f.
         self.buf.fill(Complex::new(0.0, 0.0));
-        for k in 1..=harmonics {
-            let ck = Complex::new(c[harmonics + k].0, -c[harmonics + k].1);
-            self.buf[k] = ck * self.chirp[k].conj();
+        for (k, (&(re, im), chirp)) in c.iter().zip(&self.chirp).enumerate().skip(1) {
+            self.buf[k] = Complex::new(re, -im) * chirp.conj();
         }
         self.forward
             .process_with_scratch(&mut self.buf, &mut self.scratch);
@@ -384,7 +382,7 @@ impl ChirpZ {
         }
         self.inverse
             .process_with_scratch(&mut self.buf, &mut self.scratch);
-        let c0 = c[harmonics].0;
+        let c0 = c[0].0;
         for t in 0..n {
             // y_t = conj of the convolution times chirp(t); only its real part is needed.
             let v = (self.buf[t] * self.chirp[t].conj()).re;
@@ -465,8 +463,6 @@ fn dirichlet_sums(n: usize, w: f64, max_m: usize) -> Vec<Cx> {
 /// plan depended on it, and a dataset's last bits then changed with the thread count,
 /// `tests/learn.rs`).
 struct ToeplitzProduct {
-    /// Harmonics K (the vectors hold 2 K + 1).
-    harmonics: usize,
     /// The kernel's real spectrum at the even bins and at the odd bins, over L.
     even: Vec<f64>,
     odd: Vec<f64>,
@@ -526,7 +522,6 @@ impl ToeplitzProduct {
             .get_inplace_scratch_len()
             .max(inverse.get_inplace_scratch_len());
         Self {
-            harmonics,
             even,
             odd,
             up,
@@ -544,11 +539,7 @@ impl ToeplitzProduct {
     fn apply(&mut self, v: &[Cx], out: &mut [Cx]) {
         let half = self.buf.len();
         self.buf.fill(Complex::new(0.0, 0.0));
-        for (k, (&(re, im), (up, down))) in v
-            .iter()
-            .zip(self.up.iter().zip(&self.down))
-            .enumerate()
-            .take(self.harmonics + 1)
+        for (k, (&(re, im), (up, down))) in v.iter().zip(self.up.iter().zip(&self.down)).enumerate()
         {
             self.buf[k] = Complex::new(re, im) * up;
             if k > 0 {
@@ -572,8 +563,9 @@ impl ToeplitzProduct {
 }
 
 /// Solves `G c = b`, `G[j][l] = D(l - j)` (D(-m) = conj D(m)), by conjugate gradients on the
-/// harmonics 0..=K alone: `b` and so every iterate are conjugate-symmetric (see
-/// [`ToeplitzProduct`]), and the inner products count each harmonic k >= 1 twice.
+/// harmonics 0..=K alone (`b` and `c` hold those): `b` and so every iterate are
+/// conjugate-symmetric (see [`ToeplitzProduct`]), and the inner products count each harmonic
+/// k >= 1 twice.
 fn solve_toeplitz_cg(dirichlet: &[Cx], b: &[Cx], harmonics: usize) -> Vec<Cx> {
     let m = 2 * harmonics + 1;
     let d = |k: isize| -> Cx {
@@ -584,7 +576,6 @@ fn solve_toeplitz_cg(dirichlet: &[Cx], b: &[Cx], harmonics: usize) -> Vec<Cx> {
         }
     };
     let mut toeplitz = ToeplitzProduct::new(m, d);
-    let b = &b[harmonics..];
     let n = harmonics + 1;
     let diag = dirichlet[0].0;
     let mut c: Vec<Cx> = b.iter().map(|v| (v.0 / diag, v.1 / diag)).collect();
@@ -622,12 +613,7 @@ fn solve_toeplitz_cg(dirichlet: &[Cx], b: &[Cx], harmonics: usize) -> Vec<Cx> {
             *p = (r.0 + beta * p.0, r.1 + beta * p.1);
         }
     }
-    let mut full = vec![(0.0, 0.0); m];
-    for (k, &v) in c.iter().enumerate() {
-        full[harmonics + k] = v;
-        full[harmonics - k] = if k == 0 { v } else { conj(v) };
-    }
-    full
+    c
 }
 
 /// The real inner product of two conjugate-symmetric vectors from their harmonics 0..=K,
