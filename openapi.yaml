@@ -741,6 +741,7 @@ components:
         warnings:
           type: array
           items: {type: string}
+          description: 'Why the verdict may be less sure than its probabilities say, in words: the speed corrected or drifting, spikes, features outside the training range, a noisy record (starts `the record is noisy:`, below 7.5 dB estimated SNR), channels ignored. Left out when there are none.'
     DiagnoseBatchResponse:
       type: object
       required: [results]

@@ -1,6 +1,7 @@
-//! Hostile values in a record: samples no sensor reports, a glitch spike inside the bounds, and
-//! a seeded sweep of odd but finite records. Each gets a 422 naming the channel and index, a
-//! warning, or a verdict whose numbers are numbers; never a 500 or a null.
+//! Hostile values in a record: samples no sensor reports, a glitch spike inside the bounds, a
+//! seeded sweep of odd but finite records, and a record too noisy to trust. Each gets a 422
+//! naming the channel and index, a warning, or a verdict whose numbers are numbers; never a 500
+//! or a null.
 
 use serde_json::{json, Value};
 
@@ -131,6 +132,39 @@ async fn a_spike_inside_the_bound_warns_or_is_refused_but_never_reads_as_a_crack
         .iter()
         .all(|w| !w.contains("robust standard deviations"));
     assert!(spike_free, "a cracked record warns of spikes: {}", r.body);
+    server.shutdown().await;
+}
+
+/// The dB figure of a noisy-record warning, if the answer has one.
+fn noisy_snr_db(body: &Value) -> Option<f64> {
+    warnings(body).iter().find_map(|w| {
+        let tail = w.split("the record is noisy:").nth(1)?;
+        let tail = tail.split("stands about ").nth(1)?;
+        tail[..tail.find(' ')?].parse().ok()
+    })
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_noisy_record_is_answered_with_a_warning_that_it_is_noisy() {
+    let server = Server::start(config("plausible-noise")).await;
+    for depth in [0.0, 3.1] {
+        for (snr, seed) in [(5.0, 31), (20.0, 32)] {
+            let noisy = server
+                .simulate(
+                    &json!({"crack_depth_mm": depth, "seed": seed, "snr_db": snr,
+                                  "duration_s": 1.0}),
+                )
+                .await;
+            let r = server.post_json("/diagnose", "/diagnose", &noisy).await;
+            assert_eq!(r.status, 200, "{}", r.body);
+            assert_numbers(&r.body);
+            match noisy_snr_db(&r.body) {
+                // The estimate reads the simulated SNR, whatever the verdict.
+                Some(read) => assert!(snr < 7.5 && (read - snr).abs() < 1.0, "{snr} dB: {read}"),
+                None => assert!(snr > 7.5, "{snr} dB, {depth} mm, no warning: {}", r.body),
+            }
+        }
+    }
     server.shutdown().await;
 }
 

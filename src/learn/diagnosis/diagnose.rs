@@ -13,6 +13,7 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
+use super::noise::noisy_record_warning;
 use super::request::{DiagnoseBody, DiagnoseError, DiagnoseRequest, MAX_BATCH_RECORDS};
 use super::response::{Anomaly, DiagnoseReply, DiagnoseResponse, Timing, Verdict, WindowResult};
 use super::response::{SpeedDrift, SpeedSource};
@@ -112,6 +113,7 @@ impl DiagnosisModel {
         })?;
         let t1 = Instant::now();
         let mut warnings = record.warnings;
+        warnings.extend(noisy_record_warning(&noise));
         if let Some(threshold) = self.healthy_only().map(|h| h.summary.threshold) {
             let scores: Vec<f64> = features
                 .iter()

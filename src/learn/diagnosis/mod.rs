@@ -11,6 +11,8 @@
 //!   record through the model ([`crate::learn::model`]);
 //! - [`speed`](mod@speed): the shaft speed a record is diagnosed at: given, refined, read from its
 //!   mesh lines or from a tachometer channel;
+//! - [`noise`]: the record's noise level from its synchronous average, and the warning a noisy
+//!   record's verdict carries;
 //! - [`rules`]: the verdict rule and the combination of windows, which training and evaluation
 //!   score with too;
 //! - [`response`]: the answer, with the [`Verdict`] of the record and of each window.
@@ -19,6 +21,7 @@
 
 pub mod contract;
 pub mod diagnose;
+pub mod noise;
 pub mod plausibility;
 pub mod request;
 pub mod response;
