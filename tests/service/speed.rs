@@ -303,6 +303,29 @@ async fn a_record_whose_speed_drifts_is_order_tracked_or_refused_never_called_cr
             }
         }
     }
+    // At the low end of the range, with the speed omitted, the whole record's smeared lines
+    // read best as a comb at 3/2 of the speed (every record was refused); its quarters, each
+    // read alone, agree on the speed, and the record is read around theirs.
+    for (depth, expected) in [(0.0, "healthy"), (2.2, "cracked")] {
+        let profile = json!({"kind": "sinusoidal", "relative_amplitude": 0.02, "period_s": 1.0});
+        let body = server
+            .simulate(&json!({"crack_depth_mm": depth, "seed": 1, "snr_db": 20,
+                              "duration_s": 1.0, "speed_hz": 26.5, "speed_profile": profile}))
+            .await;
+        let r = server
+            .post_json("/diagnose", "/diagnose", &with_speed(&body, None))
+            .await;
+        assert_eq!(r.status, 200, "26.5 Hz, {depth} mm: {}", r.body);
+        assert_eq!(
+            r.body["verdict"], expected,
+            "26.5 Hz, {depth} mm: {}",
+            r.body
+        );
+        let hz = r.body["shaft_speed"]["hz"].as_f64().unwrap();
+        assert!((hz / 26.5 - 1.0).abs() < 1e-3, "{}", r.body["shaft_speed"]);
+        let warnings = r.body["warnings"].to_string();
+        assert!(warnings.contains("most of its parts"), "{warnings}");
+    }
     // A fluctuation of +-8 % is more than tracking is trusted with: refused, not diagnosed.
     let wild = json!({"kind": "sinusoidal", "relative_amplitude": 0.08, "period_s": 1.0});
     let body = drifting(&server, wild, 0.0, 50).await;

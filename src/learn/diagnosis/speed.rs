@@ -11,7 +11,10 @@
 //!   the synchronous step (source `given`, or `refined` if that moved it); farther off, the
 //!   record's speed wins, with a warning naming both (source `estimated`);
 //! - **no speed**: the model's trained range widened by 20 % is searched (source `estimated`);
-//!   a model that knows no trained range refuses (`MissingShaftSpeed`) rather than guess.
+//!   a model that knows no trained range refuses (`MissingShaftSpeed`) rather than guess. When
+//!   that speed's parts drift or no comb is credible, and most parts, each searched over the
+//!   range, agree on another speed, the record is searched around theirs, with a warning
+//!   (`Search::read_speed`: a drift smears a long record's lines into a 3/2 comb).
 //!
 //! A record in which no credible comb of mesh lines is found is refused (`NoMeshLine`, 422):
 //! a verdict at an unverified speed could be confidently wrong. So is a record read from its
@@ -135,6 +138,8 @@ impl DiagnosisModel {
             teeth,
         };
         let mut warnings = Vec::new();
+        // The parts' speeds around the chosen one, if choosing measured them already.
+        let mut known_parts = None;
         let (chosen, doubt) = match (record.tachometer_hz, given) {
             (Some(tach), _) => (search.tachometer(tach, given, &mut warnings), None),
             (None, Some(g)) => search.around_given(g, &mut warnings)?,
@@ -149,12 +154,13 @@ impl DiagnosisModel {
                             ),
                         }
                     })?;
-                let e = search.run(prior, None)?;
+                let (e, parts) = search.read_speed(prior, &mut warnings)?;
                 let chosen = ChosenSpeed {
                     hz: e.shaft_speed_hz,
                     source: SpeedSource::Estimated,
                     given_hz: None,
                 };
+                known_parts = Some(parts);
                 (chosen, e.multiple_refusal(prior))
             }
         };
@@ -164,7 +170,7 @@ impl DiagnosisModel {
                 pinion_teeth: teeth,
             });
         }
-        let parts = search.parts(chosen.hz);
+        let parts = known_parts.unwrap_or_else(|| search.parts(chosen.hz));
         let drift = drift_of(&parts);
         if let (Some(reason), None) = (doubt, drift) {
             // Steady over its parts, or too short for a drift to smear its lines into the
@@ -258,6 +264,70 @@ impl Search<'_> {
         })
     }
 
+    /// The speed read from a record sent without one (`prior`: the model's widened range), with
+    /// its parts' speeds around it ([`Self::parts`]).
+    ///
+    /// The whole record's comb, unless the record drifts (its parts disagree) or holds no
+    /// credible comb, and a majority of its parts, each searched over the whole range, agree on
+    /// a speed more than [`MAX_TRACKED_DRIFT`] from that comb's: then the whole record is
+    /// searched around theirs, with a warning. A drift smears a record's lines, the higher
+    /// harmonics most, and a comb at 3/2 of the speed (its every other harmonic on every third
+    /// mesh line) then often won over a drifting record at the low end of the range, which was
+    /// refused; a part holds a quarter of the drift, so its lines stand sharper.
+    fn read_speed(
+        &self,
+        prior: SpeedPrior,
+        warnings: &mut Vec<String>,
+    ) -> Result<(SpeedEstimate, Vec<f64>), DiagnoseError> {
+        let whole = self.run(prior, None);
+        let whole_parts = whole.as_ref().ok().map(|e| self.parts(e.shaft_speed_hz));
+        if let (Ok(e), Some(parts)) = (&whole, &whole_parts) {
+            if drift_of(parts).is_none() {
+                return Ok((*e, whole_parts.unwrap_or_default()));
+            }
+        }
+        let agreed = self.parts_agree(prior).filter(|hz| match &whole {
+            Ok(e) => relative(e.shaft_speed_hz, *hz) > MAX_TRACKED_DRIFT,
+            Err(_) => true,
+        });
+        let Some(agreed_hz) = agreed else {
+            let e = whole?;
+            return Ok((e, whole_parts.unwrap_or_default()));
+        };
+        let Ok(around) = self.run(SpeedPrior::Given(agreed_hz), None) else {
+            let e = whole?;
+            return Ok((e, whole_parts.unwrap_or_default()));
+        };
+        let from_whole = match &whole {
+            Ok(e) => format!("a comb at {:.4} Hz", e.shaft_speed_hz),
+            Err(_) => "no credible comb".to_owned(),
+        };
+        warnings.push(format!(
+            "the whole record's mesh lines gave {from_whole}, but most of its parts, each read \
+             alone, agree on about {agreed_hz:.4} Hz (a drifting speed smears a long record's \
+             lines); the record was read around their speed, at {:.4} Hz",
+            around.shaft_speed_hz
+        ));
+        Ok((around, self.parts(around.shaft_speed_hz)))
+    }
+
+    /// The speed a majority of the record's parts agree on, each searched with `prior`: the
+    /// mean of those within [`MAX_TRACKED_DRIFT`] / 2 of the parts' median; `None` for a record
+    /// too short to cut in two, or when no majority agrees.
+    fn parts_agree(&self, prior: SpeedPrior) -> Option<f64> {
+        let count = self.part_count();
+        let speeds: Vec<f64> = (0..count)
+            .filter_map(|k| self.part_speed(k, prior))
+            .collect();
+        let median = super::rules::median(speeds.clone());
+        let agreeing: Vec<f64> = speeds
+            .into_iter()
+            .filter(|s| relative(*s, median) <= 0.5 * MAX_TRACKED_DRIFT)
+            .collect();
+        (count >= 2 && agreeing.len() >= 2 && 2 * agreeing.len() > count)
+            .then(|| agreeing.iter().sum::<f64>() / agreeing.len() as f64)
+    }
+
     /// The refined mesh-line speeds of the record's parts (up to [`MAX_DRIFT_PARTS`] of at least
     /// [`MIN_DRIFT_PART_S`]), each searched around `around_hz`; empty for a record too short to
     /// cut in two. A part without credible mesh lines is left out (the whole record's search has
@@ -267,19 +337,23 @@ impl Search<'_> {
         if count < 2 {
             return Vec::new();
         }
-        let len = self.samples() / count;
         (0..count)
-            .filter_map(|k| {
-                let parts: Vec<&[f64]> = self
-                    .channels
-                    .iter()
-                    .map(|c| &c[k * len..(k + 1) * len])
-                    .collect();
-                estimate_shaft_speed(&parts, self.fs, self.teeth, SpeedPrior::Given(around_hz))
-                    .ok()
-                    .map(|e| e.shaft_speed_hz)
-            })
+            .filter_map(|k| self.part_speed(k, SpeedPrior::Given(around_hz)))
             .collect()
+    }
+
+    /// The refined mesh-line speed of part `k` of [`Self::part_count`], searched with `prior`;
+    /// `None` if it holds no credible lines.
+    fn part_speed(&self, k: usize, prior: SpeedPrior) -> Option<f64> {
+        let len = self.samples() / self.part_count();
+        let part: Vec<&[f64]> = self
+            .channels
+            .iter()
+            .map(|c| &c[k * len..(k + 1) * len])
+            .collect();
+        estimate_shaft_speed(&part, self.fs, self.teeth, prior)
+            .ok()
+            .map(|e| e.shaft_speed_hz)
     }
 
     /// Samples of the shortest channel.
