@@ -260,7 +260,8 @@ pub struct ChannelNoise {
     pub shaft_speed_hz: f64,
     /// Revolutions averaged.
     pub revolutions: f64,
-    /// Energy outside the synchronous part over the record's energy (the noise level).
+    /// Energy outside the synchronous part over the record's energy about its mean (the noise
+    /// level).
     pub asynchronous_fraction: f64,
     /// Power per sample of the noise left in the averaged record outside the mesh harmonics,
     /// i.e. the noise's expected share of a window's mesh-synchronous residual.

@@ -18,6 +18,7 @@ use axum::Json;
 
 use super::models::ModelQuery;
 use super::{body, AppError, AppState};
+use crate::learn::diagnosis::noise::is_noisy;
 use crate::learn::{DiagnoseBody, DiagnoseReply, DiagnoseResponse, DiagnosisModel};
 
 /// The routes of this module.
@@ -81,9 +82,10 @@ async fn diagnose(
         })
         .await??;
     let mut count = |r: &DiagnoseResponse| {
+        let noisy = r.averaged_snr_db.is_some_and(is_noisy);
         state
             .metrics
-            .observe_diagnosis(r.verdict.as_str(), r.timing.windows)
+            .observe_diagnosis(r.verdict.as_str(), r.timing.windows, noisy)
     };
     match &reply {
         DiagnoseReply::Single(r) => count(r),

@@ -48,6 +48,7 @@ pub struct Metrics {
     requests: Mutex<BTreeMap<RequestKey, Histogram>>,
     diagnoses: Mutex<BTreeMap<String, u64>>,
     windows: Mutex<u64>,
+    noisy: Mutex<u64>,
     jobs: Mutex<BTreeMap<&'static str, u64>>,
     started: Instant,
 }
@@ -75,6 +76,7 @@ impl Default for Metrics {
             requests: Mutex::default(),
             diagnoses: Mutex::default(),
             windows: Mutex::default(),
+            noisy: Mutex::default(),
             jobs: Mutex::default(),
             started: Instant::now(),
         }
@@ -95,12 +97,13 @@ impl Metrics {
             .observe(took.as_secs_f64());
     }
 
-    /// Counts one diagnosed record by verdict, and its windows.
-    pub fn observe_diagnosis(&self, verdict: &str, windows: usize) {
+    /// Counts one diagnosed record by verdict, its windows, and whether it was warned as noisy.
+    pub fn observe_diagnosis(&self, verdict: &str, windows: usize, noisy: bool) {
         *lock(&self.diagnoses)
             .entry(verdict.to_string())
             .or_default() += 1;
         *lock(&self.windows) += windows as u64;
+        *lock(&self.noisy) += u64::from(noisy);
     }
 
     /// Counts a retrain job reaching a final state.
@@ -153,6 +156,13 @@ impl Metrics {
             "gearbox_diagnosed_windows_total {}",
             *lock(&self.windows)
         )?;
+        writeln!(
+            out,
+            "# HELP gearbox_noisy_records_total Diagnosed records warned as noisy (SNR after \
+             averaging below 22.5 dB): a rising share points at a failing sensor or mounting."
+        )?;
+        writeln!(out, "# TYPE gearbox_noisy_records_total counter")?;
+        writeln!(out, "gearbox_noisy_records_total {}", *lock(&self.noisy))?;
         Ok(())
     }
 

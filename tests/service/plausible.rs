@@ -135,11 +135,11 @@ async fn a_spike_inside_the_bound_warns_or_is_refused_but_never_reads_as_a_crack
     server.shutdown().await;
 }
 
-/// The dB figure of a noisy-record warning, if the answer has one.
+/// The per-sample dB figure of a noisy-record warning, if the answer has one.
 fn noisy_snr_db(body: &Value) -> Option<f64> {
     warnings(body).iter().find_map(|w| {
         let tail = w.split("the record is noisy:").nth(1)?;
-        let tail = tail.split("stands about ").nth(1)?;
+        let tail = tail.split(" channel is ").nth(1)?;
         tail[..tail.find(' ')?].parse().ok()
     })
 }
@@ -147,24 +147,42 @@ fn noisy_snr_db(body: &Value) -> Option<f64> {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_noisy_record_is_answered_with_a_warning_that_it_is_noisy() {
     let server = Server::start(config("plausible-noise")).await;
+    // (duration, SNR, warned): what decides is the SNR after averaging, so a 4 s record at
+    // 5 dB (four times the revolutions of a 1 s one) is not warned.
+    let cases = [(1.0, 5.0, true), (1.0, 20.0, false), (4.0, 5.0, false)];
     for depth in [0.0, 3.1] {
-        for (snr, seed) in [(5.0, 31), (20.0, 32)] {
+        for (i, (duration_s, snr, warned)) in cases.into_iter().enumerate() {
             let noisy = server
                 .simulate(
-                    &json!({"crack_depth_mm": depth, "seed": seed, "snr_db": snr,
-                                  "duration_s": 1.0}),
+                    &json!({"crack_depth_mm": depth, "seed": 31 + i, "snr_db": snr,
+                                  "duration_s": duration_s}),
                 )
                 .await;
             let r = server.post_json("/diagnose", "/diagnose", &noisy).await;
-            assert_eq!(r.status, 200, "{}", r.body);
+            let what = format!("{duration_s} s at {snr} dB, {depth} mm");
+            assert_eq!(r.status, 200, "{what}: {}", r.body);
             assert_numbers(&r.body);
+            // The estimate reads the simulated SNR (20 dB records read 14-20 dB: their
+            // asynchronous vibration counts as noise), and averaging adds 15 dB per 1 s.
+            let read = r.body["snr_db"].as_f64().unwrap();
+            let averaged = r.body["averaged_snr_db"].as_f64().unwrap();
+            assert!(read > snr - 7.0 && read < snr + 1.0, "{what}: {read}");
+            let gain = averaged - read;
+            let want = 10.0 * (30.0f64 * duration_s).log10();
+            assert!((gain - want).abs() < 1.5, "{what}: {read} -> {averaged}");
             match noisy_snr_db(&r.body) {
-                // The estimate reads the simulated SNR, whatever the verdict.
-                Some(read) => assert!(snr < 7.5 && (read - snr).abs() < 1.0, "{snr} dB: {read}"),
-                None => assert!(snr > 7.5, "{snr} dB, {depth} mm, no warning: {}", r.body),
+                Some(figure) => {
+                    assert!(warned, "{what}: {}", r.body);
+                    assert!((figure - read).abs() < 0.05, "{figure} vs {read}");
+                }
+                None => assert!(!warned, "{what}, no warning: {}", r.body),
             }
         }
     }
+    // Both 1 s records at 5 dB were counted as noisy, no other.
+    let metrics = server.get("/metrics").await;
+    let text = metrics.body.as_str().unwrap();
+    assert!(text.contains("gearbox_noisy_records_total 2\n"), "{text}");
     server.shutdown().await;
 }
 

@@ -13,7 +13,7 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use super::noise::noisy_record_warning;
+use super::noise::{noisy_record_warning, record_snr};
 use super::request::{DiagnoseBody, DiagnoseError, DiagnoseRequest, MAX_BATCH_RECORDS};
 use super::response::{Anomaly, DiagnoseReply, DiagnoseResponse, Timing, Verdict, WindowResult};
 use super::response::{SpeedDrift, SpeedSource};
@@ -114,6 +114,7 @@ impl DiagnosisModel {
         let t1 = Instant::now();
         let mut warnings = record.warnings;
         warnings.extend(noisy_record_warning(&noise));
+        let snr = record_snr(&noise);
         if let Some(threshold) = self.healthy_only().map(|h| h.summary.threshold) {
             let scores: Vec<f64> = features
                 .iter()
@@ -123,6 +124,8 @@ impl DiagnosisModel {
                 self.combine_scores(&features, &scores, threshold, &warnings, contract.window_s);
             return Ok(DiagnoseResponse {
                 shaft_speed: chosen.map(|c| c.used(&noise, record.drift)),
+                snr_db: snr.map(|s| s.snr_db),
+                averaged_snr_db: snr.map(|s| s.averaged_snr_db),
                 timing: Timing {
                     windows: scores.len(),
                     feature_us: (t1 - t0).as_micros() as u64,
@@ -150,6 +153,8 @@ impl DiagnosisModel {
         let t2 = Instant::now();
         Ok(DiagnoseResponse {
             shaft_speed: chosen.map(|c| c.used(&noise, record.drift)),
+            snr_db: snr.map(|s| s.snr_db),
+            averaged_snr_db: snr.map(|s| s.averaged_snr_db),
             timing: Timing {
                 windows: predictions.len(),
                 feature_us: (t1 - t0).as_micros() as u64,
@@ -201,6 +206,8 @@ impl DiagnosisModel {
             model: self.model_ref(),
             timing: Timing::default(),
             warnings: warnings.to_vec(),
+            snr_db: None,
+            averaged_snr_db: None,
         }
     }
 
@@ -264,6 +271,8 @@ impl DiagnosisModel {
             model: self.model_ref(),
             timing: Timing::default(),
             warnings: warnings.to_vec(),
+            snr_db: None,
+            averaged_snr_db: None,
         }
     }
 

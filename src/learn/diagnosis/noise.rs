@@ -2,60 +2,96 @@
 //! verdict carries.
 //!
 //! The synchronous fit ([`crate::features::synchronous`]) splits each channel into the part
-//! periodic in the pinion's revolution and the rest: sensor noise, and other shafts' vibration.
-//! The rest's power per degree of freedom left by the fit is the noise's, so the channel's SNR
-//! is (power - noise power) / noise power. On a periodic signal in white noise the estimate is
-//! within about half a decibel of the truth from 5 to 20 dB on a 1 s record (unit test below);
-//! vibration of other shafts counts as noise, so it errs towards warning.
+//! periodic in the pinion's revolution and the rest: sensor noise, other shafts' vibration, and
+//! whatever a speed that is off leaves unaveraged. The rest's power per degree of freedom the fit
+//! leaves is the noise's, so the channel's SNR per sample is (power - noise power) / noise power.
+//! On a periodic signal in white noise it is within half a decibel of the truth from 5 to 20 dB
+//! on a 1 s record (unit test below). Other shafts' vibration reads as noise (too low a figure);
+//! noise that is not white, such as an anti-alias filter's, reads up to about 1.5 dB too high on
+//! a single window.
 //!
-//! Why warn: on fresh simulated 1 s records at 5 dB the default model called about two healthy
-//! records in five cracked, at 10 dB fewer than one in ten (`docs/evaluation.md`, section 8,
-//! which gives the command). The verdict is still given, with the warning that says how to get
-//! a firmer one: a longer record averages more revolutions and lowers the noise.
+//! The verdict reads the averaged record, whose noise the fit has cut to the 2 K + 1 of n degrees
+//! of freedom it keeps (0.9 / R of them, R revolutions): what decides is the SNR after averaging,
+//! the per-sample SNR times R / 0.9. Why warn below [`NOISY_AVERAGED_SNR_DB`]: on fresh simulated
+//! 1 s records (about 30 revolutions, so 15 dB of averaging) at 5 dB the default model called two
+//! healthy records in five cracked, at 10 dB fewer than one in ten (`docs/evaluation.md`, section
+//! 8, which gives the command), while 4 s records at 5 dB (21 dB of averaging) scored 97-98 %,
+//! and single windows (2 dB of averaging) are unreliable already at 20 dB (section 4). The verdict is
+//! still given, with the warning that says how to get a firmer one.
 
 use crate::features::synchronous::MAX_HARMONIC_FRACTION;
 use crate::features::ChannelNoise;
 
-/// Estimated SNR (dB) below which a record's verdict carries [`noisy_record_warning`]: halfway
-/// between 5 and 10 dB, which the estimate tells apart, and where the default model's false
-/// alarms on healthy 1 s records rise several-fold.
-pub const NOISY_RECORD_SNR_DB: f64 = 7.5;
+/// SNR after averaging (dB) below which a record's verdict carries [`noisy_record_warning`]:
+/// between a 1 s record at 5 dB (about 20 dB averaged) and one at 10 dB (about 25 dB), below a
+/// 4 s record at 5 dB (about 26 dB). A single window at 20 dB reads about 22 dB, at the
+/// threshold: windows sent alone are unreliable from 20 dB on anyway (send records).
+pub const NOISY_AVERAGED_SNR_DB: f64 = 22.5;
 
-/// A channel's estimated SNR, dB, from its synchronous fit (`None` if it was not averaged).
+/// Highest SNR reported, dB: a record without noise (a perfectly periodic one) reads as this,
+/// so the figure stays a JSON number.
+pub const MAX_SNR_DB: f64 = 120.0;
+
+/// How noisy one averaged channel is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChannelSnr {
+    /// SNR per sample, dB (at most [`MAX_SNR_DB`]): the sensor chain's.
+    pub snr_db: f64,
+    /// SNR of the averaged record, dB (at most [`MAX_SNR_DB`]): what the features see.
+    pub averaged_snr_db: f64,
+    /// Revolutions averaged.
+    pub revolutions: f64,
+}
+
+/// A channel's SNR from its synchronous fit (`None` if it was not averaged).
 ///
 /// The fit keeps 2 K + 1 of the record's n = R P degrees of freedom, K = 0.45 P to within one
-/// (P the revolution in samples, R the revolutions), so 0.9 / R of them.
-pub fn channel_snr_db(noise: &ChannelNoise) -> Option<f64> {
+/// (P the revolution in samples), so 0.9 / R of them.
+pub fn channel_snr(noise: &ChannelNoise) -> Option<ChannelSnr> {
     let a = noise.asynchronous_fraction;
-    let free = 1.0 - 2.0 * MAX_HARMONIC_FRACTION / noise.revolutions;
+    let kept = 2.0 * MAX_HARMONIC_FRACTION / noise.revolutions;
+    let free = 1.0 - kept;
     if !(a.is_finite() && a >= 0.0 && free > 0.0) {
         return None;
     }
-    if a == 0.0 {
-        return Some(f64::INFINITY);
-    }
     // power / noise power - 1, both per sample: (residual / (a n)) / (residual / (free n)).
-    let snr = free / a - 1.0;
-    Some(10.0 * snr.max(1e-6).log10())
+    let snr = if a == 0.0 {
+        f64::INFINITY
+    } else {
+        free / a - 1.0
+    };
+    let db = |ratio: f64| (10.0 * ratio.max(1e-6).log10()).min(MAX_SNR_DB);
+    Some(ChannelSnr {
+        snr_db: db(snr),
+        averaged_snr_db: db(snr / kept),
+        revolutions: noise.revolutions,
+    })
 }
 
-/// The SNR of the record's noisiest averaged channel, dB.
-pub fn record_snr_db(noise: &[ChannelNoise]) -> Option<f64> {
+/// The record's noisiest averaged channel (lowest SNR after averaging).
+pub fn record_snr(noise: &[ChannelNoise]) -> Option<ChannelSnr> {
     noise
         .iter()
-        .filter_map(channel_snr_db)
-        .min_by(f64::total_cmp)
+        .filter_map(channel_snr)
+        .min_by(|a, b| a.averaged_snr_db.total_cmp(&b.averaged_snr_db))
 }
 
-/// The warning for a record noisier than [`NOISY_RECORD_SNR_DB`], if it is.
+/// Whether a record of this SNR after averaging (dB) gets [`noisy_record_warning`].
+pub fn is_noisy(averaged_snr_db: f64) -> bool {
+    averaged_snr_db < NOISY_AVERAGED_SNR_DB
+}
+
+/// The warning for a record noisier than [`NOISY_AVERAGED_SNR_DB`] once averaged, if it is.
 pub fn noisy_record_warning(noise: &[ChannelNoise]) -> Option<String> {
-    let snr = record_snr_db(noise).filter(|s| *s < NOISY_RECORD_SNR_DB)?;
+    let snr = record_snr(noise).filter(|s| is_noisy(s.averaged_snr_db))?;
     Some(format!(
-        "the record is noisy: the shaft-synchronous part of its noisiest channel stands about \
-         {snr:.1} dB above the rest (noise, or other shafts' vibration); at such noise healthy \
-         records are often called cracked and small cracks missed, so confirm the verdict with \
-         a longer record (averaging more revolutions lowers the noise) or a sensor nearer the \
-         mesh"
+        "the record is noisy: the shaft-synchronous part of its noisiest channel is {:.1} dB \
+         above the rest per sample and {:.1} dB once averaged over its {:.1} revolutions (the \
+         rest: sensor noise, other shafts' vibration, or a speed that is off); verdicts at such \
+         noise are unreliable, healthy records often taken for damaged ones and small cracks \
+         missed: a longer record (more revolutions) or a sensor nearer the mesh gives a firmer \
+         one",
+        snr.snr_db, snr.averaged_snr_db, snr.revolutions
     ))
 }
 
@@ -103,7 +139,7 @@ mod tests {
             let tolerance = if samples < 5000 { 1.5 } else { 0.5 };
             for (i, snr) in [5.0, 10.0, 20.0].into_iter().enumerate() {
                 let noise = averaged(samples, period, snr, i as u64);
-                let got = channel_snr_db(&noise).unwrap();
+                let got = channel_snr(&noise).unwrap().snr_db;
                 assert!(
                     (got - snr).abs() < tolerance,
                     "{samples} samples, period {period}: {snr} dB read as {got}"
@@ -113,19 +149,34 @@ mod tests {
     }
 
     #[test]
-    fn only_a_record_noisier_than_the_threshold_is_warned() {
+    fn only_a_record_noisy_once_averaged_is_warned() {
+        // A 1 s record at 20 dB and at 5 dB (30 revolutions: 15 dB of averaging), a single
+        // window at 15 dB (1.5 revolutions: 2 dB).
         let quiet = averaged(20_000, 666.7, 20.0, 1);
         let noisy = averaged(20_000, 666.7, 5.0, 2);
+        let window = averaged(1000, 666.7, 15.0, 3);
+        let snr = channel_snr(&noisy).unwrap();
+        let gain = snr.averaged_snr_db - snr.snr_db;
+        assert!(
+            (gain - 10.0 * (30.0f64 / 0.9).log10()).abs() < 0.05,
+            "{snr:?}"
+        );
         assert!(noisy_record_warning(&[quiet]).is_none());
         let warning = noisy_record_warning(&[quiet, noisy]).unwrap();
         assert!(warning.contains("the record is noisy"), "{warning}");
+        assert_eq!(record_snr(&[quiet, noisy]), Some(snr));
+        assert!(noisy_record_warning(&[window]).is_some());
         // Not averaged (no revolutions): nothing is claimed.
-        assert_eq!(record_snr_db(&[ChannelNoise::default()]), None);
+        assert_eq!(record_snr(&[ChannelNoise::default()]), None);
         assert!(noisy_record_warning(&[]).is_none());
         let periodic = ChannelNoise {
             revolutions: 30.0,
             ..ChannelNoise::default()
         };
-        assert_eq!(channel_snr_db(&periodic), Some(f64::INFINITY));
+        let perfect = channel_snr(&periodic).unwrap();
+        assert_eq!(
+            (perfect.snr_db, perfect.averaged_snr_db),
+            (MAX_SNR_DB, MAX_SNR_DB)
+        );
     }
 }

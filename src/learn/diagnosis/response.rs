@@ -186,4 +186,12 @@ pub struct DiagnoseResponse {
     /// Notes: ignored channels or samples, resampling, operating point outside training.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+    /// Estimated SNR per sample of the noisiest channel the model averaged, dB: its
+    /// shaft-synchronous part over the rest ([`super::noise`]); absent when it averages none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub snr_db: Option<f64>,
+    /// The same channel's SNR once averaged over the record's revolutions, dB: what the
+    /// features see; below [`super::noise::NOISY_AVERAGED_SNR_DB`] the record is warned noisy.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub averaged_snr_db: Option<f64>,
 }

@@ -13,11 +13,12 @@
 //! - **no speed**: the model's trained range widened by 20 % is searched (source `estimated`);
 //!   a model that knows no trained range refuses (`MissingShaftSpeed`) rather than guess. When
 //!   that speed's parts drift or no comb is credible, and most parts, each searched over the
-//!   range, agree on another speed, the record is searched around theirs, with a warning
+//!   range, agree on another speed, a drifting record is searched near theirs, with a warning
 //!   (`Search::read_speed`: a drift smears a long record's lines into a 3/2 comb).
 //!
-//! A record in which no credible comb of mesh lines is found is refused (`NoMeshLine`, 422):
-//! a verdict at an unverified speed could be confidently wrong. So is a record read from its
+//! A record in which no credible comb of mesh lines is found is refused (`NoMeshLine`, 422;
+//! a drifting one sent without its speed may be read from its parts, above): a verdict at an
+//! unverified speed could be confidently wrong. So is a record read from its
 //! lines alone (source `estimated`) that is steady, checked over its parts or too short to be
 //! checked (under 2 x [`MIN_DRIFT_PART_S`]; a longer one with fewer than two parts of credible
 //! lines gets the warning), and whose lines fill only every m-th harmonic of
@@ -270,7 +271,9 @@ impl Search<'_> {
     /// The whole record's comb, unless the record drifts (its parts disagree) or holds no
     /// credible comb, and a majority of its parts, each searched over the whole range, agree on
     /// a speed more than [`MAX_TRACKED_DRIFT`] from that comb's: then the whole record is
-    /// searched around theirs, with a warning. A drift smears a record's lines, the higher
+    /// searched within half that of theirs, with a warning, if a credible comb is found there
+    /// (and, where the whole range held none, the record drifts around it); a steady record
+    /// is read as before. A drift smears a record's lines, the higher
     /// harmonics most, and a comb at 3/2 of the speed (its every other harmonic on every third
     /// mesh line) then often won over a drifting record at the low end of the range, which was
     /// refused; a part holds a quarter of the drift, so its lines stand sharper.
@@ -294,7 +297,22 @@ impl Search<'_> {
             let e = whole?;
             return Ok((e, whole_parts.unwrap_or_default()));
         };
-        let Ok(around) = self.run(SpeedPrior::Given(agreed_hz), None) else {
+        // Within the range searched, near the parts' speed; kept only if it lands there and,
+        // for a record in which the whole range held no credible comb, if the record drifts
+        // (a steady one keeps its refusal: parts hold a quarter of a line's prominence each).
+        let (lo_hz, hi_hz) = prior.range_hz();
+        let half = 0.5 * MAX_TRACKED_DRIFT;
+        let near = SpeedPrior::Range {
+            lo_hz: lo_hz.max(agreed_hz * (1.0 - half)),
+            hi_hz: hi_hz.min(agreed_hz * (1.0 + half)),
+        };
+        let around = self
+            .run(near, None)
+            .ok()
+            .filter(|e| relative(e.shaft_speed_hz, agreed_hz) <= half)
+            .map(|e| (e, self.parts(e.shaft_speed_hz)))
+            .filter(|(_, parts)| whole.is_ok() || drift_of(parts).is_some());
+        let Some((around, parts)) = around else {
             let e = whole?;
             return Ok((e, whole_parts.unwrap_or_default()));
         };
@@ -305,10 +323,11 @@ impl Search<'_> {
         warnings.push(format!(
             "the whole record's mesh lines gave {from_whole}, but most of its parts, each read \
              alone, agree on about {agreed_hz:.4} Hz (a drifting speed smears a long record's \
-             lines); the record was read around their speed, at {:.4} Hz",
+             lines, the higher harmonics most); the record was read near their speed, at \
+             {:.4} Hz",
             around.shaft_speed_hz
         ));
-        Ok((around, self.parts(around.shaft_speed_hz)))
+        Ok((around, parts))
     }
 
     /// The speed a majority of the record's parts agree on, each searched with `prior`: the
@@ -316,6 +335,9 @@ impl Search<'_> {
     /// too short to cut in two, or when no majority agrees.
     fn parts_agree(&self, prior: SpeedPrior) -> Option<f64> {
         let count = self.part_count();
+        if count < 2 {
+            return None;
+        }
         let speeds: Vec<f64> = (0..count)
             .filter_map(|k| self.part_speed(k, prior))
             .collect();
@@ -324,7 +346,7 @@ impl Search<'_> {
             .into_iter()
             .filter(|s| relative(*s, median) <= 0.5 * MAX_TRACKED_DRIFT)
             .collect();
-        (count >= 2 && agreeing.len() >= 2 && 2 * agreeing.len() > count)
+        (agreeing.len() >= 2 && 2 * agreeing.len() > count)
             .then(|| agreeing.iter().sum::<f64>() / agreeing.len() as f64)
     }
 
