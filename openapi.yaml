@@ -741,15 +741,17 @@ components:
         warnings:
           type: array
           items: {type: string}
-          description: 'Why the verdict may be less sure than its probabilities say, in words: the speed corrected or drifting, spikes, features outside the training range, a noisy record (starts `the record is noisy:`, below 22.5 dB SNR after averaging), channels ignored. Left out when there are none.'
+          description: 'Why the verdict may be less sure than its probabilities say, in words: the speed corrected or drifting, spikes, features outside the training range, a noisy record (starts `the record is noisy:`, below 22.5 dB SNR after averaging, 4 revolutions or more), channels ignored. Left out when there are none.'
         snr_db:
           type: number
+          minimum: -60
           maximum: 120
-          description: 'Estimated SNR per sample of the noisiest channel the model averaged, dB: its shaft-synchronous part over the rest (sensor noise, other shafts). 120 for a record without noise. Absent when the model averages no channel.'
+          description: 'Estimated SNR per sample of the noisiest channel the model averaged, dB: its shaft-synchronous part over the rest (sensor noise, other shafts). 120 for a record without noise. Absent when the model averages no channel (no synchronous average, or a record under 1.2 revolutions).'
         averaged_snr_db:
           type: number
+          minimum: -60
           maximum: 120
-          description: 'The same channel''s SNR once averaged over the record''s revolutions (about R / 0.9 times the per-sample one), dB: what the features see. Below 22.5 the record gets the noisy-record warning.'
+          description: 'The same channel''s SNR once averaged over the record''s R revolutions, dB: the per-sample one plus 10 log10(R / 0.9), what the features see. Below 22.5, over 4 revolutions or more, the record gets the noisy-record warning.'
     DiagnoseBatchResponse:
       type: object
       required: [results]

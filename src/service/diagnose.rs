@@ -18,7 +18,7 @@ use axum::Json;
 
 use super::models::ModelQuery;
 use super::{body, AppError, AppState};
-use crate::learn::diagnosis::noise::is_noisy;
+use crate::learn::diagnosis::noise::NOISY_WARNING_START;
 use crate::learn::{DiagnoseBody, DiagnoseReply, DiagnoseResponse, DiagnosisModel};
 
 /// The routes of this module.
@@ -82,7 +82,10 @@ async fn diagnose(
         })
         .await??;
     let mut count = |r: &DiagnoseResponse| {
-        let noisy = r.averaged_snr_db.is_some_and(is_noisy);
+        let noisy = r
+            .warnings
+            .iter()
+            .any(|w| w.starts_with(NOISY_WARNING_START));
         state
             .metrics
             .observe_diagnosis(r.verdict.as_str(), r.timing.windows, noisy)

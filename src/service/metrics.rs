@@ -14,6 +14,8 @@ use axum::extract::{MatchedPath, Request, State};
 use axum::middleware::Next;
 use axum::response::Response;
 
+use crate::learn::diagnosis::noise::NOISY_AVERAGED_SNR_DB;
+
 /// Upper bounds of the latency buckets, seconds.
 const LATENCY_BUCKETS_S: [f64; 14] = [
     0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0,
@@ -159,7 +161,8 @@ impl Metrics {
         writeln!(
             out,
             "# HELP gearbox_noisy_records_total Diagnosed records warned as noisy (SNR after \
-             averaging below 22.5 dB): a rising share points at a failing sensor or mounting."
+             averaging below {NOISY_AVERAGED_SNR_DB} dB): a rising share points at a failing \
+             sensor or mounting."
         )?;
         writeln!(out, "# TYPE gearbox_noisy_records_total counter")?;
         writeln!(out, "gearbox_noisy_records_total {}", *lock(&self.noisy))?;

@@ -147,11 +147,18 @@ fn noisy_snr_db(body: &Value) -> Option<f64> {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_noisy_record_is_answered_with_a_warning_that_it_is_noisy() {
     let server = Server::start(config("plausible-noise")).await;
-    // (duration, SNR, warned): what decides is the SNR after averaging, so a 4 s record at
-    // 5 dB (four times the revolutions of a 1 s one) is not warned.
-    let cases = [(1.0, 5.0, true), (1.0, 20.0, false), (4.0, 5.0, false)];
+    // (duration, SNR, warned, range the per-sample figure must read in): what decides is the
+    // SNR after averaging, so a 4 s record at 5 dB (four times the revolutions of a 1 s one) is
+    // not warned, nor a window (1.5 revolutions, not judged). Simulated records carry the other
+    // shaft's vibration, which reads as noise: at 20 dB 14-20 dB, a 30 dB window about 16.
+    let cases = [
+        (1.0f64, 5.0, true, (4.0, 6.0)),
+        (1.0, 20.0, false, (13.0, 21.0)),
+        (4.0, 5.0, false, (4.0, 6.0)),
+        (0.05, 30.0, false, (10.0, 31.0)),
+    ];
     for depth in [0.0, 3.1] {
-        for (i, (duration_s, snr, warned)) in cases.into_iter().enumerate() {
+        for (i, (duration_s, snr, warned, (lo, hi))) in cases.into_iter().enumerate() {
             let noisy = server
                 .simulate(
                     &json!({"crack_depth_mm": depth, "seed": 31 + i, "snr_db": snr,
@@ -162,14 +169,15 @@ async fn a_noisy_record_is_answered_with_a_warning_that_it_is_noisy() {
             let what = format!("{duration_s} s at {snr} dB, {depth} mm");
             assert_eq!(r.status, 200, "{what}: {}", r.body);
             assert_numbers(&r.body);
-            // The estimate reads the simulated SNR (20 dB records read 14-20 dB: their
-            // asynchronous vibration counts as noise), and averaging adds 15 dB per 1 s.
             let read = r.body["snr_db"].as_f64().unwrap();
             let averaged = r.body["averaged_snr_db"].as_f64().unwrap();
-            assert!(read > snr - 7.0 && read < snr + 1.0, "{what}: {read}");
-            let gain = averaged - read;
-            let want = 10.0 * (30.0f64 * duration_s).log10();
-            assert!((gain - want).abs() < 1.5, "{what}: {read} -> {averaged}");
+            assert!(read > lo && read < hi, "{what}: {read}");
+            // Averaging over R revolutions (30 a second) adds 10 log10(R / 0.9) dB.
+            let want = 10.0 * (30.0 * duration_s / 0.9).log10();
+            assert!(
+                (averaged - read - want).abs() < 0.1,
+                "{what}: {read} -> {averaged}"
+            );
             match noisy_snr_db(&r.body) {
                 Some(figure) => {
                     assert!(warned, "{what}: {}", r.body);

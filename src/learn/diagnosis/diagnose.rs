@@ -113,8 +113,8 @@ impl DiagnosisModel {
         })?;
         let t1 = Instant::now();
         let mut warnings = record.warnings;
-        warnings.extend(noisy_record_warning(&noise));
         let snr = record_snr(&noise);
+        warnings.extend(snr.as_ref().and_then(noisy_record_warning));
         if let Some(threshold) = self.healthy_only().map(|h| h.summary.threshold) {
             let scores: Vec<f64> = features
                 .iter()

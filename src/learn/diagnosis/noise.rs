@@ -6,9 +6,9 @@
 //! whatever a speed that is off leaves unaveraged. The rest's power per degree of freedom the fit
 //! leaves is the noise's, so the channel's SNR per sample is (power - noise power) / noise power.
 //! On a periodic signal in white noise it is within half a decibel of the truth from 5 to 20 dB
-//! on a 1 s record (unit test below). Other shafts' vibration reads as noise (too low a figure);
-//! noise that is not white, such as an anti-alias filter's, reads up to about 1.5 dB too high on
-//! a single window.
+//! on a 1 s record (unit test below). Other shafts' vibration reads as noise (too low a figure:
+//! a clean simulated 1 s record reads about 20 dB, a clean window about 16); noise that is not
+//! white, such as an anti-alias filter's, reads somewhat too high.
 //!
 //! The verdict reads the averaged record, whose noise the fit has cut to the 2 K + 1 of n degrees
 //! of freedom it keeps (0.9 / R of them, R revolutions): what decides is the SNR after averaging,
@@ -16,8 +16,10 @@
 //! 1 s records (about 30 revolutions, so 15 dB of averaging) at 5 dB the default model called two
 //! healthy records in five cracked, at 10 dB fewer than one in ten (`docs/evaluation.md`, section
 //! 8, which gives the command), while 4 s records at 5 dB (21 dB of averaging) scored 97-98 %,
-//! and single windows (2 dB of averaging) are unreliable already at 20 dB (section 4). The verdict is
-//! still given, with the warning that says how to get a firmer one.
+//! and single windows (2 dB of averaging) are unreliable already at 20 dB (section 4). A record
+//! of fewer than [`MIN_JUDGED_REVOLUTIONS`] is not judged: its figure is mostly the other shafts'
+//! (a clean window and one at 20 dB read 18 and 17 dB averaged). The verdict is still given,
+//! with the warning that says how to get a firmer one.
 
 use crate::features::synchronous::MAX_HARMONIC_FRACTION;
 use crate::features::ChannelNoise;
@@ -27,6 +29,14 @@ use crate::features::ChannelNoise;
 /// 4 s record at 5 dB (about 26 dB). A single window at 20 dB reads about 22 dB, at the
 /// threshold: windows sent alone are unreliable from 20 dB on anyway (send records).
 pub const NOISY_AVERAGED_SNR_DB: f64 = 22.5;
+
+/// Fewest revolutions averaged for a record to be judged noisy: a window sent alone (1.2 to 2
+/// revolutions) cannot be told clean from noisy by its figure, and is warned anyway when its
+/// features leave the training range.
+pub const MIN_JUDGED_REVOLUTIONS: f64 = 4.0;
+
+/// How [`noisy_record_warning`] starts (what `/metrics` counts).
+pub const NOISY_WARNING_START: &str = "the record is noisy:";
 
 /// Highest SNR reported, dB: a record without noise (a perfectly periodic one) reads as this,
 /// so the figure stays a JSON number.
@@ -76,16 +86,19 @@ pub fn record_snr(noise: &[ChannelNoise]) -> Option<ChannelSnr> {
         .min_by(|a, b| a.averaged_snr_db.total_cmp(&b.averaged_snr_db))
 }
 
-/// Whether a record of this SNR after averaging (dB) gets [`noisy_record_warning`].
-pub fn is_noisy(averaged_snr_db: f64) -> bool {
-    averaged_snr_db < NOISY_AVERAGED_SNR_DB
+/// Whether a record whose noisiest channel reads `snr` gets [`noisy_record_warning`]: below
+/// [`NOISY_AVERAGED_SNR_DB`] once averaged over at least [`MIN_JUDGED_REVOLUTIONS`].
+pub fn is_noisy(snr: &ChannelSnr) -> bool {
+    snr.revolutions >= MIN_JUDGED_REVOLUTIONS && snr.averaged_snr_db < NOISY_AVERAGED_SNR_DB
 }
 
-/// The warning for a record noisier than [`NOISY_AVERAGED_SNR_DB`] once averaged, if it is.
-pub fn noisy_record_warning(noise: &[ChannelNoise]) -> Option<String> {
-    let snr = record_snr(noise).filter(|s| is_noisy(s.averaged_snr_db))?;
+/// The warning for a record whose noisiest channel reads `snr`, if it is noisy ([`is_noisy`]).
+pub fn noisy_record_warning(snr: &ChannelSnr) -> Option<String> {
+    if !is_noisy(snr) {
+        return None;
+    }
     Some(format!(
-        "the record is noisy: the shaft-synchronous part of its noisiest channel is {:.1} dB \
+        "{NOISY_WARNING_START} the shaft-synchronous part of its noisiest channel is {:.1} dB \
          above the rest per sample and {:.1} dB once averaged over its {:.1} revolutions (the \
          rest: sensor noise, other shafts' vibration, or a speed that is off); verdicts at such \
          noise are unreliable, healthy records often taken for damaged ones and small cracks \
@@ -161,14 +174,29 @@ mod tests {
             (gain - 10.0 * (30.0f64 / 0.9).log10()).abs() < 0.05,
             "{snr:?}"
         );
-        assert!(noisy_record_warning(&[quiet]).is_none());
-        let warning = noisy_record_warning(&[quiet, noisy]).unwrap();
+        let warn =
+            |channels: &[ChannelNoise]| record_snr(channels).and_then(|s| noisy_record_warning(&s));
+        assert!(warn(&[quiet]).is_none());
+        let warning = warn(&[quiet, noisy]).unwrap();
         assert!(warning.contains("the record is noisy"), "{warning}");
         assert_eq!(record_snr(&[quiet, noisy]), Some(snr));
-        assert!(noisy_record_warning(&[window]).is_some());
+        // The noisiest channel is the one with the lowest figure once averaged: a 1 s record at
+        // 10 dB is noisier per sample than a 0.25 s one at 12 dB, not once averaged.
+        let longer = averaged(20_000, 666.7, 10.0, 4);
+        let shorter = averaged(5_000, 666.7, 12.0, 5);
+        let got = record_snr(&[longer, shorter]).unwrap();
+        assert_eq!(got, channel_snr(&shorter).unwrap());
+        assert!(got.snr_db > channel_snr(&longer).unwrap().snr_db);
+        // A window (1.5 revolutions) is not judged, however noisy its figure.
+        let window_snr = channel_snr(&window).unwrap();
+        assert!(
+            window_snr.averaged_snr_db < NOISY_AVERAGED_SNR_DB,
+            "{window_snr:?}"
+        );
+        assert!(warn(&[window]).is_none());
         // Not averaged (no revolutions): nothing is claimed.
         assert_eq!(record_snr(&[ChannelNoise::default()]), None);
-        assert!(noisy_record_warning(&[]).is_none());
+        assert_eq!(record_snr(&[]), None);
         let periodic = ChannelNoise {
             revolutions: 30.0,
             ..ChannelNoise::default()

@@ -272,8 +272,8 @@ impl Search<'_> {
     /// credible comb, and a majority of its parts, each searched over the whole range, agree on
     /// a speed more than [`MAX_TRACKED_DRIFT`] from that comb's: then the whole record is
     /// searched within half that of theirs, with a warning, if a credible comb is found there
-    /// (and, where the whole range held none, the record drifts around it); a steady record
-    /// is read as before. A drift smears a record's lines, the higher
+    /// (and, where the whole range held none, the record drifts around it); a record whose
+    /// parts around the whole record's comb agree is read as before. A drift smears a record's lines, the higher
     /// harmonics most, and a comb at 3/2 of the speed (its every other harmonic on every third
     /// mesh line) then often won over a drifting record at the low end of the range, which was
     /// refused; a part holds a quarter of the drift, so its lines stand sharper.
