@@ -178,6 +178,10 @@ async fn a_noisy_record_is_answered_with_a_warning_that_it_is_noisy() {
                 (averaged - read - want).abs() < 0.1,
                 "{what}: {read} -> {averaged}"
             );
+            if duration_s < 0.2 {
+                // Why a window is not judged: even at 30 dB it reads below the threshold.
+                assert!(averaged < 22.5, "{what}: {averaged}");
+            }
             match noisy_snr_db(&r.body) {
                 Some(figure) => {
                     assert!(warned, "{what}: {}", r.body);

@@ -7,8 +7,8 @@
 //! leaves is the noise's, so the channel's SNR per sample is (power - noise power) / noise power.
 //! On a periodic signal in white noise it is within half a decibel of the truth from 5 to 20 dB
 //! on a 1 s record (unit test below). Other shafts' vibration reads as noise (too low a figure:
-//! a clean simulated 1 s record reads about 20 dB, a clean window about 16); noise that is not
-//! white, such as an anti-alias filter's, reads somewhat too high.
+//! simulated 20 dB records read 13-21 dB, a 30 dB window 10-31 dB, the service test's bounds);
+//! noise that is not white, such as an anti-alias filter's, reads somewhat too high.
 //!
 //! The verdict reads the averaged record, whose noise the fit has cut to the 2 K + 1 of n degrees
 //! of freedom it keeps (0.9 / R of them, R revolutions): what decides is the SNR after averaging,
@@ -18,7 +18,7 @@
 //! 8, which gives the command), while 4 s records at 5 dB (21 dB of averaging) scored 97-98 %,
 //! and single windows (2 dB of averaging) are unreliable already at 20 dB (section 4). A record
 //! of fewer than [`MIN_JUDGED_REVOLUTIONS`] is not judged: its figure is mostly the other shafts'
-//! (a clean window and one at 20 dB read 18 and 17 dB averaged). The verdict is still given,
+//! (a simulated window at 30 dB reads below the threshold, service test). The verdict is still given,
 //! with the warning that says how to get a firmer one.
 
 use crate::features::synchronous::MAX_HARMONIC_FRACTION;
