@@ -40,13 +40,14 @@
 //! (several periods per part) is not seen. A model in per-sample units keeps the old rules: the
 //! given speed, as given.
 
+use std::cell::OnceCell;
+
 use super::contract::PreparedRecord;
 use super::request::DiagnoseError;
 use super::response::{ShaftSpeed, SpeedDrift, SpeedSource};
 use crate::features::spectrum::PaddedSpectrum;
 use crate::features::speed::{
-    estimate_shaft_speed, estimate_shaft_speed_in, spectra_of, SpeedError, SpeedEstimate,
-    SpeedPrior,
+    estimate_shaft_speed_in, spectra_of, SpeedError, SpeedEstimate, SpeedPrior,
 };
 use crate::features::synchronous::MAX_SPEED_CORRECTION;
 use crate::features::ChannelNoise;
@@ -134,6 +135,7 @@ impl DiagnosisModel {
         let channels: Vec<&[f64]> = record.channels.iter().map(Vec::as_slice).collect();
         let search = Search {
             spectra: spectra_of(&channels),
+            part_spectra: OnceCell::new(),
             channels,
             fs,
             teeth,
@@ -242,6 +244,10 @@ struct Search<'r> {
     channels: Vec<&'r [f64]>,
     /// The channels' spectra (one transform each, shared by every stage), or why there are none.
     spectra: Result<Vec<PaddedSpectrum>, SpeedError>,
+    /// Each part's spectra ([`Self::part_count`] parts; `None`: too short), made on first use:
+    /// a drifting record's parts are searched up to three times (around the whole record's
+    /// comb, over the range, around the parts' speed).
+    part_spectra: OnceCell<Vec<Option<Vec<PaddedSpectrum>>>>,
     fs: f64,
     teeth: u32,
 }
@@ -367,13 +373,21 @@ impl Search<'_> {
     /// The refined mesh-line speed of part `k` of [`Self::part_count`], searched with `prior`;
     /// `None` if it holds no credible lines.
     fn part_speed(&self, k: usize, prior: SpeedPrior) -> Option<f64> {
-        let len = self.samples() / self.part_count();
-        let part: Vec<&[f64]> = self
-            .channels
-            .iter()
-            .map(|c| &c[k * len..(k + 1) * len])
-            .collect();
-        estimate_shaft_speed(&part, self.fs, self.teeth, prior)
+        let spectra = self.part_spectra.get_or_init(|| {
+            let count = self.part_count();
+            let len = self.samples() / count.max(1);
+            (0..count)
+                .map(|k| {
+                    let part: Vec<&[f64]> = self
+                        .channels
+                        .iter()
+                        .map(|c| &c[k * len..(k + 1) * len])
+                        .collect();
+                    spectra_of(&part).ok()
+                })
+                .collect()
+        });
+        estimate_shaft_speed_in(spectra.get(k)?.as_ref()?, self.fs, self.teeth, prior)
             .ok()
             .map(|e| e.shaft_speed_hz)
     }
