@@ -148,12 +148,22 @@ impl RecordedInput {
     }
 }
 
+/// How the record-level step (the synchronous average, when the recipe has it) sees a record,
+/// as `POST /diagnose` would apply it to the same record sent as a request.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RecordStep {
+    /// The whole record, averaged at its steady speed.
+    Whole,
+    /// The whole record, order-tracked first: its speed drifts as the request's drift check
+    /// finds it. Averaged at one speed instead, a drifting record's smeared shaft harmonics read
+    /// as a crack, and a model trained on such windows learns that drift is a crack.
+    Tracked,
+    /// Each window alone (a request of one window: nothing to average over but the window).
+    WindowsAlone,
+}
+
 /// Feature vectors of every whole window of `window_samples` of named channels: simulated runs
-/// and measured recordings alike.
-///
-/// The record-level step (the synchronous average, when the recipe has it) sees the whole
-/// record, or each window alone when `windows_alone` (a request of one window), as
-/// `POST /diagnose` applies it to a request.
+/// and measured recordings alike, the record-level step as `step` says.
 #[allow(clippy::too_many_arguments)]
 pub fn window_features(
     extractor: &FeatureExtractor,
@@ -163,7 +173,7 @@ pub fn window_features(
     rate: SampleRate,
     shaft_speed_hz: Option<f64>,
     min_samples: usize,
-    windows_alone: bool,
+    step: RecordStep,
     scratch: &mut ExtractScratch,
 ) -> Result<Vec<Vec<f64>>, LearnError> {
     let n = window_samples;
@@ -171,11 +181,22 @@ pub fn window_features(
     let averaging = extractor.config().synchronous_average;
     let mut averaged: Vec<Vec<f64>> = Vec::new();
     let mut noise = Vec::new();
+    let windows_alone = step == RecordStep::WindowsAlone;
     if averaging && !windows_alone {
         averaged = channels.iter().map(|c| c.to_vec()).collect();
-        noise = extractor
-            .prepare_record(&mut averaged, rate, shaft_speed_hz)
-            .unwrap_or_default();
+        let tracked = (step == RecordStep::Tracked)
+            .then(|| extractor.prepare_record_tracked(&mut averaged, rate, shaft_speed_hz, &[]))
+            .flatten();
+        noise = match tracked {
+            Some(n) => n,
+            // Not tracked (or a request would refuse it): averaged at one speed, as before.
+            None => {
+                averaged = channels.iter().map(|c| c.to_vec()).collect();
+                extractor
+                    .prepare_record(&mut averaged, rate, shaft_speed_hz)
+                    .unwrap_or_default()
+            }
+        };
     }
     (0..windows)
         .map(|w| {

@@ -37,7 +37,7 @@ use rayon::prelude::*;
 
 use super::config::RecordingsSource;
 use super::config::{ClassSpec, TrainingConfig};
-use super::dataset::{assemble, window_features, Dataset, RecordedInput, RunSpec};
+use super::dataset::{assemble, window_features, Dataset, RecordStep, RecordedInput, RunSpec};
 use super::diagnosis::contract::ContractChannel;
 use super::{LearnError, Progress, Stage};
 use crate::dynamics::OperatingPoint;
@@ -378,7 +378,7 @@ impl Windowing<'_> {
                     self.rate,
                     shaft,
                     self.min_samples,
-                    false,
+                    RecordStep::Whole,
                     scratch,
                 )?;
                 let k = done.fetch_add(1, Ordering::Relaxed) + 1;

@@ -22,9 +22,10 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use super::config::TrainingConfig;
-use super::dataset::{assemble, window_features, Dataset, RunSpec};
+use super::dataset::{assemble, window_features, Dataset, RecordStep, RunSpec};
 use super::diagnosis::contract::{quantity_name, si_unit, InputContract};
 use super::diagnosis::request::{ChannelRecord, DiagnoseRequest};
+use super::diagnosis::speed::drift_seen;
 use super::LearnError;
 use crate::dynamics::daq::{add_white_noise, AntiAliasFilter};
 use crate::dynamics::{
@@ -318,16 +319,17 @@ pub fn sensor_names(config: &TrainingConfig) -> Vec<&str> {
     config.sensors.iter().map(|s| s.name.as_str()).collect()
 }
 
-/// Feature vectors of every whole window of one record, with the run's shaft speed.
+/// Feature vectors of every whole window of one run's record, at the run's shaft speed, the
+/// record-level step as a request of the record would take it ([`record_step`]).
 pub fn record_features(
     config: &TrainingConfig,
     extractor: &FeatureExtractor,
+    run: &RunSpec,
     record: &Record,
-    shaft_speed_hz: f64,
-    windows_alone: bool,
     scratch: &mut ExtractScratch,
 ) -> Result<Vec<Vec<f64>>, LearnError> {
     let channels: Vec<&[f64]> = record.samples.iter().map(Vec::as_slice).collect();
+    let shaft_speed_hz = run.operating_point.input_speed_hz;
     window_features(
         extractor,
         &sensor_names(config),
@@ -336,9 +338,32 @@ pub fn record_features(
         SampleRate::from_hz(config.sample_rate_hz)?,
         Some(shaft_speed_hz),
         config.features.min_samples,
-        windows_alone,
+        record_step(config, run, &channels),
         scratch,
     )
+}
+
+/// How `POST /diagnose` would average a run's record: each window alone for a run of lone
+/// windows; order-tracked when its speed drifts enough for the request's drift check to see
+/// it ([`drift_seen`]); else at one speed. A run at constant speed is not checked, so
+/// recipes without drift train as before.
+pub fn record_step(config: &TrainingConfig, run: &RunSpec, channels: &[&[f64]]) -> RecordStep {
+    if run.windows_alone {
+        return RecordStep::WindowsAlone;
+    }
+    let drifting = config.features.synchronous_average
+        && !run.speed_profile.is_constant()
+        && drift_seen(
+            channels,
+            config.sample_rate_hz,
+            config.features.pinion_teeth,
+            run.operating_point.input_speed_hz,
+        );
+    if drifting {
+        RecordStep::Tracked
+    } else {
+        RecordStep::Whole
+    }
 }
 
 /// Extracts every window of every record in parallel into a [`Dataset`].
@@ -360,14 +385,7 @@ pub fn extract_dataset(
             if cancel.load(Ordering::Relaxed) {
                 return Err(LearnError::Cancelled);
             }
-            let f = record_features(
-                config,
-                &extractor,
-                record,
-                run.operating_point.input_speed_hz,
-                run.windows_alone,
-                scratch,
-            )?;
+            let f = record_features(config, &extractor, run, record, scratch)?;
             let n = done.fetch_add(1, Ordering::Relaxed) + 1;
             progress(n as f64 / runs.len() as f64);
             Ok(f)

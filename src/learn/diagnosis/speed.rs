@@ -214,6 +214,22 @@ impl DiagnosisModel {
     }
 }
 
+/// Whether [`DiagnosisModel::choose_shaft_speed`] would order-track this record: its parts,
+/// searched around `around_hz`, more than [`MAX_SPEED_DRIFT`] apart (and not so far apart that
+/// it would refuse the record). Training asks it of its drifting runs, so that their windows
+/// are averaged as a request's would be.
+pub fn drift_seen(channels: &[&[f64]], fs: f64, teeth: u32, around_hz: f64) -> bool {
+    let search = Search {
+        // The parts alone are searched: the whole record's spectra are not needed.
+        spectra: Ok(Vec::new()),
+        part_spectra: OnceCell::new(),
+        channels: channels.to_vec(),
+        fs,
+        teeth,
+    };
+    drift_of(&search.parts(around_hz)).is_some_and(|d| d.relative() <= MAX_TRACKED_DRIFT)
+}
+
 /// The drift the parts' speeds show, if they are more than [`MAX_SPEED_DRIFT`] apart.
 fn drift_of(parts: &[f64]) -> Option<SpeedDrift> {
     if parts.len() < 2 {
