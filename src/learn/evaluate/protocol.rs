@@ -437,9 +437,12 @@ fn move_outside(runs: &mut [RunSpec], config: &TrainingConfig, lo_frac: f64, hi_
 }
 
 /// The test configuration: the model's, with the evaluation's seed, runs and record length,
-/// clean, nothing held out.
+/// clean, at constant speed, nothing held out. A model trained on drifting runs is tested at
+/// constant speed too: the report's rows say when they drift (section 8 drifts on purpose),
+/// and inherited, its "constant-speed" rows drifted by up to the recipe's amplitude.
 fn test_config(trained: &TrainingConfig, eval: &EvaluationConfig) -> TrainingConfig {
     let mut c = trained.clone();
+    c.variation.speed_drift = [0.0, 0.0];
     c.seed = eval.seed;
     c.runs_per_class = eval.runs_per_class;
     c.record_s = eval.record_s;
@@ -970,4 +973,26 @@ fn measure_speed(
         feature_us_per_window: feature_us as f64 / n,
         predict_us_per_window: predict_us as f64 / n,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_drift_trained_models_test_runs_are_at_constant_speed() {
+        let mut trained = TrainingConfig::default();
+        trained.variation.speed_drift = [0.0, 0.03];
+        assert!(plan_runs(&trained)
+            .iter()
+            .any(|r| !r.speed_profile.is_constant()));
+        let eval = EvaluationConfig {
+            seed: trained.seed + 1,
+            runs_per_class: 4,
+            ..EvaluationConfig::default()
+        };
+        let runs = plan_runs(&test_config(&trained, &eval));
+        assert_eq!(runs.len(), 4 * trained.classes.len());
+        assert!(runs.iter().all(|r| r.speed_profile.is_constant()));
+    }
 }

@@ -9,6 +9,7 @@
 //! (one sinusoidal period per record, a phase of its own per run) and diagnosed with the mean
 //! speed given and omitted.
 
+use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use rayon::prelude::*;
@@ -17,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use crate::dynamics::SpeedProfile;
 use crate::learn::config::TrainingConfig;
 use crate::learn::dataset::RunSpec;
-use crate::learn::diagnosis::Verdict;
+use crate::learn::diagnosis::{DiagnoseError, Verdict};
 use crate::learn::model::DiagnosisModel;
 use crate::learn::scenario::{add_noise, record_request, simulate_runs, Record};
 use crate::learn::LearnError;
@@ -90,6 +91,10 @@ pub struct SpeedErrorRow {
     /// Relative amplitude of the speed's fluctuation within each record (0: constant speed).
     #[serde(default)]
     pub drift: f64,
+    /// The refused records by the error's kind (its `DiagnoseError` variant), so a report says
+    /// why records were refused, not only how many.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub refusals: BTreeMap<String, usize>,
 }
 
 impl SpeedErrorRow {
@@ -192,8 +197,8 @@ fn row(
     snr_db: Option<f64>,
 ) -> SpeedErrorRow {
     let contract = model.input_contract();
-    // (truth cracked, verdict cracked or None if refused, relative speed error)
-    let outcomes: Vec<(bool, Option<bool>, f64)> = runs
+    // (truth cracked, verdict cracked or the refusal's kind, relative speed error)
+    let outcomes: Vec<(bool, Result<bool, String>, f64)> = runs
         .par_iter()
         .zip(records)
         .map(|(run, record)| {
@@ -204,9 +209,9 @@ fn row(
             match model.diagnose(&request) {
                 Ok(r) => {
                     let error = r.shaft_speed.map_or(0.0, |s| (s.hz / true_hz - 1.0).abs());
-                    (truth, Some(r.verdict == Verdict::Cracked), error)
+                    (truth, Ok(r.verdict == Verdict::Cracked), error)
                 }
-                Err(_) => (truth, None, 0.0),
+                Err(e) => (truth, Err(error_kind(&e)), 0.0),
             }
         })
         .collect();
@@ -214,13 +219,28 @@ fn row(
         condition,
         snr_db,
         records: outcomes.len(),
-        correct: outcomes.iter().filter(|(t, v, _)| *v == Some(*t)).count(),
-        refused: outcomes.iter().filter(|(_, v, _)| v.is_none()).count(),
+        correct: outcomes.iter().filter(|(t, v, _)| *v == Ok(*t)).count(),
+        refused: outcomes.iter().filter(|(_, v, _)| v.is_err()).count(),
         healthy_called_cracked: outcomes
             .iter()
-            .filter(|(t, v, _)| !t && *v == Some(true))
+            .filter(|(t, v, _)| !t && *v == Ok(true))
             .count(),
         max_speed_error: outcomes.iter().fold(0.0, |m, (_, _, e)| m.max(*e)),
         drift: 0.0,
+        refusals: outcomes
+            .iter()
+            .filter_map(|(_, v, _)| v.as_ref().err())
+            .fold(BTreeMap::new(), |mut m, kind| {
+                *m.entry(kind.clone()).or_insert(0) += 1;
+                m
+            }),
     }
+}
+
+/// The name of a refusal's `DiagnoseError` variant (`SpeedNotTracked`, `NoMeshLine`, ...).
+fn error_kind(e: &DiagnoseError) -> String {
+    format!("{e:?}")
+        .chars()
+        .take_while(char::is_ascii_alphanumeric)
+        .collect()
 }
