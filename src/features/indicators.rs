@@ -237,6 +237,20 @@ pub struct IndicatorScratch {
     fft: Vec<Complex<f64>>,
     real: Vec<f64>,
     role: Vec<u8>,
+    gram: Option<GramFactor>,
+}
+
+/// The Cholesky factor of [`mesh_synchronous_residual`]'s Gram matrix for one window length and
+/// mesh period. The matrix depends on nothing else, and every window of an averaged record has
+/// the same length and period (the record runs at one speed), so a record factors it once per
+/// channel instead of once per window.
+#[derive(Debug, Clone, PartialEq)]
+struct GramFactor {
+    samples: usize,
+    period_bits: u64,
+    /// The factor U = L^T in the upper triangle, m x m (see [`cholesky_factor`]); `None`: the
+    /// matrix was singular.
+    upper: Option<Vec<f64>>,
 }
 
 // Roles of positive-frequency bins, as bit flags (a bin can be near several components).
@@ -364,10 +378,11 @@ impl GearIndicatorEngine {
             fft,
             real,
             role,
+            gram,
         } = scratch;
         use Indicator::{EnergyRatio, Fm0, Fm4, Na4, SidebandLevel, TsaPeak, TsaResidual};
         let (tsa_residual, tsa_peak) = if needs.any(&[TsaResidual, TsaPeak]) {
-            mesh_synchronous_residual(x, fs / mesh_hz, real)
+            residual_with_factor(x, fs / mesh_hz, real, gram)
         } else {
             (f64::NAN, f64::NAN)
         };
@@ -496,18 +511,71 @@ impl GearIndicatorEngine {
 /// (Dirichlet sums), a Cholesky solve of at most 2 H + 1 = 81 unknowns and a Clenshaw pass for
 /// the residual.
 pub fn mesh_synchronous_residual(x: &[f64], period_samples: f64, buf: &mut Vec<f64>) -> (f64, f64) {
+    residual_with_factor(x, period_samples, buf, &mut None)
+}
+
+/// [`mesh_synchronous_residual`] with the Gram matrix's factor kept in `factor` for the next
+/// window of the same length and period (the same bits: the same factor, the same solve).
+fn residual_with_factor(
+    x: &[f64],
+    period_samples: f64,
+    buf: &mut Vec<f64>,
+    factor: &mut Option<GramFactor>,
+) -> (f64, f64) {
     let n = x.len();
     if !(period_samples > 2.0 && period_samples.is_finite()) || (n as f64) < 3.0 * period_samples {
         return (0.0, 0.0);
     }
     let w = std::f64::consts::TAU / period_samples;
-    // Every harmonic below Nyquist, kept two resolution bins away from it (there the cos and
-    // sin regressors become collinear). Stopping at 0.45 fs instead left the mesh harmonics
-    // between 0.45 and 0.5 fs in the residual, so its healthy baseline swung with the speed
-    // (0.012 to 0.086 over 20-40 Hz) as a harmonic crossed 0.45 fs. At most 40 (the Cholesky
-    // cost grows with the cube of the count; 40 covers 19 teeth down to 13 Hz at 20 kHz).
+    let harmonics = residual_harmonics(n, w);
+    let m = 2 * harmonics + 1;
+    let fresh = |f: &GramFactor| f.samples == n && f.period_bits == period_samples.to_bits();
+    if !factor.as_ref().is_some_and(fresh) {
+        let mut gram = gram_matrix(n, w, harmonics);
+        *factor = Some(GramFactor {
+            samples: n,
+            period_bits: period_samples.to_bits(),
+            upper: cholesky_factor(&mut gram, m).then_some(gram),
+        });
+    }
+    let Some(upper) = factor.as_ref().and_then(|f| f.upper.as_deref()) else {
+        return (0.0, 0.0);
+    };
+    let proj = harmonic_projections(x, w, harmonics);
+    let coef = cholesky_substitute(upper, &proj, m);
+    synthesise_residual(x, w, &coef, buf);
+    let nf = n as f64;
+    let mean = x.iter().sum::<f64>() / nf;
+    let signal: f64 = x.iter().map(|v| (v - mean) * (v - mean)).sum();
+    let residual: f64 = buf.iter().map(|r| r * r).sum();
+    let periods = (nf / period_samples).floor() as usize;
+    let mut per_period: Vec<f64> = (0..periods)
+        .map(|p| {
+            let a = (p as f64 * period_samples).round() as usize;
+            let b = (((p + 1) as f64 * period_samples).round() as usize).min(n);
+            buf[a..b].iter().map(|v| v * v).sum::<f64>() / (b - a).max(1) as f64
+        })
+        .collect();
+    per_period.sort_by(f64::total_cmp);
+    let median = per_period[per_period.len() / 2];
+    let peak = per_period[per_period.len() - 1];
+    (ratio(residual, signal).sqrt(), ratio(peak, median).sqrt())
+}
+
+/// Harmonics of the mesh period `2 pi / w` that [`mesh_synchronous_residual`] fits in a window of
+/// `n` samples: every one below Nyquist, kept two resolution bins away from it (there the cos
+/// and sin regressors become collinear). Stopping at 0.45 fs instead left the mesh harmonics
+/// between 0.45 and 0.5 fs in the residual, so its healthy baseline swung with the speed (0.012
+/// to 0.086 over 20-40 Hz) as a harmonic crossed 0.45 fs. At most 40 (the Cholesky cost grows
+/// with the cube of the count; 40 covers 19 teeth down to 13 Hz at 20 kHz).
+fn residual_harmonics(n: usize, w: f64) -> usize {
     let nyquist_margin = std::f64::consts::PI * (1.0 - 4.0 / n as f64);
-    let harmonics = ((nyquist_margin / w).floor() as usize).clamp(1, 40);
+    ((nyquist_margin / w).floor() as usize).clamp(1, 40)
+}
+
+/// The Gram matrix of the mean and the cos and sin of each of `harmonics` mesh harmonics over
+/// `n` samples, in closed form (Dirichlet sums), m x m with m = 2 `harmonics` + 1.
+fn gram_matrix(n: usize, w: f64, harmonics: usize) -> Vec<f64> {
     let m = 2 * harmonics + 1;
     // Regressor j: 0 -> 1, 2h-1 -> cos(h w n), 2h -> sin(h w n).
     // Dirichlet sums C(a) = sum_n cos(a w n), S(a) = sum_n sin(a w n), a = 0..=2H.
@@ -567,26 +635,7 @@ pub fn mesh_synchronous_residual(x: &[f64], period_samples: f64, buf: &mut Vec<f
             gram[b * m + a] = v;
         }
     }
-    let proj = harmonic_projections(x, w, harmonics);
-    let Some(coef) = cholesky_solve(&mut gram, &proj, m) else {
-        return (0.0, 0.0);
-    };
-    synthesise_residual(x, w, &coef, buf);
-    let mean = x.iter().sum::<f64>() / nf;
-    let signal: f64 = x.iter().map(|v| (v - mean) * (v - mean)).sum();
-    let residual: f64 = buf.iter().map(|r| r * r).sum();
-    let periods = (nf / period_samples).floor() as usize;
-    let mut per_period: Vec<f64> = (0..periods)
-        .map(|p| {
-            let a = (p as f64 * period_samples).round() as usize;
-            let b = (((p + 1) as f64 * period_samples).round() as usize).min(n);
-            buf[a..b].iter().map(|v| v * v).sum::<f64>() / (b - a).max(1) as f64
-        })
-        .collect();
-    per_period.sort_by(f64::total_cmp);
-    let median = per_period[per_period.len() / 2];
-    let peak = per_period[per_period.len() - 1];
-    (ratio(residual, signal).sqrt(), ratio(peak, median).sqrt())
+    gram
 }
 
 /// Samples per block of [`synthesise_residual`]: its lanes (the Clenshaw recurrence runs over
@@ -692,7 +741,13 @@ fn synthesise_residual(x: &[f64], w: f64, coef: &[f64], buf: &mut Vec<f64>) {
 /// The factor is kept as U = L^T in the upper triangle, so that every update runs along a
 /// contiguous row and vectorises; each element still takes its products in the order of the
 /// textbook column-by-column factorisation, so the bits are those of that loop.
+#[cfg(test)]
 fn cholesky_solve(g: &mut [f64], b: &[f64], m: usize) -> Option<Vec<f64>> {
+    cholesky_factor(g, m).then(|| cholesky_substitute(g, b, m))
+}
+
+/// The factorisation of [`cholesky_solve`], in place: `false` if `g` is singular.
+fn cholesky_factor(g: &mut [f64], m: usize) -> bool {
     for j in 0..m {
         // Row j of U: (G[j][i] - sum_k U[k][j] U[k][i]) / U[j][j] for i >= j, k < j.
         let (done, rest) = g.split_at_mut(j * m);
@@ -706,7 +761,7 @@ fn cholesky_solve(g: &mut [f64], b: &[f64], m: usize) -> Option<Vec<f64>> {
         }
         let corner = if j == 0 { row[0] } else { done[0] };
         if row[0] <= 1e-12 * corner.abs().max(1.0) {
-            return None;
+            return false;
         }
         let d = row[0].sqrt();
         row[0] = d;
@@ -714,6 +769,11 @@ fn cholesky_solve(g: &mut [f64], b: &[f64], m: usize) -> Option<Vec<f64>> {
             *r /= d;
         }
     }
+    true
+}
+
+/// The two triangular solves of [`cholesky_solve`] with the factor `g` from [`cholesky_factor`].
+fn cholesky_substitute(g: &[f64], b: &[f64], m: usize) -> Vec<f64> {
     // L y = b, a column of L (a row of U) at a time; then U c = y, a row at a time.
     let mut y = b.to_vec();
     for k in 0..m {
@@ -730,7 +790,7 @@ fn cholesky_solve(g: &mut [f64], b: &[f64], m: usize) -> Option<Vec<f64>> {
         }
         y[i] /= g[i * m + i];
     }
-    Some(y)
+    y
 }
 
 #[cfg(test)]
@@ -892,6 +952,30 @@ mod tests {
                     + if t % 613 < 5 { 1.5 } else { 0.0 }
             })
             .collect()
+    }
+
+    #[test]
+    fn a_kept_gram_factor_gives_the_bits_of_a_fresh_one_and_follows_length_and_period() {
+        let mut factor = None;
+        // Two windows alike, another period, another length, then the first kind again.
+        for (n, period, seed) in [
+            (1000, 35.0877, 1),
+            (1000, 35.0877, 2),
+            (1000, 29.24, 3),
+            (1003, 29.24, 4),
+            (1000, 35.0877, 5),
+        ] {
+            let x = test_window(n, period, seed);
+            let (mut kept, mut fresh) = (Vec::new(), Vec::new());
+            let got = residual_with_factor(&x, period, &mut kept, &mut factor);
+            let want = mesh_synchronous_residual(&x, period, &mut fresh);
+            assert_eq!(got.0.to_bits(), want.0.to_bits(), "n {n}, period {period}");
+            assert_eq!(got.1.to_bits(), want.1.to_bits(), "n {n}, period {period}");
+            assert_eq!(kept, fresh);
+            let f = factor.as_ref().unwrap();
+            assert_eq!((f.samples, f.period_bits), (n, period.to_bits()));
+            assert!(got.0 > 0.0);
+        }
     }
 
     #[test]
