@@ -13,8 +13,8 @@ use plotters::prelude::*;
 use super::markdown::matrix_md;
 use super::train::progress_bar;
 use crate::learn::evaluate::protocol::{
-    evaluate_model, evaluate_speed_errors, EvaluationConfig, EvaluationReport, PairMatrix,
-    TestSetReport,
+    evaluate_model, evaluate_speed_errors, AcquisitionRanges, EvaluationConfig, EvaluationReport,
+    PairMatrix, TestSetReport,
 };
 use crate::learn::evaluate::speed_errors::{SpeedCondition, SpeedErrorRow, SPEED_ERROR_SNR_DB};
 use crate::learn::metrics::ConfusionMatrix;
@@ -176,6 +176,9 @@ fn run_speed_errors_only(
         eval.seed,
         eval.record_s
     );
+    if let Some(a) = &eval.acquisition {
+        let _ = writeln!(s, "\n{}", acquisition_line(a));
+    }
     speed_errors_table(&mut s, &rows);
     write(&args.out.join("report.md"), &s)?;
     eprintln!("wrote {} (report.md, report.json)", args.out.display());
@@ -425,6 +428,19 @@ fn intro_md(s: &mut String, r: &EvaluationReport, model: &DiagnosisModel, args: 
         t.config.operating.speed_hz,
         t.config.operating.load_nm
     );
+    if let Some(a) = &r.config.acquisition {
+        let _ = writeln!(s, "{}\n", acquisition_line(a));
+    }
+}
+
+/// The test records' acquisition chain, when the evaluation sets its own.
+fn acquisition_line(a: &AcquisitionRanges) -> String {
+    format!(
+        "Acquisition chain of the test records (not the recipe's): anti-alias passband edge {:?}, \
+         transition {:?} of the sample rate, stopband attenuation {:?} dB (at most 8 dB: no \
+         filter, a plain DAQ), drawn per run.",
+        a.pass_edge, a.transition, a.attenuation_db
+    )
 }
 
 /// Section 1: the paper's split vs a fair split.

@@ -34,7 +34,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dynamics::OperatingPoint;
 use crate::features::FeatureSet;
-use crate::learn::config::TrainingConfig;
+use crate::learn::config::{Range2, TrainingConfig};
 use crate::learn::dataset::{Dataset, RunSpec};
 use crate::learn::diagnosis::rules::{combine_windows, decide_class, median};
 use crate::learn::folds::{group_k_fold, random_window_folds, Split};
@@ -79,6 +79,35 @@ pub struct EvaluationConfig {
     pub split_comparison: bool,
     /// Diagnose the fresh runs with the speed omitted or off (section 8).
     pub speed_errors: bool,
+    /// The test records' acquisition chain when it is not the model's recipe's: another DAQ's
+    /// anti-alias filter, each run drawing one from these ranges (`None`: the recipe's).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub acquisition: Option<AcquisitionRanges>,
+}
+
+/// Ranges of the test records' anti-alias filter, as the training recipe's
+/// `variation.anti_alias_*` (fractions of the sample rate; an attenuation of at most 8 dB is no
+/// filter at all, a plain DAQ that decimates without one).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AcquisitionRanges {
+    /// Passband edge.
+    pub pass_edge: Range2,
+    /// Transition width (stopband edge minus passband edge).
+    pub transition: Range2,
+    /// Stopband attenuation, dB.
+    pub attenuation_db: Range2,
+}
+
+impl Default for AcquisitionRanges {
+    fn default() -> Self {
+        let v = crate::learn::config::VariationConfig::default();
+        Self {
+            pass_edge: v.anti_alias_pass_edge,
+            transition: v.anti_alias_transition,
+            attenuation_db: v.anti_alias_attenuation_db,
+        }
+    }
 }
 
 impl Default for EvaluationConfig {
@@ -95,6 +124,7 @@ impl Default for EvaluationConfig {
             per_set_models: true,
             split_comparison: true,
             speed_errors: true,
+            acquisition: None,
         }
     }
 }
@@ -451,6 +481,11 @@ fn test_config(trained: &TrainingConfig, eval: &EvaluationConfig) -> TrainingCon
     c.variation.snr_db = Vec::new();
     c.variation.windows_alone_fraction = 0.0;
     c.depth.enabled = false;
+    if let Some(a) = eval.acquisition {
+        c.variation.anti_alias_pass_edge = a.pass_edge;
+        c.variation.anti_alias_transition = a.transition;
+        c.variation.anti_alias_attenuation_db = a.attenuation_db;
+    }
     c
 }
 
@@ -994,5 +1029,32 @@ mod tests {
         let runs = plan_runs(&test_config(&trained, &eval));
         assert_eq!(runs.len(), 4 * trained.classes.len());
         assert!(runs.iter().all(|r| r.speed_profile.is_constant()));
+    }
+
+    #[test]
+    fn another_acquisition_chain_gives_the_test_runs_its_filters_and_nothing_else() {
+        let trained = TrainingConfig::default();
+        let eval = EvaluationConfig {
+            seed: trained.seed + 1,
+            runs_per_class: 4,
+            ..EvaluationConfig::default()
+        };
+        let own = plan_runs(&test_config(&trained, &eval));
+        assert!(own.iter().all(|r| r.anti_alias.is_default()));
+        let plain: EvaluationConfig = toml::from_str(&format!(
+            "seed = {}\nruns_per_class = 4\n[acquisition]\nattenuation_db = [0.0, 0.0]\n\
+             pass_edge = [0.3, 0.45]",
+            trained.seed + 1
+        ))
+        .unwrap();
+        let other = plan_runs(&test_config(&trained, &plain));
+        for (a, b) in own.iter().zip(&other) {
+            assert_eq!(b.anti_alias.attenuation_db, 0.0);
+            assert!((0.3..=0.45).contains(&b.anti_alias.pass_edge));
+            // The same runs otherwise: the filter is drawn after every other draw.
+            assert_eq!(a.operating_point, b.operating_point);
+            assert_eq!(a.seed, b.seed);
+            assert_eq!(a.crack_depth_mm, b.crack_depth_mm);
+        }
     }
 }
