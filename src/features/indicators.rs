@@ -237,13 +237,17 @@ pub struct IndicatorScratch {
     fft: Vec<Complex<f64>>,
     real: Vec<f64>,
     role: Vec<u8>,
-    gram: Option<GramFactor>,
+    gram: Vec<GramFactor>,
 }
 
+/// Gram factors an [`IndicatorScratch`] keeps, the most recent last: one per channel of a
+/// record, whose windows go channel by channel, each channel at its own refined speed.
+const KEPT_GRAM_FACTORS: usize = 4;
+
 /// The Cholesky factor of [`mesh_synchronous_residual`]'s Gram matrix for one window length and
-/// mesh period. The matrix depends on nothing else, and every window of an averaged record has
-/// the same length and period (the record runs at one speed), so a record factors it once per
-/// channel instead of once per window.
+/// mesh period. The matrix depends on nothing else, and every window of one channel of an
+/// averaged record has the same length and period (the channel is averaged at one speed), so a
+/// record factors it once per channel instead of once per window.
 #[derive(Debug, Clone, PartialEq)]
 struct GramFactor {
     samples: usize,
@@ -511,16 +515,17 @@ impl GearIndicatorEngine {
 /// (Dirichlet sums), a Cholesky solve of at most 2 H + 1 = 81 unknowns and a Clenshaw pass for
 /// the residual.
 pub fn mesh_synchronous_residual(x: &[f64], period_samples: f64, buf: &mut Vec<f64>) -> (f64, f64) {
-    residual_with_factor(x, period_samples, buf, &mut None)
+    residual_with_factor(x, period_samples, buf, &mut Vec::new())
 }
 
-/// [`mesh_synchronous_residual`] with the Gram matrix's factor kept in `factor` for the next
-/// window of the same length and period (the same bits: the same factor, the same solve).
+/// [`mesh_synchronous_residual`] with the Gram matrix's factor kept in `kept` (up to
+/// [`KEPT_GRAM_FACTORS`]) for the next window of the same length and period (the same bits: the
+/// same factor, the same solve).
 fn residual_with_factor(
     x: &[f64],
     period_samples: f64,
     buf: &mut Vec<f64>,
-    factor: &mut Option<GramFactor>,
+    kept: &mut Vec<GramFactor>,
 ) -> (f64, f64) {
     let n = x.len();
     if !(period_samples > 2.0 && period_samples.is_finite()) || (n as f64) < 3.0 * period_samples {
@@ -529,16 +534,23 @@ fn residual_with_factor(
     let w = std::f64::consts::TAU / period_samples;
     let harmonics = residual_harmonics(n, w);
     let m = 2 * harmonics + 1;
-    let fresh = |f: &GramFactor| f.samples == n && f.period_bits == period_samples.to_bits();
-    if !factor.as_ref().is_some_and(fresh) {
-        let mut gram = gram_matrix(n, w, harmonics);
-        *factor = Some(GramFactor {
-            samples: n,
-            period_bits: period_samples.to_bits(),
-            upper: cholesky_factor(&mut gram, m).then_some(gram),
-        });
-    }
-    let Some(upper) = factor.as_ref().and_then(|f| f.upper.as_deref()) else {
+    let fits = |f: &GramFactor| f.samples == n && f.period_bits == period_samples.to_bits();
+    let index = match kept.iter().position(fits) {
+        Some(i) => i,
+        None => {
+            let mut gram = gram_matrix(n, w, harmonics);
+            if kept.len() == KEPT_GRAM_FACTORS {
+                kept.remove(0);
+            }
+            kept.push(GramFactor {
+                samples: n,
+                period_bits: period_samples.to_bits(),
+                upper: cholesky_factor(&mut gram, m).then_some(gram),
+            });
+            kept.len() - 1
+        }
+    };
+    let Some(upper) = kept[index].upper.as_deref() else {
         return (0.0, 0.0);
     };
     let proj = harmonic_projections(x, w, harmonics);
@@ -955,27 +967,55 @@ mod tests {
     }
 
     #[test]
-    fn a_kept_gram_factor_gives_the_bits_of_a_fresh_one_and_follows_length_and_period() {
-        let mut factor = None;
-        // Two windows alike, another period, another length, then the first kind again.
-        for (n, period, seed) in [
+    fn kept_gram_factors_give_the_bits_of_fresh_ones_and_follow_length_and_period() {
+        let mut factors = Vec::new();
+        // Two channels' periods in turn (as a record's windows go), another length, a window
+        // too short to fit, more periods than are kept, then the first again.
+        let cases = [
             (1000, 35.0877, 1),
-            (1000, 35.0877, 2),
-            (1000, 29.24, 3),
-            (1003, 29.24, 4),
-            (1000, 35.0877, 5),
-        ] {
+            (1000, 35.0891, 2),
+            (1000, 35.0877, 3),
+            (1000, 35.0891, 4),
+            (1003, 29.24, 5),
+            (60, 29.24, 6),
+            (1000, 31.0, 7),
+            (1000, 33.0, 8),
+            (1000, 35.0877, 9),
+        ];
+        for (n, period, seed) in cases {
             let x = test_window(n, period, seed);
-            let (mut kept, mut fresh) = (Vec::new(), Vec::new());
-            let got = residual_with_factor(&x, period, &mut kept, &mut factor);
-            let want = mesh_synchronous_residual(&x, period, &mut fresh);
+            let (mut kept_buf, mut fresh_buf) = (Vec::new(), Vec::new());
+            let got = residual_with_factor(&x, period, &mut kept_buf, &mut factors);
+            let want = mesh_synchronous_residual(&x, period, &mut fresh_buf);
             assert_eq!(got.0.to_bits(), want.0.to_bits(), "n {n}, period {period}");
             assert_eq!(got.1.to_bits(), want.1.to_bits(), "n {n}, period {period}");
-            assert_eq!(kept, fresh);
-            let f = factor.as_ref().unwrap();
-            assert_eq!((f.samples, f.period_bits), (n, period.to_bits()));
-            assert!(got.0 > 0.0);
+            assert_eq!(kept_buf, fresh_buf);
+            assert!(factors.len() <= KEPT_GRAM_FACTORS);
+            if n >= 3 * period as usize {
+                assert!(got.0 > 0.0);
+                assert!(factors
+                    .iter()
+                    .any(|f| (f.samples, f.period_bits) == (n, period.to_bits())));
+            }
         }
+        // The two channels' periods were factored once each before the others came.
+        let mut counted = Vec::new();
+        for (n, period, seed) in &cases[..4] {
+            let x = test_window(*n, *period, *seed);
+            residual_with_factor(&x, *period, &mut Vec::new(), &mut counted);
+        }
+        assert_eq!(counted.len(), 2);
+        // A singular system is kept as such and answered as the fresh path answers it.
+        let mut singular = vec![GramFactor {
+            samples: 1000,
+            period_bits: 35.0877_f64.to_bits(),
+            upper: None,
+        }];
+        let x = test_window(1000, 35.0877, 10);
+        assert_eq!(
+            residual_with_factor(&x, 35.0877, &mut Vec::new(), &mut singular),
+            (0.0, 0.0)
+        );
     }
 
     #[test]

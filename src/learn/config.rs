@@ -932,26 +932,11 @@ impl TrainingConfig {
             100.0,
             "s",
         )?;
-        check_range(
-            "variation.anti_alias_pass_edge",
+        check_anti_alias_ranges(
+            "variation.anti_alias_",
             v.anti_alias_pass_edge,
-            0.05,
-            0.5,
-            "of the sample rate",
-        )?;
-        check_range(
-            "variation.anti_alias_transition",
             v.anti_alias_transition,
-            0.02,
-            0.5,
-            "of the sample rate",
-        )?;
-        check_range(
-            "variation.anti_alias_attenuation_db",
             v.anti_alias_attenuation_db,
-            0.0,
-            120.0,
-            "dB",
         )?;
         if !(0.0..=1.0).contains(&v.initial_perturbation) {
             return bad(
@@ -1291,6 +1276,27 @@ impl TrainingConfig {
 }
 
 /// Checks a `[low, high]` range inside `[min, max]`.
+/// The bounds of an anti-alias filter's ranges (passband edge, transition width, stopband
+/// attenuation), for a recipe's `variation.anti_alias_*` and an evaluation's `[acquisition]`;
+/// `prefix` goes before each field's name in the error.
+pub fn check_anti_alias_ranges(
+    prefix: &str,
+    pass_edge: Range2,
+    transition: Range2,
+    attenuation_db: Range2,
+) -> Result<(), LearnError> {
+    let rate = "of the sample rate";
+    check_range(&format!("{prefix}pass_edge"), pass_edge, 0.05, 0.5, rate)?;
+    check_range(&format!("{prefix}transition"), transition, 0.02, 0.5, rate)?;
+    check_range(
+        &format!("{prefix}attenuation_db"),
+        attenuation_db,
+        0.0,
+        120.0,
+        "dB",
+    )
+}
+
 fn check_range(field: &str, r: Range2, min: f64, max: f64, unit: &str) -> Result<(), LearnError> {
     if !(r[0].is_finite() && r[1].is_finite()) || r[0] > r[1] {
         return Err(LearnError::Config(format!(

@@ -189,7 +189,9 @@ pub fn window_features(
             .flatten();
         noise = match tracked {
             Some(n) => n,
-            // Not tracked (or a request would refuse it): averaged at one speed, as before.
+            // Not order-tracked: averaged at one speed. For a drifting run whose mesh lines
+            // cannot be tracked this is the smeared average a request never makes (it refuses
+            // the record, `SpeedNotTracked`); such runs are rare and are kept, not dropped.
             None => {
                 averaged = channels.iter().map(|c| c.to_vec()).collect();
                 extractor

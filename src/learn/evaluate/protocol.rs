@@ -34,7 +34,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dynamics::OperatingPoint;
 use crate::features::FeatureSet;
-use crate::learn::config::{Range2, TrainingConfig};
+use crate::learn::config::{check_anti_alias_ranges, Range2, TrainingConfig};
 use crate::learn::dataset::{Dataset, RunSpec};
 use crate::learn::diagnosis::rules::{combine_windows, decide_class, median};
 use crate::learn::folds::{group_k_fold, random_window_folds, Split};
@@ -634,6 +634,9 @@ fn evaluated_config(
             "evaluation needs at least one run per class and one window per record".into(),
         ));
     }
+    if let Some(a) = eval.acquisition {
+        check_anti_alias_ranges("acquisition.", a.pass_edge, a.transition, a.attenuation_db)?;
+    }
     Ok(trained)
 }
 
@@ -1048,6 +1051,13 @@ mod tests {
         ))
         .unwrap();
         let other = plan_runs(&test_config(&trained, &plain));
+        // A range the recipe's checks would refuse is refused here too, naming the field.
+        let inverted: EvaluationConfig =
+            toml::from_str("[acquisition]\npass_edge = [0.45, 0.3]").unwrap();
+        let err = evaluated_config(&crate::learn::default_model(), &inverted)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("acquisition.pass_edge"), "{err}");
         for (a, b) in own.iter().zip(&other) {
             assert_eq!(b.anti_alias.attenuation_db, 0.0);
             assert!((0.3..=0.45).contains(&b.anti_alias.pass_edge));
