@@ -380,8 +380,54 @@ pub enum DiagnoseError {
     },
 }
 
+impl DiagnoseError {
+    /// The variant's name (`NoMeshLine`, `SpeedDrift`, ...; a batch record's, its own error's):
+    /// what an evaluation counts refusals by.
+    pub fn kind(&self) -> &'static str {
+        use DiagnoseError as E;
+        match self {
+            E::NoChannels { .. } => "NoChannels",
+            E::MissingChannel { .. } => "MissingChannel",
+            E::DuplicateChannel(_) => "DuplicateChannel",
+            E::WrongQuantity { .. } => "WrongQuantity",
+            E::WrongUnit { .. } => "WrongUnit",
+            E::MissingSampleRate { .. } => "MissingSampleRate",
+            E::UnsupportedSampleRate { .. } => "UnsupportedSampleRate",
+            E::MissingShaftSpeed { .. } => "MissingShaftSpeed",
+            E::BadShaftSpeed { .. } => "BadShaftSpeed",
+            E::NoMeshLine { .. } => "NoMeshLine",
+            E::SpeedDrift { .. } => "SpeedDrift",
+            E::SpeedNotTracked { .. } => "SpeedNotTracked",
+            E::SpeedNotCredible { .. } => "SpeedNotCredible",
+            E::BadTachometer { .. } => "BadTachometer",
+            E::TooShort { .. } => "TooShort",
+            E::LengthMismatch { .. } => "LengthMismatch",
+            E::NonFinite { .. } => "NonFinite",
+            E::ImplausibleValue { .. } => "ImplausibleValue",
+            E::ImplausibleRecord { .. } => "ImplausibleRecord",
+            E::NonFiniteFeatures { .. } => "NonFiniteFeatures",
+            E::TooManySamples { .. } => "TooManySamples",
+            E::BatchSize { .. } => "BatchSize",
+            E::Cancelled { .. } => "Cancelled",
+            E::InRecord { source, .. } => source.kind(),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn an_errors_kind_is_its_variant_and_a_batch_records_its_own() {
+        let e = DiagnoseError::DuplicateChannel("pinion_y".into());
+        assert_eq!(e.kind(), "DuplicateChannel");
+        assert!(format!("{e:?}").starts_with(e.kind()));
+        let batch = DiagnoseError::InRecord {
+            index: 3,
+            source: Box::new(e),
+        };
+        assert_eq!(batch.kind(), "DuplicateChannel");
+    }
+
     use super::*;
 
     #[test]

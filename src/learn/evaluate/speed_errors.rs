@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use crate::dynamics::SpeedProfile;
 use crate::learn::config::TrainingConfig;
 use crate::learn::dataset::RunSpec;
-use crate::learn::diagnosis::{DiagnoseError, Verdict};
+use crate::learn::diagnosis::Verdict;
 use crate::learn::model::DiagnosisModel;
 use crate::learn::scenario::{add_noise, record_request, simulate_runs, Record};
 use crate::learn::LearnError;
@@ -211,7 +211,7 @@ fn row(
                     let error = r.shaft_speed.map_or(0.0, |s| (s.hz / true_hz - 1.0).abs());
                     (truth, Ok(r.verdict == Verdict::Cracked), error)
                 }
-                Err(e) => (truth, Err(error_kind(&e)), 0.0),
+                Err(e) => (truth, Err(e.kind().to_owned()), 0.0),
             }
         })
         .collect();
@@ -235,12 +235,4 @@ fn row(
                 m
             }),
     }
-}
-
-/// The name of a refusal's `DiagnoseError` variant (`SpeedNotTracked`, `NoMeshLine`, ...).
-fn error_kind(e: &DiagnoseError) -> String {
-    format!("{e:?}")
-        .chars()
-        .take_while(char::is_ascii_alphanumeric)
-        .collect()
 }
