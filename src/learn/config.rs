@@ -1275,7 +1275,6 @@ impl TrainingConfig {
     }
 }
 
-/// Checks a `[low, high]` range inside `[min, max]`.
 /// The bounds of an anti-alias filter's ranges (passband edge, transition width, stopband
 /// attenuation), for a recipe's `variation.anti_alias_*` and an evaluation's `[acquisition]`;
 /// `prefix` goes before each field's name in the error.
@@ -1297,6 +1296,7 @@ pub fn check_anti_alias_ranges(
     )
 }
 
+/// Checks a `[low, high]` range inside `[min, max]`.
 fn check_range(field: &str, r: Range2, min: f64, max: f64, unit: &str) -> Result<(), LearnError> {
     if !(r[0].is_finite() && r[1].is_finite()) || r[0] > r[1] {
         return Err(LearnError::Config(format!(

@@ -416,6 +416,8 @@ impl DiagnoseError {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
     #[test]
     fn an_errors_kind_is_its_variant_and_a_batch_records_its_own() {
         let e = DiagnoseError::DuplicateChannel("pinion_y".into());
@@ -427,8 +429,6 @@ mod tests {
         };
         assert_eq!(batch.kind(), "DuplicateChannel");
     }
-
-    use super::*;
 
     #[test]
     fn body_parses_single_and_batch_and_rejects_unknown_fields() {

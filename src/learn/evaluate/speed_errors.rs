@@ -198,7 +198,7 @@ fn row(
 ) -> SpeedErrorRow {
     let contract = model.input_contract();
     // (truth cracked, verdict cracked or the refusal's kind, relative speed error)
-    let outcomes: Vec<(bool, Result<bool, String>, f64)> = runs
+    let outcomes: Vec<(bool, Result<bool, &'static str>, f64)> = runs
         .par_iter()
         .zip(records)
         .map(|(run, record)| {
@@ -211,7 +211,7 @@ fn row(
                     let error = r.shaft_speed.map_or(0.0, |s| (s.hz / true_hz - 1.0).abs());
                     (truth, Ok(r.verdict == Verdict::Cracked), error)
                 }
-                Err(e) => (truth, Err(e.kind().to_owned()), 0.0),
+                Err(e) => (truth, Err(e.kind()), 0.0),
             }
         })
         .collect();
@@ -227,12 +227,12 @@ fn row(
             .count(),
         max_speed_error: outcomes.iter().fold(0.0, |m, (_, _, e)| m.max(*e)),
         drift: 0.0,
-        refusals: outcomes
-            .iter()
-            .filter_map(|(_, v, _)| v.as_ref().err())
-            .fold(BTreeMap::new(), |mut m, kind| {
-                *m.entry(kind.clone()).or_insert(0) += 1;
+        refusals: outcomes.iter().filter_map(|(_, v, _)| v.err()).fold(
+            BTreeMap::new(),
+            |mut m, kind| {
+                *m.entry(kind.to_owned()).or_insert(0) += 1;
                 m
-            }),
+            },
+        ),
     }
 }
