@@ -909,20 +909,7 @@ impl TrainingConfig {
     /// Operating ranges and the per-run variation.
     fn check_variation(&self) -> Result<(), LearnError> {
         let bad = |field: &str, why: String| Err(LearnError::Config(format!("`{field}`: {why}")));
-        check_range(
-            "operating.speed_hz",
-            self.operating.speed_hz,
-            1.0,
-            200.0,
-            "Hz",
-        )?;
-        check_range(
-            "operating.load_nm",
-            self.operating.load_nm,
-            1e-3,
-            2000.0,
-            "N m",
-        )?;
+        check_operating_ranges("operating.", &self.operating)?;
         let v = &self.variation;
         check_range("variation.speed_drift", v.speed_drift, 0.0, 0.2, "")?;
         check_range(
@@ -1293,6 +1280,20 @@ pub fn check_anti_alias_ranges(
         0.0,
         120.0,
         "dB",
+    )
+}
+
+/// The bounds of operating ranges, for a recipe's `[operating]` and an evaluation's; `prefix`
+/// goes before each field's name in the error.
+pub fn check_operating_ranges(prefix: &str, ranges: &OperatingRanges) -> Result<(), LearnError> {
+    let speed = format!("{prefix}speed_hz");
+    check_range(&speed, ranges.speed_hz, 1.0, 200.0, "Hz")?;
+    check_range(
+        &format!("{prefix}load_nm"),
+        ranges.load_nm,
+        1e-3,
+        2000.0,
+        "N m",
     )
 }
 

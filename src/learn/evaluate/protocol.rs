@@ -34,7 +34,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::dynamics::OperatingPoint;
 use crate::features::FeatureSet;
-use crate::learn::config::{check_anti_alias_ranges, Range2, TrainingConfig};
+use crate::learn::config::{check_anti_alias_ranges, check_operating_ranges};
+use crate::learn::config::{OperatingRanges, Range2, TrainingConfig};
 use crate::learn::dataset::{Dataset, RunSpec};
 use crate::learn::diagnosis::rules::{combine_windows, decide_class, median};
 use crate::learn::folds::{group_k_fold, random_window_folds, Split};
@@ -83,6 +84,32 @@ pub struct EvaluationConfig {
     /// anti-alias filter, each run drawing one from these ranges (`None`: the recipe's).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub acquisition: Option<AcquisitionRanges>,
+    /// The test runs' speeds and loads when they are not the recipe's: a plant running slower,
+    /// faster or harder than the model was trained for (`None`: the recipe's ranges).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub operating: Option<OperatingOverride>,
+}
+
+/// Operating ranges of the test runs; a range left out is the recipe's.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OperatingOverride {
+    /// Input (pinion) shaft speed, Hz.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub speed_hz: Option<Range2>,
+    /// Load torque on the output shaft, N m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub load_nm: Option<Range2>,
+}
+
+impl OperatingOverride {
+    /// The recipe's ranges with these in their place.
+    fn over(self, recipe: &OperatingRanges) -> OperatingRanges {
+        OperatingRanges {
+            speed_hz: self.speed_hz.unwrap_or(recipe.speed_hz),
+            load_nm: self.load_nm.unwrap_or(recipe.load_nm),
+        }
+    }
 }
 
 /// Ranges of the test records' anti-alias filter, as the training recipe's
@@ -125,6 +152,7 @@ impl Default for EvaluationConfig {
             split_comparison: true,
             speed_errors: true,
             acquisition: None,
+            operating: None,
         }
     }
 }
@@ -467,7 +495,8 @@ fn move_outside(runs: &mut [RunSpec], config: &TrainingConfig, lo_frac: f64, hi_
 }
 
 /// The test configuration: the model's, with the evaluation's seed, runs and record length,
-/// clean, at constant speed, nothing held out. A model trained on drifting runs is tested at
+/// clean, at constant speed, nothing held out, through the evaluation's acquisition chain and
+/// operating ranges when it names them. A model trained on drifting runs is tested at
 /// constant speed too: the report's rows say when they drift (section 8 drifts on purpose),
 /// and inherited, its "constant-speed" rows drifted by up to the recipe's amplitude.
 fn test_config(trained: &TrainingConfig, eval: &EvaluationConfig) -> TrainingConfig {
@@ -485,6 +514,9 @@ fn test_config(trained: &TrainingConfig, eval: &EvaluationConfig) -> TrainingCon
         c.variation.anti_alias_pass_edge = a.pass_edge;
         c.variation.anti_alias_transition = a.transition;
         c.variation.anti_alias_attenuation_db = a.attenuation_db;
+    }
+    if let Some(o) = eval.operating {
+        c.operating = o.over(&trained.operating);
     }
     c
 }
@@ -636,6 +668,9 @@ fn evaluated_config(
     }
     if let Some(a) = eval.acquisition {
         check_anti_alias_ranges("acquisition.", a.pass_edge, a.transition, a.attenuation_db)?;
+    }
+    if let Some(o) = eval.operating {
+        check_operating_ranges("operating.", &o.over(&trained.operating))?;
     }
     Ok(trained)
 }
@@ -1066,5 +1101,39 @@ mod tests {
             assert_eq!(a.seed, b.seed);
             assert_eq!(a.crack_depth_mm, b.crack_depth_mm);
         }
+    }
+
+    #[test]
+    fn other_operating_ranges_move_the_test_runs_and_nothing_else() {
+        let trained = TrainingConfig::default();
+        let slower: EvaluationConfig = toml::from_str(&format!(
+            "seed = {}\nruns_per_class = 4\n[operating]\nspeed_hz = [20.0, 23.75]",
+            trained.seed + 1
+        ))
+        .unwrap();
+        let own = plan_runs(&test_config(
+            &trained,
+            &EvaluationConfig {
+                operating: None,
+                ..slower.clone()
+            },
+        ));
+        let runs = plan_runs(&test_config(&trained, &slower));
+        assert_eq!(runs.len(), own.len());
+        for (a, b) in own.iter().zip(&runs) {
+            let speed = b.operating_point.input_speed_hz;
+            assert!((20.0..=23.75).contains(&speed), "{speed}");
+            // The range left out is the recipe's.
+            let load = b.operating_point.load_torque_nm;
+            let [low, high] = trained.operating.load_nm;
+            assert!((low..=high).contains(&load), "{load}");
+            assert_eq!((a.seed, a.crack_depth_mm), (b.seed, b.crack_depth_mm));
+        }
+        let inverted: EvaluationConfig =
+            toml::from_str("[operating]\nspeed_hz = [35.0, 25.0]").unwrap();
+        let err = evaluated_config(&crate::learn::default_model(), &inverted)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("operating.speed_hz"), "{err}");
     }
 }
