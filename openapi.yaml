@@ -86,7 +86,9 @@ paths:
         mesh lines fill only every second (third, ...) harmonic of the best comb found, or
         stand halfway between its harmonics too: those are the lines of a shaft turning that
         many times faster, or half as fast, as the searched range allows (the detail names the
-        likely speed).
+        likely speed). At a given or tachometer speed outside the trained speeds, a record most
+        of whose windows lie outside the training range is a 422 `outside-training`: the model
+        would extrapolate in its operating point, so a verdict would be a guess.
       parameters:
         - $ref: '#/components/parameters/ModelName'
       requestBody:
@@ -575,7 +577,7 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     Unprocessable:
-      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound or spikes that dominate a record; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines; `speed-drift` for a record whose speed changes within it more than order tracking can follow); the detail says what is needed.
+      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound or spikes that dominate a record; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines; `speed-drift` for a record whose speed changes within it more than order tracking can follow; `outside-training` for a record most of whose windows lie outside the range the model was trained on, at a given speed outside the trained speeds); the detail says what is needed.
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}

@@ -11,12 +11,14 @@
 //! JSON). Targets (issue 14): <= 3 ms for the 1 s record, <= 0.3 ms for the window.
 //! `record_1s_7_digits` is the 1 s record with its samples written to 7 significant digits, as a
 //! DAQ's 24-bit or float32 samples are (the JSON parse of 17-digit numbers is the slow case);
-//! `record_1s_base64` the same doubles as base64 of their little-endian bytes.
+//! `record_1s_base64` the same doubles as base64 of their little-endian bytes;
+//! `record_1s_drift_2pct` a 1 s record whose speed fluctuates +-2 % (order-tracked).
 
 use std::hint::black_box;
 use std::sync::atomic::AtomicBool;
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use gearbox_diag::dynamics::SpeedProfile;
 use gearbox_diag::features::{ExtractScratch, SampleRate, Window};
 use gearbox_diag::learn::diagnosis::samples;
 use gearbox_diag::learn::scenario::{plan_runs, record_request, simulate_runs};
@@ -24,8 +26,9 @@ use gearbox_diag::learn::{default_model, DiagnoseBody, DiagnosisModel, TrainingC
 use gearbox_diag::service::body;
 use gearbox_diag::service::diagnose::diagnose_bytes;
 
-/// A `POST /diagnose` body of `duration_s` from the default recipe's simulator settings.
-fn body_of(model: &DiagnosisModel, duration_s: f64) -> Vec<u8> {
+/// A `POST /diagnose` body of `duration_s` from the default recipe's simulator settings, its
+/// speed fluctuating by `drift` (relative amplitude, one period over the record) about 30 Hz.
+fn body_of(model: &DiagnosisModel, duration_s: f64, drift: f64) -> Vec<u8> {
     let mut config = TrainingConfig::from_toml(include_str!("../models/default.toml")).unwrap();
     config.record_s = duration_s;
     // One length of record, this one (the recipe's cycle is of training runs).
@@ -40,6 +43,13 @@ fn body_of(model: &DiagnosisModel, duration_s: f64) -> Vec<u8> {
         .unwrap();
     run.operating_point.input_speed_hz = 30.0;
     run.snr_db = Some(20.0);
+    if drift > 0.0 {
+        run.speed_profile = SpeedProfile::Sinusoidal {
+            relative_amplitude: drift,
+            period_s: duration_s,
+            phase_rad: 0.0,
+        };
+    }
     let records = simulate_runs(
         &config,
         std::slice::from_ref(&run),
@@ -134,8 +144,8 @@ fn diagnose_request(c: &mut Criterion) {
     // The server's allocator settings: without them every request faults its buffers in.
     gearbox_diag::service::admission::tune_allocator();
     let model = default_model();
-    let record = body_of(&model, 1.0);
-    let window = body_of(&model, 0.05);
+    let record = body_of(&model, 1.0, 0.0);
+    let window = body_of(&model, 0.05, 0.0);
     request_stages(c, &model, "record_1s", &record);
     request_stages(c, &model, "window_0.05s", &window);
     // The same record as a DAQ of 24-bit or float32 samples writes it: 7 significant digits,
@@ -143,6 +153,17 @@ fn diagnose_request(c: &mut Criterion) {
     whole_and_parse(c, &model, "record_1s_7_digits", &seven_digits(&record));
     // The same doubles as base64 of their little-endian bytes: no number to parse.
     whole_and_parse(c, &model, "record_1s_base64", &base64_samples(&record));
+    // The 1 s record with its speed drifting +-2 %: the drift check finds it and every channel
+    // is order-tracked (resampled at uniform shaft angle) before the average.
+    let drifting = body_of(&model, 1.0, 0.02);
+    let reply = diagnose_bytes(&model, &drifting, &AtomicBool::new(false)).unwrap();
+    let reply = serde_json::to_value(&reply).unwrap();
+    assert!(
+        reply["shaft_speed"]["drift"].is_object(),
+        "the drifting record was not order-tracked: {}",
+        reply["shaft_speed"]
+    );
+    whole_and_parse(c, &model, "record_1s_drift_2pct", &drifting);
 }
 
 /// The whole request and its parse alone, for a body that differs from `record_1s` only in how

@@ -640,6 +640,13 @@ fn speed_md(s: &mut String, r: &EvaluationReport) {
         "\n## 7. Speed\n\nThrough `DiagnosisModel::diagnose` on the clean test records ({} windows): {:.1} us per window for validation and features, {:.1} us per window for prediction. Whole evaluation: {:.0} s.",
         r.speed.windows, r.speed.feature_us_per_window, r.speed.predict_us_per_window, r.seconds
     );
+    if r.speed.refused > 0 {
+        let _ = writeln!(
+            s,
+            "\n{} clean test records were refused (not timed): see section 8 for why.",
+            r.speed.refused
+        );
+    }
 }
 
 type PlotResult = Result<(), String>;

@@ -178,6 +178,8 @@ pub enum Kind {
     NoMeshLine,
     /// 422 `speed-drift`: the shaft speed changes within the record.
     SpeedDrift,
+    /// 422 `outside-training`: most of the record's windows lie outside the training range.
+    OutsideTraining,
     /// 409 `conflict`.
     Conflict,
     /// 507 `insufficient-storage`: the disk or the quota is full.
@@ -201,7 +203,8 @@ impl Kind {
             | Kind::InvalidRecording
             | Kind::ImplausibleRecord
             | Kind::NoMeshLine
-            | Kind::SpeedDrift => StatusCode::UNPROCESSABLE_ENTITY,
+            | Kind::SpeedDrift
+            | Kind::OutsideTraining => StatusCode::UNPROCESSABLE_ENTITY,
             Kind::BodyTooLarge => StatusCode::PAYLOAD_TOO_LARGE,
             Kind::BodyTimeout => StatusCode::REQUEST_TIMEOUT,
             Kind::Overloaded | Kind::TooManyAuthFailures => StatusCode::TOO_MANY_REQUESTS,
@@ -238,6 +241,7 @@ impl Kind {
             Kind::ImplausibleRecord => "implausible-record",
             Kind::NoMeshLine => "no-mesh-line",
             Kind::SpeedDrift => "speed-drift",
+            Kind::OutsideTraining => "outside-training",
             Kind::Conflict => "conflict",
             Kind::InsufficientStorage => "insufficient-storage",
             Kind::StorageUnavailable => "storage-unavailable",
@@ -290,8 +294,8 @@ impl AppError {
 }
 
 /// Values no sensor reports are `implausible-record`, a record without a readable (or a
-/// credible read) speed `no-mesh-line`; every other refusal of a record is
-/// `unprocessable-input`.
+/// credible read) speed `no-mesh-line`, one unlike the training at a speed given
+/// `outside-training`; every other refusal of a record is `unprocessable-input`.
 fn diagnose_kind(e: &DiagnoseError) -> Kind {
     match e {
         DiagnoseError::ImplausibleValue { .. }
@@ -303,6 +307,7 @@ fn diagnose_kind(e: &DiagnoseError) -> Kind {
         DiagnoseError::SpeedDrift { .. } | DiagnoseError::SpeedNotTracked { .. } => {
             Kind::SpeedDrift
         }
+        DiagnoseError::OutsideTraining { .. } => Kind::OutsideTraining,
         DiagnoseError::InRecord { source, .. } => diagnose_kind(source),
         _ => Kind::Unprocessable,
     }

@@ -129,18 +129,20 @@ async fn a_close_speed_is_refined_and_a_tachometer_gives_the_speed() {
     );
 
     // Two pulses per revolution: twice the speed, which a comb confirms on the even mesh
-    // harmonics; the odd ones halfway between give it away, in a warning.
+    // harmonics; the odd ones halfway between give it away, in a warning. At that speed,
+    // outside the trained ones, the record lies outside the training (it was answered):
+    // refused, the warning in the detail.
     let twice: Vec<f64> = (0..n)
         .map(|i| f64::from(u8::from((i as f64 / FS * TRUE_HZ * 2.0).fract() < 0.1)))
         .collect();
     tach["channels"][last]["samples"] = json!(twice);
     let r = server.post_json("/diagnose", "/diagnose", &tach).await;
-    assert_eq!(r.status, 200, "{}", r.body);
-    let warnings = r.body["warnings"].to_string();
-    assert!(
-        warnings.contains("halfway between") && warnings.contains("pulses per revolution"),
-        "{}",
-        r.body
+    r.assert_problem(422, "Hz from the tachometer, outside the trained 25-35 Hz");
+    r.assert_problem(422, "halfway between");
+    r.assert_problem(422, "pulses per revolution");
+    assert_eq!(
+        r.problem_type(),
+        "urn:gearbox-diag:problem:outside-training"
     );
     server.shutdown().await;
 }
@@ -248,14 +250,16 @@ async fn a_record_outside_the_searched_speeds_is_refused_not_read_at_a_multiple(
         r.body
     );
     assert!(!detail.contains("turning at"), "{}", r.body);
-    // Given, the plant vouches for the speed: an answer, with the warning.
+    // Given, the speed is right but the record is unlike the training (it came back cracked,
+    // with a warning only): refused as such, naming the speed and the trained range.
     let r = server.post_json("/diagnose", "/diagnose", &slow).await;
-    assert_eq!(r.status, 200, "{}", r.body);
-    assert_eq!(r.body["shaft_speed"]["source"], "given", "{}", r.body);
-    assert!(
-        r.body["warnings"].to_string().contains("outside the range"),
-        "{}",
-        r.body
+    r.assert_problem(
+        422,
+        "at the shaft speed of 16.0000 Hz, outside the trained 25-35 Hz",
+    );
+    assert_eq!(
+        r.problem_type(),
+        "urn:gearbox-diag:problem:outside-training"
     );
     server.shutdown().await;
 }

@@ -138,7 +138,12 @@ impl DiagnosisModel {
             .iter()
             .filter(|f| self.outside_training_range(f))
             .count();
-        check_credible(chosen, outside, features.len())?;
+        check_credible(
+            chosen,
+            contract.trained_speed_hz,
+            (outside, features.len()),
+            &warnings,
+        )?;
         let predictions: Vec<WindowPrediction> =
             features.iter().map(|f| self.predict_features(f)).collect();
         if outside > 0 {
@@ -321,26 +326,110 @@ fn check_tracked(drift: SpeedDrift, noise: &[ChannelNoise]) -> Result<(), Diagno
     Ok(())
 }
 
-/// An estimated speed, checked against what the model knows: a record read at a speed that puts
-/// most of its windows outside the training range is refused. The comb search keeps to the
-/// trained range widened by 20 % (or 10 % around a given speed), so a record outside it is read
-/// at the multiple or fraction of its speed that falls inside; its features then lie far out,
-/// and the verdict, with only a warning, was a confident wrong one (a healthy 16 Hz record
-/// read at 32 Hz came back cracked). A given or tachometer speed keeps the warning alone: the
-/// plant vouches for it.
+/// The record's features, checked against what the model knows: a record most of whose windows
+/// lie outside the training range is refused when its speed says why. Read at an estimated
+/// speed, it was most likely read at a wrong one: the comb search keeps to the trained range
+/// widened by 20 % (or 10 % around a given speed), so a record outside it is read at the
+/// multiple or fraction of its speed that falls inside (a healthy 16 Hz record read at 32 Hz
+/// came back cracked). At a given or tachometer speed outside the trained speeds the model
+/// would extrapolate in its operating point: healthy records of a plant running 5-20 % slower
+/// than trained came back cracked with the warning alone (docs/evaluation.md, section 8,
+/// "Outside the training"). Inside the trained speeds a given speed keeps the answer and the
+/// warning: a range from a small training set (a plant's own, a test's tiny recipe) puts fresh
+/// records of its own kind outside it, and refusing them refused working models' answers.
 fn check_credible(
     chosen: Option<ChosenSpeed>,
-    outside: usize,
-    windows: usize,
+    [lo, hi]: [f64; 2],
+    (outside, windows): (usize, usize),
+    warnings: &[String],
 ) -> Result<(), DiagnoseError> {
-    match chosen {
-        Some(c) if c.source == SpeedSource::Estimated && 2 * outside > windows => {
-            Err(DiagnoseError::SpeedNotCredible {
-                shaft_speed_hz: c.hz,
-                outside,
-                windows,
-            })
+    let Some(c) = chosen else {
+        return Ok(());
+    };
+    if 2 * outside <= windows {
+        return Ok(());
+    }
+    if c.source == SpeedSource::Estimated {
+        return Err(DiagnoseError::SpeedNotCredible {
+            shaft_speed_hz: c.hz,
+            outside,
+            windows,
+        });
+    }
+    if hi > 0.0 && !(lo..=hi).contains(&c.hz) {
+        return Err(DiagnoseError::OutsideTraining {
+            shaft_speed_hz: c.hz,
+            tachometer: c.source == SpeedSource::Tachometer,
+            trained_speed_hz: [lo, hi],
+            outside,
+            windows,
+            warnings: warnings.to_vec(),
+        });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(hz: f64, source: SpeedSource) -> Option<ChosenSpeed> {
+        Some(ChosenSpeed {
+            hz,
+            source,
+            given_hz: None,
+        })
+    }
+
+    const GIVEN: [SpeedSource; 3] = [
+        SpeedSource::Given,
+        SpeedSource::Refined,
+        SpeedSource::Tachometer,
+    ];
+    const TRAINED: [f64; 2] = [25.0, 35.0];
+
+    #[test]
+    fn half_the_windows_or_fewer_outside_keep_the_answer_from_any_source() {
+        for hz in [21.0, 30.0] {
+            let sources = GIVEN.iter().chain([&SpeedSource::Estimated]);
+            for c in sources.map(|&s| at(hz, s)).chain([None]) {
+                assert!(check_credible(c, TRAINED, (10, 20), &[]).is_ok());
+            }
         }
-        _ => Ok(()),
+    }
+
+    #[test]
+    fn an_estimated_speed_with_most_windows_outside_is_not_credible() {
+        let err = check_credible(at(30.0, SpeedSource::Estimated), TRAINED, (11, 20), &[]);
+        assert_eq!(err.unwrap_err().kind(), "SpeedNotCredible");
+    }
+
+    #[test]
+    fn a_given_speed_outside_the_trained_speeds_with_most_windows_outside_is_refused() {
+        let warnings = ["the tachometer gives 21.0 Hz".to_owned()];
+        for &source in &GIVEN {
+            // Inside the trained speeds: answered, with the warning.
+            assert!(check_credible(at(30.0, source), TRAINED, (20, 20), &warnings).is_ok());
+            let err = check_credible(at(21.0, source), TRAINED, (11, 20), &warnings);
+            let err = err.unwrap_err();
+            assert_eq!(err.kind(), "OutsideTraining", "{source:?}");
+            let text = err.to_string();
+            assert!(text.starts_with("11 of 20 windows"), "{text}");
+            let speed = if source == SpeedSource::Tachometer {
+                "at the shaft speed of 21.0000 Hz from the tachometer, outside the trained 25-35 Hz"
+            } else {
+                "at the shaft speed of 21.0000 Hz, outside the trained 25-35 Hz"
+            };
+            assert!(text.contains(speed), "{text}");
+            // The warnings so far go with it: they may name the cause.
+            assert!(
+                text.ends_with("; the record's warnings: the tachometer gives 21.0 Hz"),
+                "{text}"
+            );
+        }
+        // No speed needed, or no trained speeds known: nothing to say the record is elsewhere.
+        assert!(check_credible(None, TRAINED, (20, 20), &[]).is_ok());
+        let unknown = check_credible(at(21.0, SpeedSource::Given), [0.0, 0.0], (20, 20), &[]);
+        assert!(unknown.is_ok());
     }
 }

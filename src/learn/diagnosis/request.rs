@@ -257,6 +257,33 @@ pub enum DiagnoseError {
         /// Windows in the record.
         windows: usize,
     },
+    /// Most windows' features lie outside everything the model was trained on at a speed the
+    /// plant gave outside the trained speeds: the model would extrapolate in its operating point
+    /// (healthy records of a plant running 5-20 % slower than the default model's 25-35 Hz, sent
+    /// with their speed, came back cracked; docs/evaluation.md section 8).
+    #[error(
+        "{outside} of {windows} windows have features outside the range the model was trained \
+         on{}: the record is unlike anything it learnt (another operating point, or a wrong \
+         speed), and a verdict from it would be a guess; no verdict is given: train a model on \
+         this plant's operating range (POST /admin/retrain){}",
+        at_speed(*shaft_speed_hz, *tachometer, *trained_speed_hz),
+        notes(warnings)
+    )]
+    OutsideTraining {
+        /// The speed the record was read at, Hz.
+        shaft_speed_hz: f64,
+        /// Whether that speed is a tachometer channel's.
+        tachometer: bool,
+        /// Input speeds the model was trained on, Hz.
+        trained_speed_hz: [f64; 2],
+        /// Windows outside the training range.
+        outside: usize,
+        /// Windows in the record.
+        windows: usize,
+        /// The record's warnings so far, which may name the cause (a tachometer that
+        /// disagrees with the mesh lines, the likely speed).
+        warnings: Vec<String>,
+    },
     /// A tachometer channel that gives no speed.
     #[error("channel `{channel}` (tachometer): {reason}")]
     BadTachometer {
@@ -380,6 +407,25 @@ pub enum DiagnoseError {
     },
 }
 
+/// " at the shaft speed of 21.0000 Hz[ from the tachometer], outside the trained 25-35 Hz".
+fn at_speed(shaft_speed_hz: f64, tachometer: bool, [lo, hi]: [f64; 2]) -> String {
+    let from = if tachometer {
+        " from the tachometer"
+    } else {
+        ""
+    };
+    format!(" at the shaft speed of {shaft_speed_hz:.4} Hz{from}, outside the trained {lo}-{hi} Hz")
+}
+
+/// "; the record's warnings: a; b", or nothing.
+fn notes(warnings: &[String]) -> String {
+    if warnings.is_empty() {
+        String::new()
+    } else {
+        format!("; the record's warnings: {}", warnings.join("; "))
+    }
+}
+
 impl DiagnoseError {
     /// The variant's name (`NoMeshLine`, `SpeedDrift`, ...; a batch record's, its own error's):
     /// what an evaluation counts refusals by.
@@ -399,6 +445,7 @@ impl DiagnoseError {
             E::SpeedDrift { .. } => "SpeedDrift",
             E::SpeedNotTracked { .. } => "SpeedNotTracked",
             E::SpeedNotCredible { .. } => "SpeedNotCredible",
+            E::OutsideTraining { .. } => "OutsideTraining",
             E::BadTachometer { .. } => "BadTachometer",
             E::TooShort { .. } => "TooShort",
             E::LengthMismatch { .. } => "LengthMismatch",

@@ -265,6 +265,14 @@ pub struct SpeedReport {
     pub feature_us_per_window: f64,
     /// Mean prediction time per window, microseconds.
     pub predict_us_per_window: f64,
+    /// Records refused (not timed): another chain's or operating point's test records may lie
+    /// outside the training (422 `outside-training` when served).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub refused: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// Everything `evaluate` measured.
@@ -1022,7 +1030,8 @@ fn depth_report(
     })
 }
 
-/// Times [`DiagnosisModel::diagnose`] on every test record (the service's code path).
+/// Times [`DiagnosisModel::diagnose`] on every test record (the service's code path); a
+/// refused record is counted, not timed.
 fn measure_speed(
     model: &DiagnosisModel,
     config: &TrainingConfig,
@@ -1031,11 +1040,13 @@ fn measure_speed(
 ) -> Result<SpeedReport, LearnError> {
     let contract = model.input_contract();
     let (mut windows, mut feature_us, mut predict_us) = (0usize, 0u64, 0u64);
+    let mut refused = 0;
     for (run, record) in runs.iter().zip(records) {
         let request = crate::learn::scenario::record_request(config, run, record, contract);
-        let response = model
-            .diagnose(&request)
-            .map_err(|e| LearnError::Data(format!("diagnosis of a test record failed: {e}")))?;
+        let Ok(response) = model.diagnose(&request) else {
+            refused += 1;
+            continue;
+        };
         windows += response.timing.windows;
         feature_us += response.timing.feature_us;
         predict_us += response.timing.predict_us;
@@ -1045,6 +1056,7 @@ fn measure_speed(
         windows,
         feature_us_per_window: feature_us as f64 / n,
         predict_us_per_window: predict_us as f64 / n,
+        refused,
     })
 }
 
