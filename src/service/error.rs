@@ -178,7 +178,8 @@ pub enum Kind {
     NoMeshLine,
     /// 422 `speed-drift`: the shaft speed changes within the record.
     SpeedDrift,
-    /// 422 `outside-training`: most of the record's windows lie outside the training range.
+    /// 422 `outside-training`: most of the record's windows lie outside the training range at
+    /// a given speed outside the trained speeds.
     OutsideTraining,
     /// 409 `conflict`.
     Conflict,
@@ -294,8 +295,8 @@ impl AppError {
 }
 
 /// Values no sensor reports are `implausible-record`, a record without a readable (or a
-/// credible read) speed `no-mesh-line`, one unlike the training at a speed given
-/// `outside-training`; every other refusal of a record is `unprocessable-input`.
+/// credible read) speed `no-mesh-line`, one unlike the training at a given speed outside the
+/// trained speeds `outside-training`; every other refusal of a record is `unprocessable-input`.
 fn diagnose_kind(e: &DiagnoseError) -> Kind {
     match e {
         DiagnoseError::ImplausibleValue { .. }

@@ -335,8 +335,9 @@ fn check_tracked(drift: SpeedDrift, noise: &[ChannelNoise]) -> Result<(), Diagno
 /// would extrapolate in its operating point: healthy records of a plant running 5-20 % slower
 /// than trained came back cracked with the warning alone (docs/evaluation.md, section 8,
 /// "Outside the training"). Inside the trained speeds a given speed keeps the answer and the
-/// warning: a range from a small training set (a plant's own, a test's tiny recipe) puts fresh
-/// records of its own kind outside it, and refusing them refused working models' answers.
+/// warning: a range drawn from a small training set (a plant's own, a test's tiny recipe) leaves
+/// out fresh records of its own kind, and refusing those there turned away working models'
+/// answers (tried: `tests/service/admin.rs` and `tests/gate.rs` failed).
 fn check_credible(
     chosen: Option<ChosenSpeed>,
     [lo, hi]: [f64; 2],
