@@ -1286,15 +1286,9 @@ pub fn check_anti_alias_ranges(
 /// The bounds of operating ranges, for a recipe's `[operating]` and an evaluation's; `prefix`
 /// goes before each field's name in the error.
 pub fn check_operating_ranges(prefix: &str, ranges: &OperatingRanges) -> Result<(), LearnError> {
-    let speed = format!("{prefix}speed_hz");
+    let (speed, load) = (format!("{prefix}speed_hz"), format!("{prefix}load_nm"));
     check_range(&speed, ranges.speed_hz, 1.0, 200.0, "Hz")?;
-    check_range(
-        &format!("{prefix}load_nm"),
-        ranges.load_nm,
-        1e-3,
-        2000.0,
-        "N m",
-    )
+    check_range(&load, ranges.load_nm, 1e-3, 2000.0, "N m")
 }
 
 /// Checks a `[low, high]` range inside `[min, max]`.

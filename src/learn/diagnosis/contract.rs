@@ -151,6 +151,13 @@ fn parse_quantity(text: &str) -> Option<Quantity> {
 }
 
 impl InputContract {
+    /// Whether a shaft speed lies outside the speeds the model was trained on (never for a
+    /// model trained without known speeds, `[0, 0]`).
+    pub fn outside_trained_speeds(&self, shaft_speed_hz: f64) -> bool {
+        let [lo, hi] = self.trained_speed_hz;
+        hi > 0.0 && !(lo..=hi).contains(&shaft_speed_hz)
+    }
+
     /// One-line description of what the model needs, for error messages.
     pub fn describe(&self) -> String {
         let channels: Vec<String> = self
@@ -317,9 +324,8 @@ impl InputContract {
             }
             None => return Ok(None),
         };
-        let [lo, hi] = self.trained_speed_hz;
-        // [0, 0]: trained without known shaft speeds, nothing to compare with.
-        if hi > 0.0 && (f < lo || f > hi) {
+        if self.outside_trained_speeds(f) {
+            let [lo, hi] = self.trained_speed_hz;
             warnings.push(format!(
                 "shaft speed {f} Hz is outside the training range [{lo}, {hi}] Hz"
             ));

@@ -13,6 +13,7 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
+use super::contract::InputContract;
 use super::noise::{noisy_record_warning, record_snr};
 use super::request::{DiagnoseBody, DiagnoseError, DiagnoseRequest, MAX_BATCH_RECORDS};
 use super::response::{Anomaly, DiagnoseReply, DiagnoseResponse, Timing, Verdict, WindowResult};
@@ -138,12 +139,7 @@ impl DiagnosisModel {
             .iter()
             .filter(|f| self.outside_training_range(f))
             .count();
-        check_credible(
-            chosen,
-            contract.trained_speed_hz,
-            (outside, features.len()),
-            &warnings,
-        )?;
+        check_credible(chosen, contract, (outside, features.len()), &warnings)?;
         let predictions: Vec<WindowPrediction> =
             features.iter().map(|f| self.predict_features(f)).collect();
         if outside > 0 {
@@ -340,7 +336,7 @@ fn check_tracked(drift: SpeedDrift, noise: &[ChannelNoise]) -> Result<(), Diagno
 /// answers (tried: `tests/service/admin.rs` and `tests/gate.rs` failed).
 fn check_credible(
     chosen: Option<ChosenSpeed>,
-    [lo, hi]: [f64; 2],
+    contract: &InputContract,
     (outside, windows): (usize, usize),
     warnings: &[String],
 ) -> Result<(), DiagnoseError> {
@@ -357,11 +353,11 @@ fn check_credible(
             windows,
         });
     }
-    if hi > 0.0 && !(lo..=hi).contains(&c.hz) {
+    if contract.outside_trained_speeds(c.hz) {
         return Err(DiagnoseError::OutsideTraining {
             shaft_speed_hz: c.hz,
             tachometer: c.source == SpeedSource::Tachometer,
-            trained_speed_hz: [lo, hi],
+            trained_speed_hz: contract.trained_speed_hz,
             outside,
             windows,
             warnings: warnings.to_vec(),
@@ -387,21 +383,34 @@ mod tests {
         SpeedSource::Refined,
         SpeedSource::Tachometer,
     ];
+    /// The default model's contract, trained at `trained_speed_hz`.
     const TRAINED: [f64; 2] = [25.0, 35.0];
+
+    fn trained(trained_speed_hz: [f64; 2]) -> InputContract {
+        InputContract {
+            trained_speed_hz,
+            ..crate::learn::default_model().input_contract().clone()
+        }
+    }
 
     #[test]
     fn half_the_windows_or_fewer_outside_keep_the_answer_from_any_source() {
         for hz in [21.0, 30.0] {
             let sources = GIVEN.iter().chain([&SpeedSource::Estimated]);
             for c in sources.map(|&s| at(hz, s)).chain([None]) {
-                assert!(check_credible(c, TRAINED, (10, 20), &[]).is_ok());
+                assert!(check_credible(c, &trained(TRAINED), (10, 20), &[]).is_ok());
             }
         }
     }
 
     #[test]
     fn an_estimated_speed_with_most_windows_outside_is_not_credible() {
-        let err = check_credible(at(30.0, SpeedSource::Estimated), TRAINED, (11, 20), &[]);
+        let err = check_credible(
+            at(30.0, SpeedSource::Estimated),
+            &trained(TRAINED),
+            (11, 20),
+            &[],
+        );
         assert_eq!(err.unwrap_err().kind(), "SpeedNotCredible");
     }
 
@@ -410,8 +419,10 @@ mod tests {
         let warnings = ["the tachometer gives 21.0 Hz".to_owned()];
         for &source in &GIVEN {
             // Inside the trained speeds: answered, with the warning.
-            assert!(check_credible(at(30.0, source), TRAINED, (20, 20), &warnings).is_ok());
-            let err = check_credible(at(21.0, source), TRAINED, (11, 20), &warnings);
+            assert!(
+                check_credible(at(30.0, source), &trained(TRAINED), (20, 20), &warnings).is_ok()
+            );
+            let err = check_credible(at(21.0, source), &trained(TRAINED), (11, 20), &warnings);
             let err = err.unwrap_err();
             assert_eq!(err.kind(), "OutsideTraining", "{source:?}");
             let text = err.to_string();
@@ -429,8 +440,13 @@ mod tests {
             );
         }
         // No speed needed, or no trained speeds known: nothing to say the record is elsewhere.
-        assert!(check_credible(None, TRAINED, (20, 20), &[]).is_ok());
-        let unknown = check_credible(at(21.0, SpeedSource::Given), [0.0, 0.0], (20, 20), &[]);
+        assert!(check_credible(None, &trained(TRAINED), (20, 20), &[]).is_ok());
+        let unknown = check_credible(
+            at(21.0, SpeedSource::Given),
+            &trained([0.0, 0.0]),
+            (20, 20),
+            &[],
+        );
         assert!(unknown.is_ok());
     }
 }

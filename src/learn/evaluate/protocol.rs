@@ -1099,12 +1099,10 @@ mod tests {
         .unwrap();
         let other = plan_runs(&test_config(&trained, &plain));
         // A range the recipe's checks would refuse is refused here too, naming the field.
-        let inverted: EvaluationConfig =
-            toml::from_str("[acquisition]\npass_edge = [0.45, 0.3]").unwrap();
-        let err = evaluated_config(&crate::learn::default_model(), &inverted)
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains("acquisition.pass_edge"), "{err}");
+        assert_refused_naming(
+            "[acquisition]\npass_edge = [0.45, 0.3]",
+            "acquisition.pass_edge",
+        );
         for (a, b) in own.iter().zip(&other) {
             assert_eq!(b.anti_alias.attenuation_db, 0.0);
             assert!((0.3..=0.45).contains(&b.anti_alias.pass_edge));
@@ -1141,11 +1139,16 @@ mod tests {
             assert!((low..=high).contains(&load), "{load}");
             assert_eq!((a.seed, a.crack_depth_mm), (b.seed, b.crack_depth_mm));
         }
-        let inverted: EvaluationConfig =
-            toml::from_str("[operating]\nspeed_hz = [35.0, 25.0]").unwrap();
-        let err = evaluated_config(&crate::learn::default_model(), &inverted)
+        assert_refused_naming("[operating]\nspeed_hz = [35.0, 25.0]", "operating.speed_hz");
+    }
+
+    /// Evaluation settings `settings` are refused for the default model, the error naming
+    /// `field`.
+    fn assert_refused_naming(settings: &str, field: &str) {
+        let eval: EvaluationConfig = toml::from_str(settings).unwrap();
+        let err = evaluated_config(&crate::learn::default_model(), &eval)
             .unwrap_err()
             .to_string();
-        assert!(err.contains("operating.speed_hz"), "{err}");
+        assert!(err.contains(field), "{err}");
     }
 }
