@@ -88,6 +88,22 @@ pub struct DiagnosisModel {
     class_names: Vec<String>,
     healthy: usize,
 }
+/// Margin, in spans of a feature's training range, beyond which a window counts as outside
+/// the training (the warning's measure, and the refusal's at a speed read from the record or
+/// outside the trained speeds).
+pub const RANGE_MARGIN_SPANS: f64 = 0.1;
+
+/// Where a feature vector lies furthest outside the training range ([`DiagnosisModel::range_excess`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RangeExcess {
+    /// Distance beyond the range, in spans of that feature's range (0: inside every range).
+    pub spans: f64,
+    /// Index of that feature among the selected ones.
+    pub feature: usize,
+    /// Whether it lies above the range (else below).
+    pub above: bool,
+}
+
 impl DiagnosisModel {
     /// Builds the runtime parts from a payload, checking that they fit together and that this
     /// build's feature extractor still computes what the model was trained on.
@@ -383,15 +399,34 @@ impl DiagnosisModel {
         self.healthy_only().map(|h| h.scorer.score(x))
     }
 
-    /// Whether a standardised feature vector lies outside the training range widened by a
-    /// tenth of its span on each side (the model then extrapolates).
+    /// Whether a standardised feature vector lies outside the training range widened by
+    /// [`RANGE_MARGIN_SPANS`] of its span on each side (the model then extrapolates).
     pub fn outside_training_range(&self, x: &[f64]) -> bool {
-        x.iter()
-            .zip(&self.payload.training_range)
-            .any(|(v, [lo, hi])| {
-                let margin = 0.1 * (hi - lo);
-                *v < lo - margin || *v > hi + margin
-            })
+        self.range_excess(x).spans > RANGE_MARGIN_SPANS
+    }
+
+    /// How far a standardised feature vector lies outside the training range: the feature
+    /// furthest beyond it, in spans of that feature's range (0 inside it).
+    pub fn range_excess(&self, x: &[f64]) -> RangeExcess {
+        let mut furthest = RangeExcess {
+            spans: 0.0,
+            feature: 0,
+            above: false,
+        };
+        for (feature, (v, [lo, hi])) in x.iter().zip(&self.payload.training_range).enumerate() {
+            // A feature constant over the training (span 0) counts any distance as far.
+            let span = (hi - lo).max(f64::MIN_POSITIVE);
+            let (below, above) = ((lo - v) / span, (v - hi) / span);
+            let spans = below.max(above);
+            if spans > furthest.spans {
+                furthest = RangeExcess {
+                    spans,
+                    feature,
+                    above: above > below,
+                };
+            }
+        }
+        furthest
     }
 
     /// Class probabilities and depth of one standardised selected-feature vector. A

@@ -179,7 +179,7 @@ pub enum Kind {
     /// 422 `speed-drift`: the shaft speed changes within the record.
     SpeedDrift,
     /// 422 `outside-training`: most of the record's windows lie outside the training range at
-    /// a given speed outside the trained speeds.
+    /// a given speed outside the trained speeds, or far outside it at any speed.
     OutsideTraining,
     /// 409 `conflict`.
     Conflict,
@@ -296,7 +296,8 @@ impl AppError {
 
 /// Values no sensor reports are `implausible-record`, a record without a readable (or a
 /// credible read) speed `no-mesh-line`, one unlike the training at a given speed outside the
-/// trained speeds `outside-training`; every other refusal of a record is `unprocessable-input`.
+/// trained speeds, or far from it at any speed, `outside-training`; every other refusal of a
+/// record is `unprocessable-input`.
 fn diagnose_kind(e: &DiagnoseError) -> Kind {
     match e {
         DiagnoseError::ImplausibleValue { .. }
@@ -308,7 +309,9 @@ fn diagnose_kind(e: &DiagnoseError) -> Kind {
         DiagnoseError::SpeedDrift { .. } | DiagnoseError::SpeedNotTracked { .. } => {
             Kind::SpeedDrift
         }
-        DiagnoseError::OutsideTraining { .. } => Kind::OutsideTraining,
+        DiagnoseError::OutsideTraining { .. } | DiagnoseError::UnlikeTraining { .. } => {
+            Kind::OutsideTraining
+        }
         DiagnoseError::InRecord { source, .. } => diagnose_kind(source),
         _ => Kind::Unprocessable,
     }

@@ -6,6 +6,7 @@
 //! - `contract`: routes and operations against the spec, every endpoint once, the checker;
 //! - `diagnose`: bad input to /diagnose and /simulate;
 //! - `auth`: the admin token's scheme and the rate limit on wrong tokens;
+//! - `chain`: another acquisition chain, filtered (diagnosed) or not (refused);
 //! - `admin`: the token, retraining, jobs, the registry, activation, named models, hot swap;
 //! - `datasets`: uploads of labelled recordings and a model trained on them;
 //! - `gearbox`: a described gearbox through /simulate, a retrain with it, GET /model;
@@ -17,6 +18,7 @@
 
 mod admin;
 mod auth;
+mod chain;
 mod connections;
 mod contract;
 mod dashboard;

@@ -114,18 +114,21 @@ async fn a_close_speed_is_refined_and_a_tachometer_gives_the_speed() {
         "a tachometer is used: {warnings}"
     );
 
-    // A tachometer 5 % off the mesh lines (two pulses per revolution read as one, say) warns.
+    // A tachometer 5 % off the mesh lines (a wrong gear ratio to the keyphasor's shaft, say),
+    // inside the trained speeds: the tachometer's speed is used, and the record averaged at it
+    // lies far outside the training (it was answered, with the warning alone): refused, the
+    // tachometer's disagreement in the detail.
     let fast: Vec<f64> = (0..n)
         .map(|i| f64::from(u8::from((i as f64 / FS * TRUE_HZ * 1.05).fract() < 0.1)))
         .collect();
     let last = tach["channels"].as_array().unwrap().len() - 1;
     tach["channels"][last]["samples"] = json!(fast);
     let r = server.post_json("/diagnose", "/diagnose", &tach).await;
-    assert_eq!(r.status, 200, "{}", r.body);
-    assert!(
-        r.body["warnings"].to_string().contains("tachometer gives"),
-        "{}",
-        r.body
+    r.assert_problem(422, "far outside the range the model was trained on");
+    r.assert_problem(422, "the tachometer gives 31.4998 Hz but the mesh lines");
+    assert_eq!(
+        r.problem_type(),
+        "urn:gearbox-diag:problem:outside-training"
     );
 
     // Two pulses per revolution: twice the speed, which a comb confirms on the even mesh

@@ -16,6 +16,7 @@ use std::time::Instant;
 use super::contract::InputContract;
 use super::noise::{noisy_record_warning, record_snr};
 use super::request::{DiagnoseBody, DiagnoseError, DiagnoseRequest, MAX_BATCH_RECORDS};
+use super::request::{FAR_MARGIN_SPANS, MIN_RANGE_RUNS};
 use super::response::{Anomaly, DiagnoseReply, DiagnoseResponse, Timing, Verdict, WindowResult};
 use super::response::{SpeedDrift, SpeedSource};
 use super::rules::{combine_windows, decide_class, median};
@@ -23,7 +24,7 @@ use super::speed::{averaged_speed_hz, ChosenSpeed};
 use crate::features::synchronous::MAX_SPEED_CORRECTION;
 use crate::features::ChannelNoise;
 use crate::features::{ExtractScratch, SampleRate, Window};
-use crate::learn::model::{DiagnosisModel, WindowPrediction};
+use crate::learn::model::{DiagnosisModel, RangeExcess, WindowPrediction, RANGE_MARGIN_SPANS};
 
 thread_local! {
     /// Feature scratch reused by every diagnosis on this thread (no allocation per window).
@@ -135,11 +136,9 @@ impl DiagnosisModel {
                 ..response
             });
         }
-        let outside = features
-            .iter()
-            .filter(|f| self.outside_training_range(f))
-            .count();
-        check_credible(chosen, contract, (outside, features.len()), &warnings)?;
+        let range = self.range_check(&features);
+        let outside = range.outside;
+        check_credible(chosen, contract, &range, &warnings)?;
         let predictions: Vec<WindowPrediction> =
             features.iter().map(|f| self.predict_features(f)).collect();
         if outside > 0 {
@@ -322,6 +321,51 @@ fn check_tracked(drift: SpeedDrift, noise: &[ChannelNoise]) -> Result<(), Diagno
     Ok(())
 }
 
+/// How a record's windows lie against the model's training range, for [`check_credible`].
+#[derive(Debug, Clone, PartialEq)]
+struct RangeCheck {
+    /// Windows in the record.
+    windows: usize,
+    /// Windows more than [`RANGE_MARGIN_SPANS`] outside the range (the warning's count).
+    outside: usize,
+    /// Windows more than [`FAR_MARGIN_SPANS`] outside it.
+    far: usize,
+    /// The selected feature furthest outside, over the windows, and how far.
+    furthest: (String, RangeExcess),
+    /// Training runs the range was drawn from.
+    runs: usize,
+}
+
+impl DiagnosisModel {
+    /// Where the record's standardised windows lie against the training range.
+    fn range_check(&self, features: &[Vec<f64>]) -> RangeCheck {
+        let excess: Vec<RangeExcess> = features.iter().map(|f| self.range_excess(f)).collect();
+        let beyond = |margin: f64| excess.iter().filter(|e| e.spans > margin).count();
+        let furthest = excess
+            .iter()
+            .copied()
+            .max_by(|a, b| a.spans.total_cmp(&b.spans))
+            .unwrap_or(RangeExcess {
+                spans: 0.0,
+                feature: 0,
+                above: false,
+            });
+        let name = self
+            .payload()
+            .selected_features
+            .get(furthest.feature)
+            .cloned()
+            .unwrap_or_default();
+        RangeCheck {
+            windows: features.len(),
+            outside: beyond(RANGE_MARGIN_SPANS),
+            far: beyond(FAR_MARGIN_SPANS),
+            furthest: (name, furthest),
+            runs: self.payload().training.train_runs,
+        }
+    }
+}
+
 /// The record's features, checked against what the model knows: a record most of whose windows
 /// lie outside the training range is refused when its speed says why. Read at an estimated
 /// speed, it was most likely read at a wrong one: the comb search keeps to the trained range
@@ -333,19 +377,20 @@ fn check_tracked(drift: SpeedDrift, noise: &[ChannelNoise]) -> Result<(), Diagno
 /// "Outside the training"). Inside the trained speeds a given speed keeps the answer and the
 /// warning: a range drawn from a small training set (a plant's own, a test's tiny recipe) leaves
 /// out fresh records of its own kind, and refusing those there turned away working models'
-/// answers (tried: `tests/service/admin.rs` and `tests/gate.rs` failed).
+/// answers (tried: `tests/service/admin.rs` and `tests/gate.rs` failed). Far outside a range
+/// drawn from [`MIN_RANGE_RUNS`] or more, at any speed, the record is refused as unlike the
+/// training: the records of a DAQ without an anti-alias filter lie there at the trained speeds,
+/// and 31 of 200 clean ones came back wrong with the warning alone.
 fn check_credible(
     chosen: Option<ChosenSpeed>,
     contract: &InputContract,
-    (outside, windows): (usize, usize),
+    range: &RangeCheck,
     warnings: &[String],
 ) -> Result<(), DiagnoseError> {
-    let Some(c) = chosen else {
-        return Ok(());
+    let (outside, windows) = (range.outside, range.windows);
+    let Some(c) = chosen.filter(|_| 2 * outside > windows) else {
+        return check_far(chosen, range, warnings);
     };
-    if 2 * outside <= windows {
-        return Ok(());
-    }
     if c.source == SpeedSource::Estimated {
         return Err(DiagnoseError::SpeedNotCredible {
             shaft_speed_hz: c.hz,
@@ -363,7 +408,29 @@ fn check_credible(
             warnings: warnings.to_vec(),
         });
     }
-    Ok(())
+    check_far(chosen, range, warnings)
+}
+
+/// [`DiagnoseError::UnlikeTraining`] if most windows lie far outside a range drawn from
+/// enough runs to trust.
+fn check_far(
+    chosen: Option<ChosenSpeed>,
+    range: &RangeCheck,
+    warnings: &[String],
+) -> Result<(), DiagnoseError> {
+    if 2 * range.far <= range.windows || range.runs < MIN_RANGE_RUNS {
+        return Ok(());
+    }
+    let (feature, furthest) = &range.furthest;
+    Err(DiagnoseError::UnlikeTraining {
+        shaft_speed_hz: chosen.map(|c| c.hz),
+        far: range.far,
+        windows: range.windows,
+        feature: feature.clone(),
+        excess_spans: furthest.spans,
+        above: furthest.above,
+        warnings: warnings.to_vec(),
+    })
 }
 
 #[cfg(test)]
@@ -386,6 +453,30 @@ mod tests {
     /// The default model's contract, trained at `trained_speed_hz`.
     const TRAINED: [f64; 2] = [25.0, 35.0];
 
+    /// `outside` of `windows` windows outside the range, `far` of them far, of a range drawn
+    /// from `runs` runs.
+    fn range(outside: usize, far: usize, windows: usize, runs: usize) -> RangeCheck {
+        RangeCheck {
+            windows,
+            outside,
+            far,
+            furthest: (
+                "pinion_y.ind.asynchronous_fraction".to_owned(),
+                RangeExcess {
+                    spans: 0.42,
+                    feature: 7,
+                    above: true,
+                },
+            ),
+            runs,
+        }
+    }
+
+    /// Only `outside` of `windows` outside, none far, of the default model's 320 runs.
+    fn near(outside: usize, windows: usize) -> RangeCheck {
+        range(outside, 0, windows, 320)
+    }
+
     fn trained(trained_speed_hz: [f64; 2]) -> InputContract {
         InputContract {
             trained_speed_hz,
@@ -398,7 +489,7 @@ mod tests {
         for hz in [21.0, 30.0] {
             let sources = GIVEN.iter().chain([&SpeedSource::Estimated]);
             for c in sources.map(|&s| at(hz, s)).chain([None]) {
-                assert!(check_credible(c, &trained(TRAINED), (10, 20), &[]).is_ok());
+                assert!(check_credible(c, &trained(TRAINED), &near(10, 20), &[]).is_ok());
             }
         }
     }
@@ -408,7 +499,7 @@ mod tests {
         let err = check_credible(
             at(30.0, SpeedSource::Estimated),
             &trained(TRAINED),
-            (11, 20),
+            &near(11, 20),
             &[],
         );
         assert_eq!(err.unwrap_err().kind(), "SpeedNotCredible");
@@ -419,10 +510,19 @@ mod tests {
         let warnings = ["the tachometer gives 21.0 Hz".to_owned()];
         for &source in &GIVEN {
             // Inside the trained speeds: answered, with the warning.
-            assert!(
-                check_credible(at(30.0, source), &trained(TRAINED), (20, 20), &warnings).is_ok()
+            assert!(check_credible(
+                at(30.0, source),
+                &trained(TRAINED),
+                &near(20, 20),
+                &warnings
+            )
+            .is_ok());
+            let err = check_credible(
+                at(21.0, source),
+                &trained(TRAINED),
+                &near(11, 20),
+                &warnings,
             );
-            let err = check_credible(at(21.0, source), &trained(TRAINED), (11, 20), &warnings);
             let err = err.unwrap_err();
             assert_eq!(err.kind(), "OutsideTraining", "{source:?}");
             let text = err.to_string();
@@ -440,13 +540,51 @@ mod tests {
             );
         }
         // No speed needed, or no trained speeds known: nothing to say the record is elsewhere.
-        assert!(check_credible(None, &trained(TRAINED), (20, 20), &[]).is_ok());
+        assert!(check_credible(None, &trained(TRAINED), &near(20, 20), &[]).is_ok());
         let unknown = check_credible(
             at(21.0, SpeedSource::Given),
             &trained([0.0, 0.0]),
-            (20, 20),
+            &near(20, 20),
             &[],
         );
         assert!(unknown.is_ok());
+    }
+
+    #[test]
+    fn most_windows_far_outside_a_range_of_enough_runs_are_refused_at_any_speed() {
+        let warnings = ["shaft_speed_hz 30 Hz was refined".to_owned()];
+        for c in GIVEN.iter().map(|&s| at(30.0, s)).chain([None]) {
+            // Half far or fewer, or a range of too few runs: answered (with the warning).
+            let half = range(20, 10, 20, 320);
+            assert!(check_credible(c, &trained(TRAINED), &half, &warnings).is_ok());
+            let small = range(20, 20, 20, MIN_RANGE_RUNS - 1);
+            assert!(check_credible(c, &trained(TRAINED), &small, &warnings).is_ok());
+            let most = range(20, 11, 20, MIN_RANGE_RUNS);
+            let err = check_credible(c, &trained(TRAINED), &most, &warnings).unwrap_err();
+            assert_eq!(err.kind(), "UnlikeTraining", "{c:?}");
+            let text = err.to_string();
+            assert!(
+                text.starts_with("11 of 20 windows have features far outside"),
+                "{text}"
+            );
+            assert!(
+                text.contains(
+                    "furthest: `pinion_y.ind.asynchronous_fraction`, 0.42 of its span above it"
+                ),
+                "{text}"
+            );
+            assert!(text.contains("without an anti-alias filter"), "{text}");
+            assert_eq!(
+                text.contains("at the shaft speed of 30.0000 Hz"),
+                c.is_some(),
+                "{text}"
+            );
+            assert!(text.ends_with("the record's warnings: shaft_speed_hz 30 Hz was refined"));
+        }
+        // Read from the record, most windows outside already say the speed is not credible.
+        let estimated = at(30.0, SpeedSource::Estimated);
+        let most = range(20, 11, 20, MIN_RANGE_RUNS);
+        let err = check_credible(estimated, &trained(TRAINED), &most, &warnings).unwrap_err();
+        assert_eq!(err.kind(), "SpeedNotCredible");
     }
 }

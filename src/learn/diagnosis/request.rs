@@ -10,6 +10,19 @@ use crate::features::speed::SpeedError;
 /// Most records in one batch request.
 pub const MAX_BATCH_RECORDS: usize = 1000;
 
+/// Margin, in spans of a feature's training range, beyond which a window counts as far
+/// outside the training ([`DiagnoseError::UnlikeTraining`]). At it, every record of a DAQ
+/// without an anti-alias filter is refused, 2 of 800 through other filters (at 5 dB) and none
+/// of the recipe's own test records (docs/evaluation.md, section 8, "Another acquisition
+/// chain").
+pub const FAR_MARGIN_SPANS: f64 = 0.25;
+
+/// Fewest training runs whose range [`DiagnoseError::UnlikeTraining`] trusts: a fresh run of
+/// the model's own kind lies beyond the range of n runs in a feature with a chance of up to
+/// 2 / (n + 1) (any distribution), so a small model's range (a plant's first, a test's tiny
+/// recipe: 6 to 60 runs) leaves out records of its own kind, which then warn only.
+pub const MIN_RANGE_RUNS: usize = 100;
+
 /// One sensor channel of a request.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -284,6 +297,39 @@ pub enum DiagnoseError {
         /// disagrees with the mesh lines, the likely speed).
         warnings: Vec<String>,
     },
+    /// Most windows' features lie far outside a training range drawn from enough runs to trust
+    /// ([`FAR_MARGIN_SPANS`], [`MIN_RANGE_RUNS`]), whatever the speed: the record is unlike the
+    /// training. Records of a DAQ without an anti-alias filter, sent at the trained speeds with
+    /// their true speed, came back wrong in 31 of 200 with the warning alone (docs/evaluation.md
+    /// section 8, "Another acquisition chain").
+    #[error(
+        "{far} of {windows} windows have features far outside the range the model was trained \
+         on (more than {FAR_MARGIN_SPANS} of a feature's span beyond it; furthest: `{feature}`, \
+         {excess_spans:.2} of its span {}){}: the record is unlike anything the model learnt \
+         (another acquisition chain, such as a DAQ without an anti-alias filter, another sensor \
+         or mounting, or far more noise than trained), and a verdict from it would be a guess; \
+         no verdict is given: train a model on records of this plant's chain \
+         (POST /admin/retrain){}",
+        if *above { "above it" } else { "below it" },
+        shaft_speed_hz.map(|hz| format!(", at the shaft speed of {hz:.4} Hz")).unwrap_or_default(),
+        notes(warnings)
+    )]
+    UnlikeTraining {
+        /// The speed the record was read at, Hz (`None` for a model that uses no speed).
+        shaft_speed_hz: Option<f64>,
+        /// Windows more than [`FAR_MARGIN_SPANS`] outside the training range.
+        far: usize,
+        /// Windows in the record.
+        windows: usize,
+        /// The selected feature furthest outside its range, over the record's windows.
+        feature: String,
+        /// How far, in spans of its training range.
+        excess_spans: f64,
+        /// Whether it lies above the range (else below).
+        above: bool,
+        /// The record's warnings so far.
+        warnings: Vec<String>,
+    },
     /// A tachometer channel that gives no speed.
     #[error("channel `{channel}` (tachometer): {reason}")]
     BadTachometer {
@@ -446,6 +492,7 @@ impl DiagnoseError {
             E::SpeedNotTracked { .. } => "SpeedNotTracked",
             E::SpeedNotCredible { .. } => "SpeedNotCredible",
             E::OutsideTraining { .. } => "OutsideTraining",
+            E::UnlikeTraining { .. } => "UnlikeTraining",
             E::BadTachometer { .. } => "BadTachometer",
             E::TooShort { .. } => "TooShort",
             E::LengthMismatch { .. } => "LengthMismatch",
