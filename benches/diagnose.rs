@@ -12,7 +12,10 @@
 //! `record_1s_7_digits` is the 1 s record with its samples written to 7 significant digits, as a
 //! DAQ's 24-bit or float32 samples are (the JSON parse of 17-digit numbers is the slow case);
 //! `record_1s_base64` the same doubles as base64 of their little-endian bytes;
-//! `record_1s_drift_2pct` a 1 s record whose speed fluctuates +-2 % (order-tracked).
+//! `record_1s_drift_2pct` a 1 s record whose speed fluctuates +-2 % (order-tracked);
+//! `record_1s_8_speeds` and `window_0.05s_8_speeds` eight such requests at 28-31.5 Hz in turn,
+//! so that nothing made for one record's speed serves the next (as in service: the others
+//! repeat one request).
 
 use std::hint::black_box;
 use std::sync::atomic::AtomicBool;
@@ -29,6 +32,11 @@ use gearbox_diag::service::diagnose::diagnose_bytes;
 /// A `POST /diagnose` body of `duration_s` from the default recipe's simulator settings, its
 /// speed fluctuating by `drift` (relative amplitude, one period over the record) about 30 Hz.
 fn body_of(model: &DiagnosisModel, duration_s: f64, drift: f64) -> Vec<u8> {
+    body_at(model, duration_s, drift, 30.0)
+}
+
+/// [`body_of`] about `speed_hz`.
+fn body_at(model: &DiagnosisModel, duration_s: f64, drift: f64, speed_hz: f64) -> Vec<u8> {
     let mut config = TrainingConfig::from_toml(include_str!("../models/default.toml")).unwrap();
     config.record_s = duration_s;
     // One length of record, this one (the recipe's cycle is of training runs).
@@ -41,7 +49,7 @@ fn body_of(model: &DiagnosisModel, duration_s: f64, drift: f64) -> Vec<u8> {
         .into_iter()
         .find(|r| r.crack_depth_mm == 3.1)
         .unwrap();
-    run.operating_point.input_speed_hz = 30.0;
+    run.operating_point.input_speed_hz = speed_hz;
     run.snr_db = Some(20.0);
     if drift > 0.0 {
         run.speed_profile = SpeedProfile::Sinusoidal {
@@ -164,6 +172,35 @@ fn diagnose_request(c: &mut Criterion) {
         reply["shaft_speed"]
     );
     whole_and_parse(c, &model, "record_1s_drift_2pct", &drifting);
+    // A plant's records each at a speed of their own: the fit's plan (made per refined speed
+    // and record length, and kept for the record's next channel) is made afresh each time, as
+    // in service, where `record_1s` above reuses the last one.
+    let speeds: Vec<Vec<u8>> = (0..8)
+        .map(|k| body_at(&model, 1.0, 0.0, 28.0 + 0.5 * f64::from(k)))
+        .collect();
+    let cancel = AtomicBool::new(false);
+    let mut group = c.benchmark_group("diagnose_request/record_1s_8_speeds");
+    let mut next = 0;
+    group.bench_function("bytes_to_json", |b| {
+        b.iter(|| {
+            next = (next + 1) % speeds.len();
+            let reply = diagnose_bytes(&model, black_box(&speeds[next]), &cancel).unwrap();
+            serde_json::to_vec(&reply).unwrap()
+        })
+    });
+    let windows: Vec<Vec<u8>> = (0..8)
+        .map(|k| body_at(&model, 0.05, 0.0, 28.0 + 0.5 * f64::from(k)))
+        .collect();
+    group.finish();
+    let mut group = c.benchmark_group("diagnose_request/window_0.05s_8_speeds");
+    group.bench_function("bytes_to_json", |b| {
+        b.iter(|| {
+            next = (next + 1) % windows.len();
+            let reply = diagnose_bytes(&model, black_box(&windows[next]), &cancel).unwrap();
+            serde_json::to_vec(&reply).unwrap()
+        })
+    });
+    group.finish();
 }
 
 /// The whole request and its parse alone, for a body that differs from `record_1s` only in how
