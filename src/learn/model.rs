@@ -88,13 +88,15 @@ pub struct DiagnosisModel {
     class_names: Vec<String>,
     healthy: usize,
 }
+
 /// Margin, in spans of a feature's training range, beyond which a window counts as outside
 /// the training (the warning's measure, and the refusal's at a speed read from the record or
 /// outside the trained speeds).
 pub const RANGE_MARGIN_SPANS: f64 = 0.1;
 
-/// Where a feature vector lies furthest outside the training range ([`DiagnosisModel::range_excess`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Where a feature vector lies furthest outside the training range
+/// ([`DiagnosisModel::range_excess`]; the default: inside every range).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct RangeExcess {
     /// Distance beyond the range, in spans of that feature's range (0: inside every range).
     pub spans: f64,
@@ -408,11 +410,7 @@ impl DiagnosisModel {
     /// How far a standardised feature vector lies outside the training range: the feature
     /// furthest beyond it, in spans of that feature's range (0 inside it).
     pub fn range_excess(&self, x: &[f64]) -> RangeExcess {
-        let mut furthest = RangeExcess {
-            spans: 0.0,
-            feature: 0,
-            above: false,
-        };
+        let mut furthest = RangeExcess::default();
         for (feature, (v, [lo, hi])) in x.iter().zip(&self.payload.training_range).enumerate() {
             // A feature constant over the training (span 0) counts any distance as far.
             let span = (hi - lo).max(f64::MIN_POSITIVE);

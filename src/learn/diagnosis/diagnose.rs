@@ -345,11 +345,7 @@ impl DiagnosisModel {
             .iter()
             .copied()
             .max_by(|a, b| a.spans.total_cmp(&b.spans))
-            .unwrap_or(RangeExcess {
-                spans: 0.0,
-                feature: 0,
-                above: false,
-            });
+            .unwrap_or_default();
         let name = self
             .payload()
             .selected_features
