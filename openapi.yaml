@@ -88,11 +88,11 @@ paths:
         many times faster, or half as fast, as the searched range allows (the detail names the
         likely speed). At a given or tachometer speed outside the trained speeds, a record most
         of whose windows lie outside the training range is a 422 `outside-training`: the model
-        would extrapolate in its operating point, so a verdict would be a guess. At any speed, a
-        record most of whose windows lie far outside it (more than a quarter of a feature's span
-        beyond, for a model trained on 100 runs or more) is a 422 `outside-training` too: another
-        acquisition chain (a DAQ without an anti-alias filter), sensor or noise level than trained;
-        the detail names the feature furthest out.
+        would extrapolate in its operating point, so a verdict would be a guess. At any given or
+        tachometer speed, a record most of whose windows lie far outside it (more than a quarter
+        of a feature's span beyond, for a model trained on 100 runs or more) is a 422
+        `outside-training` too: another acquisition chain (a DAQ without an anti-alias filter),
+        sensor or noise level than trained; the detail names the feature furthest out.
       parameters:
         - $ref: '#/components/parameters/ModelName'
       requestBody:
@@ -581,7 +581,7 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     Unprocessable:
-      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound or spikes that dominate a record; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines; `speed-drift` for a record whose speed changes within it more than order tracking can follow; `outside-training` for a record most of whose windows lie outside the range the model was trained on, at a given speed outside the trained speeds, or far outside it at any speed); the detail says what is needed.
+      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound or spikes that dominate a record; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines; `speed-drift` for a record whose speed changes within it more than order tracking can follow; `outside-training` for a record most of whose windows lie outside the range the model was trained on, at a given speed outside the trained speeds, or far outside it at any given speed); the detail says what is needed.
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}

@@ -13,9 +13,10 @@
 //! DAQ's 24-bit or float32 samples are (the JSON parse of 17-digit numbers is the slow case);
 //! `record_1s_base64` the same doubles as base64 of their little-endian bytes;
 //! `record_1s_drift_2pct` a 1 s record whose speed fluctuates +-2 % (order-tracked);
-//! `record_1s_8_speeds` and `window_0.05s_8_speeds` eight such requests at 28-31.5 Hz in turn,
-//! so that nothing made for one record's speed serves the next (as in service: the others
-//! repeat one request).
+//! `record_1s_8_speeds` and `window_0.05s_8_speeds` eight such requests at 28.1-31.39 Hz in
+//! turn, so that nothing made for one record's speed serves the next (as in service: the others
+//! repeat one request), none a whole number of revolutions long (30 Hz over 1 s is: its
+//! synchronous fit is then solved at once).
 
 use std::hint::black_box;
 use std::sync::atomic::AtomicBool;
@@ -174,9 +175,11 @@ fn diagnose_request(c: &mut Criterion) {
     whole_and_parse(c, &model, "record_1s_drift_2pct", &drifting);
     // A plant's records each at a speed of their own: the fit's plan (made per refined speed
     // and record length, and kept for the record's next channel) is made afresh each time, as
-    // in service, where `record_1s` above reuses the last one.
+    // in service, where `record_1s` above reuses the last one. Speeds that hold no whole
+    // number of revolutions in a second: at 30 Hz the fit's normal equations are diagonal.
+    let speed = |k: u32| 28.1 + 0.47 * f64::from(k);
     let speeds: Vec<Vec<u8>> = (0..8)
-        .map(|k| body_at(&model, 1.0, 0.0, 28.0 + 0.5 * f64::from(k)))
+        .map(|k| body_at(&model, 1.0, 0.0, speed(k)))
         .collect();
     let cancel = AtomicBool::new(false);
     let mut group = c.benchmark_group("diagnose_request/record_1s_8_speeds");
@@ -189,7 +192,7 @@ fn diagnose_request(c: &mut Criterion) {
         })
     });
     let windows: Vec<Vec<u8>> = (0..8)
-        .map(|k| body_at(&model, 0.05, 0.0, 28.0 + 0.5 * f64::from(k)))
+        .map(|k| body_at(&model, 0.05, 0.0, speed(k)))
         .collect();
     group.finish();
     let mut group = c.benchmark_group("diagnose_request/window_0.05s_8_speeds");

@@ -14,6 +14,7 @@ use serde::Serialize;
 
 use super::config::ClassSpec;
 use super::diagnosis::contract::{InputContract, PreparedRecord};
+use super::diagnosis::request::RANGE_MARGIN_SPANS;
 use super::diagnosis::response::ModelRef;
 use super::metrics::ModelMetrics;
 use super::model_file::{
@@ -88,11 +89,6 @@ pub struct DiagnosisModel {
     class_names: Vec<String>,
     healthy: usize,
 }
-
-/// Margin, in spans of a feature's training range, beyond which a window counts as outside
-/// the training (the warning's measure, and the refusal's at a speed read from the record or
-/// outside the trained speeds).
-pub const RANGE_MARGIN_SPANS: f64 = 0.1;
 
 /// Where a feature vector lies furthest outside the training range
 /// ([`DiagnosisModel::range_excess`]; the default: inside every range).
@@ -404,18 +400,26 @@ impl DiagnosisModel {
     /// Whether a standardised feature vector lies outside the training range widened by
     /// [`RANGE_MARGIN_SPANS`] of its span on each side (the model then extrapolates).
     pub fn outside_training_range(&self, x: &[f64]) -> bool {
-        self.range_excess(x).spans > RANGE_MARGIN_SPANS
+        x.iter()
+            .zip(&self.payload.training_range)
+            .any(|(v, [lo, hi])| {
+                let margin = RANGE_MARGIN_SPANS * (hi - lo);
+                *v < lo - margin || *v > hi + margin
+            })
     }
 
     /// How far a standardised feature vector lies outside the training range: the feature
-    /// furthest beyond it, in spans of that feature's range (0 inside it).
+    /// furthest beyond it, in spans of that feature's range (0 inside it; infinite off a
+    /// feature that was constant over the training).
     pub fn range_excess(&self, x: &[f64]) -> RangeExcess {
         let mut furthest = RangeExcess::default();
         for (feature, (v, [lo, hi])) in x.iter().zip(&self.payload.training_range).enumerate() {
-            // A feature constant over the training (span 0) counts any distance as far.
-            let span = (hi - lo).max(f64::MIN_POSITIVE);
-            let (below, above) = ((lo - v) / span, (v - hi) / span);
-            let spans = below.max(above);
+            let (below, above) = (lo - v, v - hi);
+            let spans = match below.max(above) {
+                d if d <= 0.0 => 0.0,
+                d if hi > lo => d / (hi - lo),
+                _ => f64::INFINITY,
+            };
             if spans > furthest.spans {
                 furthest = RangeExcess {
                     spans,
@@ -539,9 +543,53 @@ pub fn default_model() -> DiagnosisModel {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
     #[test]
     fn model_is_send_and_sync() {
         fn assert_send_sync<T: Send + Sync>() {}
         assert_send_sync::<super::DiagnosisModel>();
+    }
+
+    /// The default model with its first two features' ranges set to [0, 2] and [1, 1].
+    fn with_ranges() -> DiagnosisModel {
+        let mut payload = crate::learn::default_model().payload().clone();
+        payload.training_range[0] = [0.0, 2.0];
+        payload.training_range[1] = [1.0, 1.0];
+        DiagnosisModel::from_payload_unchecked(payload).unwrap()
+    }
+
+    #[test]
+    fn range_excess_is_the_furthest_feature_in_spans_of_its_range() {
+        let model = with_ranges();
+        let inside = {
+            let mut x: Vec<f64> = model
+                .payload()
+                .training_range
+                .iter()
+                .map(|r| r[0])
+                .collect();
+            x[0] = 1.0;
+            x
+        };
+        assert_eq!(model.range_excess(&inside), RangeExcess::default());
+        assert!(!model.outside_training_range(&inside));
+        // 0.3 below feature 0's range of span 2: 0.15 of its span, outside by the warning's
+        // measure (0.1) but not far (0.25).
+        let mut x = inside.clone();
+        x[0] = -0.3;
+        let e = model.range_excess(&x);
+        assert_eq!((e.feature, e.above), (0, false));
+        assert!((e.spans - 0.15).abs() < 1e-12, "{e:?}");
+        assert!(model.outside_training_range(&x));
+        // 0.6 above it: 0.3 spans, further than the first.
+        x[0] = 2.6;
+        let e = model.range_excess(&x);
+        assert_eq!((e.feature, e.above), (0, true));
+        assert!((e.spans - 0.3).abs() < 1e-12, "{e:?}");
+        // Off a feature constant over the training: infinitely far, and the furthest.
+        x[1] = 1.0 + 1e-9;
+        let e = model.range_excess(&x);
+        assert_eq!((e.feature, e.above, e.spans), (1, true, f64::INFINITY));
     }
 }

@@ -179,7 +179,8 @@ pub enum Kind {
     /// 422 `speed-drift`: the shaft speed changes within the record.
     SpeedDrift,
     /// 422 `outside-training`: most of the record's windows lie outside the training range at
-    /// a given speed outside the trained speeds, or far outside it at any speed.
+    /// a given speed outside the trained speeds, or far outside it at any given speed or with
+    /// none needed.
     OutsideTraining,
     /// 409 `conflict`.
     Conflict,
@@ -296,7 +297,7 @@ impl AppError {
 
 /// Values no sensor reports are `implausible-record`, a record without a readable (or a
 /// credible read) speed `no-mesh-line`, one unlike the training at a given speed outside the
-/// trained speeds, or far from it at any speed, `outside-training`; every other refusal of a
+/// trained speeds, or far from it at any given speed, `outside-training`; every other refusal of a
 /// record is `unprocessable-input`.
 fn diagnose_kind(e: &DiagnoseError) -> Kind {
     match e {

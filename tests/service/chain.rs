@@ -78,6 +78,12 @@ async fn a_filtered_chain_is_diagnosed_and_an_unfiltered_one_is_refused() {
             "{depth} mm, filtered: {}",
             r.body
         );
+        // Inside the training, not a verdict given with the warning that it extrapolates.
+        let warnings = r.body["warnings"].to_string();
+        assert!(
+            !warnings.contains("outside the range"),
+            "{depth} mm: {warnings}"
+        );
 
         let plain = decimated(&record, None);
         let r = server.post_json("/diagnose", "/diagnose", &plain).await;

@@ -24,7 +24,7 @@ use super::speed::{averaged_speed_hz, ChosenSpeed};
 use crate::features::synchronous::MAX_SPEED_CORRECTION;
 use crate::features::ChannelNoise;
 use crate::features::{ExtractScratch, SampleRate, Window};
-use crate::learn::model::{DiagnosisModel, RangeExcess, WindowPrediction, RANGE_MARGIN_SPANS};
+use crate::learn::model::{DiagnosisModel, RangeExcess, WindowPrediction};
 
 thread_local! {
     /// Feature scratch reused by every diagnosis on this thread (no allocation per window).
@@ -136,7 +136,7 @@ impl DiagnosisModel {
                 ..response
             });
         }
-        let range = self.range_check(&features);
+        let range = RangeCheck::of(self, &features);
         let outside = range.outside;
         check_credible(chosen, contract, &range, &warnings)?;
         let predictions: Vec<WindowPrediction> =
@@ -326,7 +326,8 @@ fn check_tracked(drift: SpeedDrift, noise: &[ChannelNoise]) -> Result<(), Diagno
 struct RangeCheck {
     /// Windows in the record.
     windows: usize,
-    /// Windows more than [`RANGE_MARGIN_SPANS`] outside the range (the warning's count).
+    /// Windows more than [`RANGE_MARGIN_SPANS`](super::request::RANGE_MARGIN_SPANS) outside the
+    /// range (the warning's count).
     outside: usize,
     /// Windows more than [`FAR_MARGIN_SPANS`] outside it.
     far: usize,
@@ -336,17 +337,16 @@ struct RangeCheck {
     runs: usize,
 }
 
-impl DiagnosisModel {
-    /// Where the record's standardised windows lie against the training range.
-    fn range_check(&self, features: &[Vec<f64>]) -> RangeCheck {
-        let excess: Vec<RangeExcess> = features.iter().map(|f| self.range_excess(f)).collect();
-        let beyond = |margin: f64| excess.iter().filter(|e| e.spans > margin).count();
+impl RangeCheck {
+    /// Where a record's standardised windows lie against `model`'s training range.
+    fn of(model: &DiagnosisModel, features: &[Vec<f64>]) -> Self {
+        let excess: Vec<RangeExcess> = features.iter().map(|f| model.range_excess(f)).collect();
         let furthest = excess
             .iter()
             .copied()
             .max_by(|a, b| a.spans.total_cmp(&b.spans))
             .unwrap_or_default();
-        let name = self
+        let name = model
             .payload()
             .selected_features
             .get(furthest.feature)
@@ -354,10 +354,14 @@ impl DiagnosisModel {
             .unwrap_or_default();
         RangeCheck {
             windows: features.len(),
-            outside: beyond(RANGE_MARGIN_SPANS),
-            far: beyond(FAR_MARGIN_SPANS),
+            // The warning's own test, so that its count and this one agree.
+            outside: features
+                .iter()
+                .filter(|f| model.outside_training_range(f))
+                .count(),
+            far: excess.iter().filter(|e| e.spans > FAR_MARGIN_SPANS).count(),
             furthest: (name, furthest),
-            runs: self.payload().training.train_runs,
+            runs: model.payload().training.train_runs,
         }
     }
 }
@@ -374,9 +378,10 @@ impl DiagnosisModel {
 /// warning: a range drawn from a small training set (a plant's own, a test's tiny recipe) leaves
 /// out fresh records of its own kind, and refusing those there turned away working models'
 /// answers (tried: `tests/service/admin.rs` and `tests/gate.rs` failed). Far outside a range
-/// drawn from [`MIN_RANGE_RUNS`] or more, at any speed, the record is refused as unlike the
-/// training: the records of a DAQ without an anti-alias filter lie there at the trained speeds,
-/// and 31 of 200 clean ones came back wrong with the warning alone.
+/// drawn from [`MIN_RANGE_RUNS`] or more, at a given or tachometer speed or with none needed,
+/// the record is refused as unlike the training ([`check_far`]): the records of a DAQ without
+/// an anti-alias filter lie there at the trained speeds, and came back wrong with the warning
+/// alone.
 fn check_credible(
     chosen: Option<ChosenSpeed>,
     contract: &InputContract,

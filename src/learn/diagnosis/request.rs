@@ -10,6 +10,11 @@ use crate::features::speed::SpeedError;
 /// Most records in one batch request.
 pub const MAX_BATCH_RECORDS: usize = 1000;
 
+/// Margin, in spans of a feature's training range, beyond which a window counts as outside
+/// the training: the warning's measure, and the refusal's at a speed read from the record or
+/// given outside the trained speeds.
+pub const RANGE_MARGIN_SPANS: f64 = 0.1;
+
 /// Margin, in spans of a feature's training range, beyond which a window counts as far
 /// outside the training ([`DiagnoseError::UnlikeTraining`]). At it, every record of a DAQ
 /// without an anti-alias filter is refused, 2 of 800 through other filters (at 5 dB) and none
@@ -17,10 +22,11 @@ pub const MAX_BATCH_RECORDS: usize = 1000;
 /// chain").
 pub const FAR_MARGIN_SPANS: f64 = 0.25;
 
-/// Fewest training runs whose range [`DiagnoseError::UnlikeTraining`] trusts: a fresh run of
-/// the model's own kind lies beyond the range of n runs in a feature with a chance of up to
-/// 2 / (n + 1) (any distribution), so a small model's range (a plant's first, a test's tiny
-/// recipe: 6 to 60 runs) leaves out records of its own kind, which then warn only.
+/// Fewest training runs whose range [`DiagnoseError::UnlikeTraining`] trusts. A fresh run drawn
+/// as the training's were lies beyond the range of n runs in a given feature with a chance of up
+/// to 2 / (n + 1), whatever the distribution, and in one of d features up to d times that: a
+/// small model's range (a plant's first, a test's tiny recipe) leaves out records of its own
+/// kind, which then only warn.
 pub const MIN_RANGE_RUNS: usize = 100;
 
 /// One sensor channel of a request.
@@ -298,19 +304,19 @@ pub enum DiagnoseError {
         warnings: Vec<String>,
     },
     /// Most windows' features lie far outside a training range drawn from enough runs to trust
-    /// ([`FAR_MARGIN_SPANS`], [`MIN_RANGE_RUNS`]), whatever the speed: the record is unlike the
-    /// training. Records of a DAQ without an anti-alias filter, sent at the trained speeds with
-    /// their true speed, came back wrong in 31 of 200 with the warning alone (docs/evaluation.md
-    /// section 8, "Another acquisition chain").
+    /// ([`FAR_MARGIN_SPANS`], [`MIN_RANGE_RUNS`]), at a given or tachometer speed, or with none
+    /// needed: the record is unlike the training. Records of a DAQ without an anti-alias filter,
+    /// sent at the trained speeds with their true speed, came back wrong with the warning alone
+    /// (docs/evaluation.md section 8, "Another acquisition chain").
     #[error(
         "{far} of {windows} windows have features far outside the range the model was trained \
          on (more than {FAR_MARGIN_SPANS} of a feature's span beyond it; furthest: `{feature}`, \
-         {excess_spans:.2} of its span {}){}: the record is unlike anything the model learnt \
+         {}){}: the record is unlike anything the model learnt \
          (another acquisition chain, such as a DAQ without an anti-alias filter, another sensor \
          or mounting, or far more noise than trained), and a verdict from it would be a guess; \
          no verdict is given: train a model on records of this plant's chain \
          (POST /admin/retrain){}",
-        if *above { "above it" } else { "below it" },
+        how_far(*excess_spans, *above),
         shaft_speed_hz.map(|hz| format!(", at the shaft speed of {hz:.4} Hz")).unwrap_or_default(),
         notes(warnings)
     )]
@@ -323,7 +329,8 @@ pub enum DiagnoseError {
         windows: usize,
         /// The selected feature furthest outside its range, over the record's windows.
         feature: String,
-        /// How far, in spans of its training range.
+        /// How far, in spans of its training range (infinite off a feature constant in
+        /// training).
         excess_spans: f64,
         /// Whether it lies above the range (else below).
         above: bool,
@@ -463,6 +470,16 @@ fn at_speed(shaft_speed_hz: f64, tachometer: bool, [lo, hi]: [f64; 2]) -> String
     format!(" at the shaft speed of {shaft_speed_hz:.4} Hz{from}, outside the trained {lo}-{hi} Hz")
 }
 
+/// "0.42 of its span above it", or off the one value a feature held over the training.
+fn how_far(spans: f64, above: bool) -> String {
+    let side = if above { "above" } else { "below" };
+    if spans.is_finite() {
+        format!("{spans:.2} of its span {side} it")
+    } else {
+        format!("{side} the one value it took over the training")
+    }
+}
+
 /// "; the record's warnings: a; b", or nothing.
 fn notes(warnings: &[String]) -> String {
     if warnings.is_empty() {
@@ -511,6 +528,27 @@ impl DiagnoseError {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn unlike_training_says_how_far_even_off_a_constant_feature() {
+        let unlike = |excess_spans: f64, above: bool| DiagnoseError::UnlikeTraining {
+            shaft_speed_hz: None,
+            far: 20,
+            windows: 20,
+            feature: "gear_y.ind.fm0".into(),
+            excess_spans,
+            above,
+            warnings: Vec::new(),
+        };
+        let text = unlike(5.344, true).to_string();
+        assert!(text.contains("furthest: `gear_y.ind.fm0`, 5.34 of its span above it)"));
+        assert!(text.ends_with("(POST /admin/retrain)"), "{text}");
+        let text = unlike(f64::INFINITY, false).to_string();
+        assert!(
+            text.contains("`gear_y.ind.fm0`, below the one value it took over the training)"),
+            "{text}"
+        );
+    }
 
     #[test]
     fn an_errors_kind_is_its_variant_and_a_batch_records_its_own() {
