@@ -178,28 +178,23 @@ fn diagnose_request(c: &mut Criterion) {
     // in service, where `record_1s` above reuses the last one. Speeds that hold no whole
     // number of revolutions in a second: at 30 Hz the fit's normal equations are diagonal.
     let speed = |k: u32| 28.1 + 0.47 * f64::from(k);
-    let speeds: Vec<Vec<u8>> = (0..8)
-        .map(|k| body_at(&model, 1.0, 0.0, speed(k)))
-        .collect();
+    for (name, duration_s) in [("record_1s_8_speeds", 1.0), ("window_0.05s_8_speeds", 0.05)] {
+        let bodies: Vec<Vec<u8>> = (0..8)
+            .map(|k| body_at(&model, duration_s, 0.0, speed(k)))
+            .collect();
+        in_turn(c, &model, name, &bodies);
+    }
+}
+
+/// The whole request for `bodies` in turn, one a call.
+fn in_turn(c: &mut Criterion, model: &DiagnosisModel, name: &str, bodies: &[Vec<u8>]) {
     let cancel = AtomicBool::new(false);
-    let mut group = c.benchmark_group("diagnose_request/record_1s_8_speeds");
+    let mut group = c.benchmark_group(format!("diagnose_request/{name}"));
     let mut next = 0;
     group.bench_function("bytes_to_json", |b| {
         b.iter(|| {
-            next = (next + 1) % speeds.len();
-            let reply = diagnose_bytes(&model, black_box(&speeds[next]), &cancel).unwrap();
-            serde_json::to_vec(&reply).unwrap()
-        })
-    });
-    let windows: Vec<Vec<u8>> = (0..8)
-        .map(|k| body_at(&model, 0.05, 0.0, speed(k)))
-        .collect();
-    group.finish();
-    let mut group = c.benchmark_group("diagnose_request/window_0.05s_8_speeds");
-    group.bench_function("bytes_to_json", |b| {
-        b.iter(|| {
-            next = (next + 1) % windows.len();
-            let reply = diagnose_bytes(&model, black_box(&windows[next]), &cancel).unwrap();
+            next = (next + 1) % bodies.len();
+            let reply = diagnose_bytes(model, black_box(&bodies[next]), &cancel).unwrap();
             serde_json::to_vec(&reply).unwrap()
         })
     });

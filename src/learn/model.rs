@@ -90,11 +90,15 @@ pub struct DiagnosisModel {
     healthy: usize,
 }
 
-/// Where a feature vector lies furthest outside the training range
-/// ([`DiagnosisModel::range_excess`]; the default: inside every range).
+/// Where a feature vector lies against the training range ([`DiagnosisModel::range_excess`];
+/// the default: inside every range).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct RangeExcess {
-    /// Distance beyond the range, in spans of that feature's range (0: inside every range).
+    /// Whether some feature lies beyond the range widened by [`RANGE_MARGIN_SPANS`] of its
+    /// span on each side (the model then extrapolates).
+    pub outside: bool,
+    /// Distance of the feature furthest beyond its range, in spans of that range (0: inside
+    /// every range).
     pub spans: f64,
     /// Index of that feature among the selected ones.
     pub feature: usize,
@@ -400,20 +404,18 @@ impl DiagnosisModel {
     /// Whether a standardised feature vector lies outside the training range widened by
     /// [`RANGE_MARGIN_SPANS`] of its span on each side (the model then extrapolates).
     pub fn outside_training_range(&self, x: &[f64]) -> bool {
-        x.iter()
-            .zip(&self.payload.training_range)
-            .any(|(v, [lo, hi])| {
-                let margin = RANGE_MARGIN_SPANS * (hi - lo);
-                *v < lo - margin || *v > hi + margin
-            })
+        self.range_excess(x).outside
     }
 
-    /// How far a standardised feature vector lies outside the training range: the feature
-    /// furthest beyond it, in spans of that feature's range (0 inside it; infinite off a
-    /// feature that was constant over the training).
+    /// How a standardised feature vector lies against the training range, in one pass: whether
+    /// it is outside ([`Self::outside_training_range`]), and the feature furthest beyond its
+    /// range, in spans of that range (0 inside it; infinite off a feature that was constant
+    /// over the training).
     pub fn range_excess(&self, x: &[f64]) -> RangeExcess {
         let mut furthest = RangeExcess::default();
         for (feature, (v, [lo, hi])) in x.iter().zip(&self.payload.training_range).enumerate() {
+            let margin = RANGE_MARGIN_SPANS * (hi - lo);
+            furthest.outside |= *v < lo - margin || *v > hi + margin;
             let (below, above) = (lo - v, v - hi);
             let spans = match below.max(above) {
                 d if d <= 0.0 => 0.0,
@@ -421,11 +423,9 @@ impl DiagnosisModel {
                 _ => f64::INFINITY,
             };
             if spans > furthest.spans {
-                furthest = RangeExcess {
-                    spans,
-                    feature,
-                    above: above > below,
-                };
+                furthest.spans = spans;
+                furthest.feature = feature;
+                furthest.above = above > below;
             }
         }
         furthest

@@ -323,7 +323,7 @@ fn check_tracked(drift: SpeedDrift, noise: &[ChannelNoise]) -> Result<(), Diagno
 
 /// How a record's windows lie against the model's training range, for [`check_credible`].
 #[derive(Debug, Clone, PartialEq)]
-struct RangeCheck {
+struct RangeCheck<'m> {
     /// Windows in the record.
     windows: usize,
     /// Windows more than [`RANGE_MARGIN_SPANS`](super::request::RANGE_MARGIN_SPANS) outside the
@@ -332,14 +332,14 @@ struct RangeCheck {
     /// Windows more than [`FAR_MARGIN_SPANS`] outside it.
     far: usize,
     /// The selected feature furthest outside, over the windows, and how far.
-    furthest: (String, RangeExcess),
+    furthest: (&'m str, RangeExcess),
     /// Training runs the range was drawn from.
     runs: usize,
 }
 
-impl RangeCheck {
+impl<'m> RangeCheck<'m> {
     /// Where a record's standardised windows lie against `model`'s training range.
-    fn of(model: &DiagnosisModel, features: &[Vec<f64>]) -> Self {
+    fn of(model: &'m DiagnosisModel, features: &[Vec<f64>]) -> Self {
         let excess: Vec<RangeExcess> = features.iter().map(|f| model.range_excess(f)).collect();
         let furthest = excess
             .iter()
@@ -350,15 +350,10 @@ impl RangeCheck {
             .payload()
             .selected_features
             .get(furthest.feature)
-            .cloned()
-            .unwrap_or_default();
+            .map_or("", String::as_str);
         RangeCheck {
             windows: features.len(),
-            // The warning's own test, so that its count and this one agree.
-            outside: features
-                .iter()
-                .filter(|f| model.outside_training_range(f))
-                .count(),
+            outside: excess.iter().filter(|e| e.outside).count(),
             far: excess.iter().filter(|e| e.spans > FAR_MARGIN_SPANS).count(),
             furthest: (name, furthest),
             runs: model.payload().training.train_runs,
@@ -389,25 +384,24 @@ fn check_credible(
     warnings: &[String],
 ) -> Result<(), DiagnoseError> {
     let (outside, windows) = (range.outside, range.windows);
-    let Some(c) = chosen.filter(|_| 2 * outside > windows) else {
-        return check_far(chosen, range, warnings);
-    };
-    if c.source == SpeedSource::Estimated {
-        return Err(DiagnoseError::SpeedNotCredible {
-            shaft_speed_hz: c.hz,
-            outside,
-            windows,
-        });
-    }
-    if contract.outside_trained_speeds(c.hz) {
-        return Err(DiagnoseError::OutsideTraining {
-            shaft_speed_hz: c.hz,
-            tachometer: c.source == SpeedSource::Tachometer,
-            trained_speed_hz: contract.trained_speed_hz,
-            outside,
-            windows,
-            warnings: warnings.to_vec(),
-        });
+    if let Some(c) = chosen.filter(|_| 2 * outside > windows) {
+        if c.source == SpeedSource::Estimated {
+            return Err(DiagnoseError::SpeedNotCredible {
+                shaft_speed_hz: c.hz,
+                outside,
+                windows,
+            });
+        }
+        if contract.outside_trained_speeds(c.hz) {
+            return Err(DiagnoseError::OutsideTraining {
+                shaft_speed_hz: c.hz,
+                tachometer: c.source == SpeedSource::Tachometer,
+                trained_speed_hz: contract.trained_speed_hz,
+                outside,
+                windows,
+                warnings: warnings.to_vec(),
+            });
+        }
     }
     check_far(chosen, range, warnings)
 }
@@ -427,7 +421,7 @@ fn check_far(
         shaft_speed_hz: chosen.map(|c| c.hz),
         far: range.far,
         windows: range.windows,
-        feature: feature.clone(),
+        feature: (*feature).to_owned(),
         excess_spans: furthest.spans,
         above: furthest.above,
         warnings: warnings.to_vec(),
@@ -456,14 +450,15 @@ mod tests {
 
     /// `outside` of `windows` windows outside the range, `far` of them far, of a range drawn
     /// from `runs` runs.
-    fn range(outside: usize, far: usize, windows: usize, runs: usize) -> RangeCheck {
+    fn range(outside: usize, far: usize, windows: usize, runs: usize) -> RangeCheck<'static> {
         RangeCheck {
             windows,
             outside,
             far,
             furthest: (
-                "pinion_y.ind.asynchronous_fraction".to_owned(),
+                "pinion_y.ind.asynchronous_fraction",
                 RangeExcess {
+                    outside: true,
                     spans: 0.42,
                     feature: 7,
                     above: true,
@@ -474,7 +469,7 @@ mod tests {
     }
 
     /// Only `outside` of `windows` outside, none far, of the default model's 320 runs.
-    fn near(outside: usize, windows: usize) -> RangeCheck {
+    fn near(outside: usize, windows: usize) -> RangeCheck<'static> {
         range(outside, 0, windows, 320)
     }
 
