@@ -581,7 +581,7 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     Unprocessable:
-      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound or spikes that dominate a record; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines; `speed-drift` for a record whose speed changes within it more than order tracking can follow; `outside-training` for a record most of whose windows lie outside the range the model was trained on, at a given speed outside the trained speeds, or far outside it at any given speed); the detail says what is needed.
+      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound, spikes that dominate a record, a dead channel, a stretch of held values or a clipped channel; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines; `speed-drift` for a record whose speed changes within it more than order tracking can follow; `outside-training` for a record most of whose windows lie outside the range the model was trained on, at a given speed outside the trained speeds, or far outside it at any given speed); the detail says what is needed.
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}

@@ -172,7 +172,8 @@ pub enum Kind {
     InvalidParameter,
     /// 422 `invalid-recording`.
     InvalidRecording,
-    /// 422 `implausible-record`: values no sensor reports, or spikes that dominate a record.
+    /// 422 `implausible-record`: values no sensor reports, spikes that dominate a record, a
+    /// dead channel, a held stretch or clipping.
     ImplausibleRecord,
     /// 422 `no-mesh-line`: the shaft speed cannot be read from the record's mesh lines.
     NoMeshLine,
@@ -303,6 +304,9 @@ fn diagnose_kind(e: &DiagnoseError) -> Kind {
     match e {
         DiagnoseError::ImplausibleValue { .. }
         | DiagnoseError::ImplausibleRecord { .. }
+        | DiagnoseError::DeadChannel { .. }
+        | DiagnoseError::HeldValue { .. }
+        | DiagnoseError::Clipped { .. }
         | DiagnoseError::NonFiniteFeatures { .. } => Kind::ImplausibleRecord,
         DiagnoseError::NoMeshLine { .. } | DiagnoseError::SpeedNotCredible { .. } => {
             Kind::NoMeshLine

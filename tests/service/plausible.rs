@@ -135,6 +135,113 @@ async fn a_spike_inside_the_bound_warns_or_is_refused_but_never_reads_as_a_crack
     server.shutdown().await;
 }
 
+/// A plant's glitches that are not spikes: a dead channel, a dropout, a converter stuck on one
+/// value, a buffer padded with zeros and a clipped sensor are refused with the channel named;
+/// light clipping and an 8-bit converter are answered, the clipping with a warning.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn dead_held_and_clipped_channels_are_refused_with_the_channel_named() {
+    let server = Server::start(config("plausible-glitch")).await;
+    let healthy = record(&server, 0.0, 1.0, 8).await;
+    let name = |k: usize| healthy["channels"][k]["name"].as_str().unwrap().to_string();
+    let samples = |k: usize| -> Vec<f64> {
+        healthy["channels"][k]["samples"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect()
+    };
+    let with_channel = |k: usize, x: Vec<f64>| {
+        let mut body = healthy.clone();
+        body["channels"][k]["samples"] = json!(x);
+        body
+    };
+    let refused = |r: &crate::support::Reply, needle: &str| {
+        r.assert_problem(422, needle);
+        assert_eq!(
+            r.problem_type(),
+            "urn:gearbox-diag:problem:implausible-record"
+        );
+    };
+
+    let dead = with_channel(1, vec![0.0; samples(1).len()]);
+    let r = server.post_json("/diagnose", "/diagnose", &dead).await;
+    refused(
+        &r,
+        &format!("channel `{}`: every one of its 20000 samples is 0", name(1)),
+    );
+
+    // 2 ms of zeros (40 samples at 20 kHz), a held value and a zero-padded tail.
+    let mut dropout = samples(0);
+    dropout[9_000..9_040].fill(0.0);
+    let r = server
+        .post_json("/diagnose", "/diagnose", &with_channel(0, dropout))
+        .await;
+    refused(
+        &r,
+        &format!(
+            "channel `{}`: 40 consecutive samples from index 9000 (2.0 ms)",
+            name(0)
+        ),
+    );
+    let mut stuck = samples(1);
+    let held = stuck[4_999];
+    stuck[5_000..5_999].fill(held);
+    let r = server
+        .post_json("/diagnose", "/diagnose", &with_channel(1, stuck))
+        .await;
+    refused(&r, "1000 consecutive samples from index 4999 (50.0 ms)");
+    let mut padded = samples(0);
+    padded[18_000..].fill(0.0);
+    let r = server
+        .post_json("/diagnose", "/diagnose", &with_channel(0, padded))
+        .await;
+    refused(&r, "2000 consecutive samples from index 18000");
+    // 15 equal samples are still vibration to these checks.
+    let mut short = samples(0);
+    short[9_000..9_015].fill(0.0);
+    let r = server
+        .post_json("/diagnose", "/diagnose", &with_channel(0, short))
+        .await;
+    assert_eq!(r.status, 200, "{}", r.body);
+
+    // Clipped at 60 % of the peak: several per cent of the samples on the rails.
+    let x = samples(0);
+    let peak = x.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    let clipped: Vec<f64> = x.iter().map(|v| v.clamp(-0.6 * peak, 0.6 * peak)).collect();
+    let r = server
+        .post_json("/diagnose", "/diagnose", &with_channel(0, clipped))
+        .await;
+    refused(&r, &format!("channel `{}`: ", name(0)));
+    r.assert_problem(422, "clipped by a sensor, amplifier or converter");
+
+    // Only the 40 largest samples cut to the 40th's value: 0.2 %, answered with a warning.
+    let mut sorted = x.clone();
+    sorted.sort_by(f64::total_cmp);
+    let top = sorted[x.len() - 40];
+    let light: Vec<f64> = x.iter().map(|v| v.min(top)).collect();
+    let r = server
+        .post_json("/diagnose", "/diagnose", &with_channel(0, light))
+        .await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    assert_numbers(&r.body);
+    let warned = warnings(&r.body)
+        .iter()
+        .any(|w| w.contains("40 samples (0.20% of them)") && w.contains("lightly clipped"));
+    assert!(warned, "{}", r.body);
+
+    // An 8-bit converter repeats codes but holds no stretch and clips nothing.
+    let step = peak / 128.0;
+    let coarse: Vec<f64> = x.iter().map(|v| (v / step).round() * step).collect();
+    let r = server
+        .post_json("/diagnose", "/diagnose", &with_channel(0, coarse))
+        .await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    assert_numbers(&r.body);
+    assert_still_serving(&server, &healthy).await;
+    server.shutdown().await;
+}
+
 /// The per-sample dB figure of a noisy-record warning, if the answer has one.
 fn noisy_snr_db(body: &Value) -> Option<f64> {
     warnings(body).iter().find_map(|w| {

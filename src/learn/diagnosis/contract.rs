@@ -214,7 +214,7 @@ impl InputContract {
         let mut channels = Vec::with_capacity(self.channels.len());
         for want in &self.channels {
             let (got, factor) = self.find_channel(request, want)?;
-            check_plausible(got, want, factor, &mut warnings)?;
+            check_plausible(got, want, factor, request.sample_rate_hz, &mut warnings)?;
             channels.push(convert(&got.samples, factor, decimation));
         }
         for extra in request
@@ -447,6 +447,7 @@ fn check_plausible(
     got: &ChannelRecord,
     want: &ContractChannel,
     factor: f64,
+    sample_rate_hz: Option<f64>,
     warnings: &mut Vec<String>,
 ) -> Result<(), DiagnoseError> {
     let bound_si = if want.unit == si_unit(want.quantity) {
@@ -465,6 +466,7 @@ fn check_plausible(
             quantity: quantity_name(want.quantity).to_owned(),
         });
     }
+    check_held_and_clipped(got, sample_rate_hz, warnings)?;
     let Some(spikes) = plausibility::find_spikes(&got.samples) else {
         return Ok(());
     };
@@ -487,6 +489,62 @@ fn check_plausible(
         plausibility::OUTLIER_SIGMAS,
         100.0 * spikes.energy_fraction
     ));
+    Ok(())
+}
+
+/// A dead channel, a held stretch or clipping (refused; light clipping warned of), in that
+/// order: a channel of one value is dead, not clipped.
+fn check_held_and_clipped(
+    got: &ChannelRecord,
+    sample_rate_hz: Option<f64>,
+    warnings: &mut Vec<String>,
+) -> Result<(), DiagnoseError> {
+    let samples = &got.samples;
+    let channel = || got.name.clone();
+    let Some(held) = plausibility::longest_held(samples) else {
+        return Ok(());
+    };
+    if held.whole(samples.len()) && held.too_long(sample_rate_hz) {
+        return Err(DiagnoseError::DeadChannel {
+            channel: channel(),
+            samples: samples.len(),
+            value: held.value,
+        });
+    }
+    let clipped = plausibility::find_clipped(samples);
+    if let Some(c) = clipped.filter(|c| c.refused()) {
+        return Err(DiagnoseError::Clipped {
+            channel: channel(),
+            count: c.at_max + c.at_min,
+            percent: 100.0 * c.fraction,
+            min: c.min,
+            max: c.max,
+            limit_percent: 100.0 * plausibility::MAX_CLIPPED_FRACTION,
+        });
+    }
+    if held.too_long(sample_rate_hz) {
+        return Err(DiagnoseError::HeldValue {
+            channel: channel(),
+            index: held.index,
+            len: held.len,
+            value: held.value,
+            duration: sample_rate_hz.map_or_else(String::new, |fs| {
+                format!(" ({:.1} ms)", 1e3 * held.len as f64 / fs)
+            }),
+        });
+    }
+    if let Some(c) = clipped {
+        warnings.push(format!(
+            "channel `{}`: {} samples ({:.2}% of them) sit exactly at its extreme values ({} and \
+             {}): lightly clipped (a sensor, amplifier or converter at the end of its range?); \
+             the peaks the features read are cut off there",
+            got.name,
+            c.at_max + c.at_min,
+            100.0 * c.fraction,
+            c.min,
+            c.max
+        ));
+    }
     Ok(())
 }
 

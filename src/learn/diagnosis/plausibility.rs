@@ -20,6 +20,18 @@
 //!   the spikes carry more than [`MAX_SPIKE_ENERGY_FRACTION`] of a channel's energy about its
 //!   median, every energy, kurtosis and peak feature is theirs and not the gear's, so the
 //!   record is refused (`implausible-record`) rather than given a confident verdict.
+//! - **Held values.** A stretch of at least [`MIN_HELD_SAMPLES`] equal consecutive samples (and
+//!   [`MIN_HELD_S`] at a known rate) is a dropout, a stuck converter or a buffer padded out:
+//!   vibration sampled by any converter changes from one sample to the next (the measured
+//!   recordings in `../shared/data/real/` repeat a value twice at most). A channel that holds
+//!   one value throughout is a dead sensor. Both are refused: 2 ms of zeros in a 1 s record
+//!   turned healthy records cracked, 50 ms hid 1.3 mm cracks (`scripts/sensor-glitches`).
+//! - **Clipping.** A sensor, amplifier or converter driven beyond its range holds its extreme
+//!   value, so clipped samples sit exactly at the channel's largest or smallest value (a rail
+//!   counts once two samples or more sit on it; an unclipped record reaches each extreme once).
+//!   Beyond [`MAX_CLIPPED_FRACTION`] of the samples the record is refused: clipped at 80 % of
+//!   its peak (about 3 % of the samples) healthy records came back cracked with no warning;
+//!   from [`WARN_CLIPPED_FRACTION`] it gets a warning.
 
 use crate::features::phase_space::Quantity;
 
@@ -47,6 +59,19 @@ pub const MAX_SPIKE_ENERGY_FRACTION: f64 = 0.1;
 /// sample a spike.
 const SIGMA_FLOOR_OF_RMS: f64 = 1e-3;
 
+/// Fewest equal consecutive samples that are a held value, not vibration.
+pub const MIN_HELD_SAMPLES: usize = 16;
+
+/// Shortest held stretch, seconds, that is refused at a known sample rate (at high rates a
+/// coarse converter may repeat a code over more than [`MIN_HELD_SAMPLES`] samples).
+pub const MIN_HELD_S: f64 = 1e-3;
+
+/// Share of a channel's samples at its extreme values beyond which the record is refused.
+pub const MAX_CLIPPED_FRACTION: f64 = 0.01;
+
+/// Share of a channel's samples at its extreme values from which the record gets a warning.
+pub const WARN_CLIPPED_FRACTION: f64 = 0.001;
+
 /// Largest plausible |sample| of `quantity` in SI units.
 pub fn max_abs_si(quantity: Quantity) -> f64 {
     match quantity {
@@ -62,6 +87,107 @@ pub fn first_beyond(samples: &[f64], bound: f64) -> Option<(usize, f64)> {
         .iter()
         .position(|s| s.abs() > bound)
         .map(|i| (i, samples[i]))
+}
+
+/// The longest stretch of equal consecutive samples in a channel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Held {
+    /// Index of its first sample.
+    pub index: usize,
+    /// Its length, samples.
+    pub len: usize,
+    /// The value held.
+    pub value: f64,
+}
+
+impl Held {
+    /// True if the whole channel holds this one value.
+    pub fn whole(&self, samples: usize) -> bool {
+        self.len == samples
+    }
+
+    /// True if the stretch is too long to be vibration at `sample_rate_hz` (if known).
+    pub fn too_long(&self, sample_rate_hz: Option<f64>) -> bool {
+        let at_rate = sample_rate_hz.map_or(0.0, |fs| MIN_HELD_S * fs);
+        self.len >= MIN_HELD_SAMPLES && self.len as f64 >= at_rate
+    }
+}
+
+/// The longest stretch of equal consecutive samples (the first of the longest), or `None` for
+/// an empty channel.
+pub fn longest_held(samples: &[f64]) -> Option<Held> {
+    let first = *samples.first()?;
+    let mut best = Held {
+        index: 0,
+        len: 1,
+        value: first,
+    };
+    let (mut start, mut len) = (0, 1);
+    for (i, pair) in samples.windows(2).enumerate() {
+        if pair[1] == pair[0] {
+            len += 1;
+        } else {
+            (start, len) = (i + 1, 1);
+        }
+        if len > best.len {
+            best = Held {
+                index: start,
+                len,
+                value: samples[start],
+            };
+        }
+    }
+    Some(best)
+}
+
+/// The samples of a channel at its extreme values (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Clipped {
+    /// Samples at the largest value, if two or more sit there (else 0).
+    pub at_max: usize,
+    /// Samples at the smallest value, likewise.
+    pub at_min: usize,
+    /// The largest value.
+    pub max: f64,
+    /// The smallest value.
+    pub min: f64,
+    /// Share of the channel's samples on a clipped rail, 0..1.
+    pub fraction: f64,
+}
+
+impl Clipped {
+    /// True if so many samples are clipped that the record is refused.
+    pub fn refused(&self) -> bool {
+        self.fraction > MAX_CLIPPED_FRACTION
+    }
+}
+
+/// The clipped samples of `samples` (finite, not all equal), or `None` if no rail holds two
+/// samples or more or they are fewer than [`WARN_CLIPPED_FRACTION`] of the channel.
+pub fn find_clipped(samples: &[f64]) -> Option<Clipped> {
+    let (min, max) = samples
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
+    if min >= max {
+        return None;
+    }
+    let (mut at_max, mut at_min) = (0, 0);
+    for &v in samples {
+        at_max += usize::from(v == max);
+        at_min += usize::from(v == min);
+    }
+    let rail = |count: usize| if count >= 2 { count } else { 0 };
+    let (at_max, at_min) = (rail(at_max), rail(at_min));
+    let fraction = (at_max + at_min) as f64 / samples.len() as f64;
+    (fraction >= WARN_CLIPPED_FRACTION).then_some(Clipped {
+        at_max,
+        at_min,
+        max,
+        min,
+        fraction,
+    })
 }
 
 /// The spikes of one channel (see the module docs).
@@ -161,6 +287,65 @@ mod tests {
         x[10] = 1.0;
         let s = find_spikes(&x).unwrap();
         assert!(s.dominate() && s.peak_sigmas.is_finite(), "{s:?}");
+    }
+
+    /// `x` clipped at `share` of its largest magnitude.
+    fn clip(x: &[f64], share: f64) -> Vec<f64> {
+        let peak = share * x.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        x.iter().map(|v| v.clamp(-peak, peak)).collect()
+    }
+
+    #[test]
+    fn vibration_holds_no_value_and_reaches_each_extreme_once() {
+        let x = noise(20_000, 3);
+        let held = longest_held(&x).unwrap();
+        assert!(held.len <= 2 && !held.too_long(Some(20_000.0)), "{held:?}");
+        assert_eq!(find_clipped(&x), None);
+        // An 8-bit converter: codes repeat, but neither a stretch nor a rail is long.
+        let step = 8.0 / 128.0;
+        let coarse: Vec<f64> = x.iter().map(|v| (v / step).round() * step).collect();
+        assert!(!longest_held(&coarse).unwrap().too_long(Some(20_000.0)));
+        assert!(find_clipped(&coarse).is_none_or(|c| !c.refused()));
+        assert_eq!(longest_held(&[]), None);
+    }
+
+    #[test]
+    fn a_dropout_is_found_where_it_is_and_a_dead_channel_whole() {
+        let mut x = noise(20_000, 4);
+        x[7_000..7_040].fill(0.0);
+        let held = longest_held(&x).unwrap();
+        assert_eq!((held.index, held.len, held.value), (7_000, 40, 0.0));
+        assert!(held.too_long(Some(20_000.0)) && !held.whole(x.len()));
+        // 40 samples are 2 ms at 20 kHz but only 0.4 ms at 100 kHz, where a coarse converter
+        // may repeat a code that long; 15 samples are too few at any rate.
+        assert!(!held.too_long(Some(100_000.0)));
+        x[7_000..7_040].copy_from_slice(&noise(40, 5));
+        let before = x[99];
+        x[100..114].fill(before);
+        assert!(!longest_held(&x).unwrap().too_long(None));
+        let dead = longest_held(&[0.25; 500]).unwrap();
+        assert!(dead.whole(500) && dead.too_long(Some(20_000.0)));
+        assert_eq!(find_clipped(&[0.25; 500]), None);
+    }
+
+    #[test]
+    fn clipping_is_counted_on_each_rail_and_refused_beyond_the_limit() {
+        let x = noise(20_000, 6);
+        let light = find_clipped(&clip(&x, 0.99)).unwrap();
+        assert!(light.at_max >= 2 && light.at_min >= 2, "{light:?}");
+        assert!(!light.refused(), "{light:?}");
+        let heavy = find_clipped(&clip(&x, 0.6)).unwrap();
+        assert!(heavy.refused(), "{heavy:?}");
+        let counted = (heavy.at_max + heavy.at_min) as f64 / x.len() as f64;
+        assert!((heavy.fraction - counted).abs() < 1e-15);
+        // One rail only (an offset signal saturating upwards).
+        let top = 0.5 * x.iter().fold(0.0_f64, |m, v| m.max(*v));
+        let upper: Vec<f64> = x.iter().map(|v| v.min(top)).collect();
+        let one = find_clipped(&upper).unwrap();
+        assert!(
+            one.at_max > 0 && one.at_min == 0 && one.refused(),
+            "{one:?}"
+        );
     }
 
     #[test]

@@ -415,6 +415,59 @@ pub enum DiagnoseError {
         /// Share of the channel's energy in the spikes, percent.
         energy_percent: f64,
     },
+    /// A channel holds one value throughout: a dead or disconnected sensor.
+    #[error(
+        "channel `{channel}`: every one of its {samples} samples is {value}: a dead or \
+             disconnected sensor, not gear vibration; check the sensor and its cable"
+    )]
+    DeadChannel {
+        /// The channel.
+        channel: String,
+        /// Its samples.
+        samples: usize,
+        /// The value it holds.
+        value: f64,
+    },
+    /// A stretch of a channel holds one value: a dropout, a stuck converter or padding.
+    #[error(
+        "channel `{channel}`: {len} consecutive samples from index {index}{duration} all hold \
+             the value {value}: a dropout, a stuck converter or a buffer padded out, not gear \
+             vibration (which changes from one sample to the next); send the record without \
+             that stretch"
+    )]
+    HeldValue {
+        /// The channel.
+        channel: String,
+        /// Index of the stretch's first sample.
+        index: usize,
+        /// Its length, samples.
+        len: usize,
+        /// The value held.
+        value: f64,
+        /// " (N ms)" at a known sample rate, else empty.
+        duration: String,
+    },
+    /// So many samples sit at a channel's extreme values that its peaks are cut off.
+    #[error(
+        "channel `{channel}`: {count} samples ({percent:.1}% of them) sit exactly at its \
+             extreme values ({min} and {max}): clipped by a sensor, amplifier or converter \
+             driven beyond its range, which cuts off the peaks the features read; lower the gain \
+             or widen the range (at most {limit_percent}% clipped samples are diagnosed)"
+    )]
+    Clipped {
+        /// The channel.
+        channel: String,
+        /// Samples on a clipped rail.
+        count: usize,
+        /// Their share, percent.
+        percent: f64,
+        /// The smallest value.
+        min: f64,
+        /// The largest value.
+        max: f64,
+        /// The largest share diagnosed, percent.
+        limit_percent: f64,
+    },
     /// The features of a window are not finite numbers (a record the bounds let through but the
     /// feature extractor cannot represent).
     #[error(
@@ -516,6 +569,9 @@ impl DiagnoseError {
             E::NonFinite { .. } => "NonFinite",
             E::ImplausibleValue { .. } => "ImplausibleValue",
             E::ImplausibleRecord { .. } => "ImplausibleRecord",
+            E::DeadChannel { .. } => "DeadChannel",
+            E::HeldValue { .. } => "HeldValue",
+            E::Clipped { .. } => "Clipped",
             E::NonFiniteFeatures { .. } => "NonFiniteFeatures",
             E::TooManySamples { .. } => "TooManySamples",
             E::BatchSize { .. } => "BatchSize",
