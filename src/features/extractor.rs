@@ -29,12 +29,14 @@ use super::indicators::{
 };
 use super::kde::{BandwidthRule, KdeEstimator, KdeEvaluator, KdeScratch};
 use super::legendre::LegendreProjection;
+use super::noise_floor::broadband_variance;
 use super::order_tracking::tracked_synchronous_part_in_place;
 use super::phase_space::PhaseSpaceMethod;
 use super::spectrum::PaddedSpectrum;
 use super::statistics::{Statistic, Statistics};
 use super::synchronous::{
     refine_shaft_speed, refine_shaft_speed_in, synchronous_part_in_place, SynchronousFit,
+    MAX_HARMONIC_FRACTION,
 };
 use super::window::{FeatureError, SampleRate, Window};
 
@@ -158,6 +160,32 @@ pub struct FeatureConfig {
     /// were trained with; `order_tracking` also follows a speed that drifts within the record).
     #[serde(skip_serializing_if = "SynchronousMethod::is_harmonic_fit")]
     pub synchronous_method: SynchronousMethod,
+    /// How the noise-aware indicators estimate the noise the average leaves (default
+    /// `residual`, what the shipped models were trained with; `broadband_floor` is blind to
+    /// tones, see [`super::noise_floor`]).
+    #[serde(skip_serializing_if = "NoiseEstimate::is_residual")]
+    pub noise_estimate: NoiseEstimate,
+}
+
+/// How [`FeatureExtractor::prepare_record`] estimates a channel's noise for the noise-aware
+/// indicators (`tsa_excess`, `asynchronous_fraction`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NoiseEstimate {
+    /// The power of everything the fit left out, per degree of freedom: a tone that is no
+    /// shaft harmonic counts as noise.
+    #[default]
+    Residual,
+    /// The median level of the residual's spectrum ([`super::noise_floor`]): white noise counts,
+    /// a few tones do not.
+    BroadbandFloor,
+}
+
+impl NoiseEstimate {
+    /// Whether this is the default (model files then omit the field and read as before).
+    pub fn is_residual(&self) -> bool {
+        *self == NoiseEstimate::Residual
+    }
 }
 
 /// How [`FeatureExtractor::prepare_record`] forms the synchronous average.
@@ -198,6 +226,7 @@ impl Default for FeatureConfig {
             min_samples: 64,
             synchronous_average: false,
             synchronous_method: SynchronousMethod::HarmonicFit,
+            noise_estimate: NoiseEstimate::Residual,
         }
     }
 }
@@ -266,6 +295,32 @@ pub struct ChannelNoise {
     /// Power per sample of the noise left in the averaged record outside the mesh harmonics,
     /// i.e. the noise's expected share of a window's mesh-synchronous residual.
     pub residual_noise_power: f64,
+}
+
+/// Replaces the fit's residual-based noise figures by the residual's broadband floor
+/// ([`super::noise_floor`]; `original` the channel before the fit, `averaged` its synchronous
+/// part): the white-noise variance that floor implies, in place of the residual's power per
+/// degree of freedom, and the share of the record's energy that noise would carry. A record
+/// too short for the floor keeps the fit's figures. Only for the plain fit, whose synchronous
+/// part lines up with the record sample for sample (an order-tracked one is read at the mean
+/// speed and keeps the fit's figures).
+fn broadband_noise(fit: &mut SynchronousFit, original: &[f64], averaged: &[f64]) {
+    let residual: Vec<f64> = original.iter().zip(averaged).map(|(x, s)| x - s).collect();
+    let Some(variance) = broadband_variance(&residual, MAX_HARMONIC_FRACTION) else {
+        return;
+    };
+    let n = original.len() as f64;
+    let kept = (2 * fit.harmonics + 1) as f64;
+    // The residual holds n - kept of the noise's n degrees of freedom, spread over the band.
+    let per_dof = variance * n / (n - kept).max(1.0);
+    fit.noise_power = per_dof * kept / n;
+    let mean = original.iter().sum::<f64>() / n;
+    let energy: f64 = original.iter().map(|v| (v - mean) * (v - mean)).sum();
+    fit.asynchronous_fraction = if energy > 0.0 {
+        (per_dof * (n - kept) / energy).min(1.0)
+    } else {
+        0.0
+    };
 }
 
 /// Names of [`noise_aware`]'s features, in order.
@@ -421,7 +476,12 @@ impl FeatureExtractor {
                 return Some((t.fit, t.mean_shaft_speed_hz));
             }
         }
-        let fit = synchronous_part_in_place(x, sample_rate_hz / shaft_speed_hz)?;
+        let original =
+            (self.config.noise_estimate == NoiseEstimate::BroadbandFloor).then(|| x.to_vec());
+        let mut fit = synchronous_part_in_place(x, sample_rate_hz / shaft_speed_hz)?;
+        if let Some(original) = original {
+            broadband_noise(&mut fit, &original, x);
+        }
         Some((fit, shaft_speed_hz))
     }
 

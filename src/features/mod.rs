@@ -17,6 +17,8 @@
 //!   revolutions before windowing (noise that does not repeat with the shaft is removed).
 //! - [`order_tracking`]: the same average for a record whose speed drifts: the shaft phase
 //!   from the mesh lines, the record resampled at uniform shaft angle.
+//! - [`noise_floor`]: the broadband level of the average's residual, blind to its tones (an
+//!   optional noise estimate for the noise-aware indicators).
 //! - [`indicators`]: FM0, FM4, NA4, energy ratio and sideband level.
 //! - [`simd`]: the hot kernels' AVX copies, picked at run time (the same bits as the baseline).
 //! - [`extractor`]: [`FeatureConfig`] -> [`FeatureExtractor`], one window in, one named
@@ -26,6 +28,7 @@ pub mod extractor;
 pub mod indicators;
 pub mod kde;
 pub mod legendre;
+pub mod noise_floor;
 pub mod order_tracking;
 pub mod phase_space;
 pub mod simd;
@@ -37,7 +40,7 @@ pub mod window;
 
 pub use extractor::{
     ChannelNoise, ExtractScratch, FeatureConfig, FeatureDescriptor, FeatureExtractor, FeatureSet,
-    FeatureSets, SynchronousMethod,
+    FeatureSets, NoiseEstimate, SynchronousMethod,
 };
 pub use window::{split_windows, FeatureError, SampleRate, Window};
 

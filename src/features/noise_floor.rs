@@ -1,0 +1,136 @@
+//! The broadband level of a record's asynchronous part, blind to its tones.
+//!
+//! The synchronous average leaves `(2 K + 1) / n` of white noise in the averaged record but
+//! almost none of a steady tone that is not a shaft harmonic (mains hum, another machine's
+//! line): a tone averages out over the revolutions. The plain noise estimate (the residual's
+//! power per degree of freedom, [`super::synchronous::SynchronousFit::noise_power`]) counts a
+//! tone as noise all the same, so the noise-aware indicators take the crack's excess for noise:
+//! a tone at -10 dB of a channel's power hid 1.3 mm cracks with no warning
+//! (`scripts/sensor-glitches`). The floor here is the median of the residual's Welch spectrum
+//! over the fitted band instead of its mean: tones fill a few bins, white noise all of them.
+
+use std::f64::consts::TAU;
+
+use rustfft::num_complex::Complex;
+
+use super::spectrum::with_planner;
+
+/// Longest Welch segment, samples (20 Hz bins at 20 kHz: a tone fills about four of 460).
+const MAX_SEGMENT: usize = 1024;
+
+/// Shortest Welch segment, samples.
+const MIN_SEGMENT: usize = 32;
+
+/// The white-noise variance per sample that would give `residual`'s Welch spectrum its median
+/// level over the bins up to `max_frequency_fraction` of the sample rate (Hann segments of a
+/// quarter of the record, at most [`MAX_SEGMENT`], overlapping by half). `None` for a record
+/// too short for two segments of [`MIN_SEGMENT`].
+///
+/// Normalised so that white noise of variance s^2 reads s^2 (up to the median's bias, under
+/// 3 % for two dozen segments and under 1 % for a 1 s record's 38).
+pub fn broadband_variance(residual: &[f64], max_frequency_fraction: f64) -> Option<f64> {
+    let n = residual.len();
+    let len = prev_power_of_two(n / 4).min(MAX_SEGMENT);
+    if len < MIN_SEGMENT {
+        return None;
+    }
+    let hop = len / 2;
+    let segments = (n - len) / hop + 1;
+    let window: Vec<f64> = (0..len)
+        .map(|t| 0.5 - 0.5 * (TAU * t as f64 / len as f64).cos())
+        .collect();
+    let window_power: f64 = window.iter().map(|w| w * w).sum();
+    let bins = ((max_frequency_fraction * len as f64).floor() as usize).clamp(2, len / 2);
+    let fft = with_planner(|p| p.plan_fft_forward(len));
+    let mut psd = vec![0.0; bins];
+    let mut buf = vec![Complex::new(0.0, 0.0); len];
+    // Two real segments per complex transform (one as the real part, one as the imaginary),
+    // separated by the conjugate symmetry of real spectra.
+    for pair in (0..segments).collect::<Vec<_>>().chunks(2) {
+        for (t, b) in buf.iter_mut().enumerate() {
+            let re = residual[pair[0] * hop + t] * window[t];
+            let im = pair
+                .get(1)
+                .map_or(0.0, |s| residual[s * hop + t] * window[t]);
+            *b = Complex::new(re, im);
+        }
+        fft.process(&mut buf);
+        for (k, p) in psd.iter_mut().enumerate() {
+            let (z, mirror) = (buf[k], buf[(len - k) % len].conj());
+            let (a, b) = ((z + mirror) * 0.5, (z - mirror) * Complex::new(0.0, -0.5));
+            *p += a.norm_sqr() + if pair.len() == 2 { b.norm_sqr() } else { 0.0 };
+        }
+    }
+    // Bin 0 holds the mean the fit removed; it is no noise.
+    let mut levels: Vec<f64> = psd[1..]
+        .iter()
+        .map(|p| p / (segments as f64 * window_power))
+        .collect();
+    let mid = levels.len() / 2;
+    Some(*levels.select_nth_unstable_by(mid, f64::total_cmp).1)
+}
+
+fn prev_power_of_two(n: usize) -> usize {
+    if n == 0 {
+        0
+    } else {
+        1 << (usize::BITS - 1 - n.leading_zeros())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    fn white(n: usize, sigma: f64, seed: u64) -> Vec<f64> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let normal = Normal::new(0.0, sigma).unwrap();
+        (0..n).map(|_| normal.sample(&mut rng)).collect()
+    }
+
+    #[test]
+    fn white_noise_reads_its_variance() {
+        for (n, seed) in [(20_000, 1), (80_000, 2), (1_000, 3)] {
+            let x = white(n, 0.7, seed);
+            let got = broadband_variance(&x, 0.45).unwrap();
+            let tolerance = if n >= 20_000 { 0.05 } else { 0.15 };
+            assert!(
+                (got / 0.49 - 1.0).abs() < tolerance,
+                "n {n}: {got} against 0.49"
+            );
+        }
+    }
+
+    #[test]
+    fn tones_do_not_raise_the_floor_but_count_in_the_mean() {
+        let mut x = white(20_000, 0.1, 4);
+        let plain = broadband_variance(&x, 0.45).unwrap();
+        // Two tones each with 30 times the noise's power (50 Hz hum and a line at 1234.5 Hz,
+        // at 20 kHz).
+        for (t, v) in x.iter_mut().enumerate() {
+            let t = t as f64 / 20_000.0;
+            *v += 0.1 * 60f64.sqrt() * ((TAU * 50.0 * t).sin() + (TAU * 1234.5 * t).cos());
+        }
+        let with_tones = broadband_variance(&x, 0.45).unwrap();
+        let mean = x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64;
+        assert!(mean > 30.0 * plain, "{mean} {plain}");
+        assert!(
+            (with_tones / plain - 1.0).abs() < 0.05,
+            "{with_tones} vs {plain}"
+        );
+    }
+
+    #[test]
+    fn the_band_limits_what_is_read_and_short_records_read_nothing() {
+        // Noise only above the band read: the floor below it is empty.
+        let x: Vec<f64> = (0..20_000)
+            .map(|t| if t % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        assert!(broadband_variance(&x, 0.45).unwrap() < 1e-20);
+        assert_eq!(broadband_variance(&[1.0; 100], 0.45), None);
+        assert_eq!(prev_power_of_two(1000), 512);
+        assert_eq!(prev_power_of_two(1024), 1024);
+    }
+}

@@ -1,0 +1,79 @@
+//! The record step's noise estimate for the noise-aware indicators (`features.noise_estimate`):
+//! a steady tone that is no shaft harmonic averages out, so the broadband floor must not count
+//! it as noise, while the default residual estimate does; on white noise the two agree.
+
+use std::f64::consts::TAU;
+
+use gearbox_diag::features::{ChannelNoise, FeatureConfig, NoiseEstimate, SampleRate};
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+
+const FS: f64 = 20_000.0;
+const SHAFT_HZ: f64 = 31.3;
+
+/// One second of a shaft-periodic signal (the first 40 shaft harmonics, falling as 1/k) in
+/// white noise of standard deviation `sigma`, plus a tone of amplitude `tone` at 1234.5 Hz.
+fn record(sigma: f64, tone: f64, seed: u64) -> Vec<f64> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let noise = Normal::new(0.0, sigma).unwrap();
+    (0..20_000)
+        .map(|i| {
+            let t = i as f64 / FS;
+            let periodic: f64 = (1..=40)
+                .map(|k| (TAU * k as f64 * SHAFT_HZ * t + 0.3 * k as f64).sin() / k as f64)
+                .sum();
+            periodic + tone * (TAU * 1234.5 * t).sin() + noise.sample(&mut rng)
+        })
+        .collect()
+}
+
+fn noise_of(estimate: NoiseEstimate, x: &[f64]) -> ChannelNoise {
+    let config = FeatureConfig {
+        synchronous_average: true,
+        noise_estimate: estimate,
+        ..FeatureConfig::default()
+    };
+    let extractor = config.build().unwrap();
+    let mut channels = vec![x.to_vec()];
+    let rate = SampleRate::from_option(Some(FS)).unwrap();
+    extractor
+        .prepare_record(&mut channels, rate, Some(SHAFT_HZ))
+        .unwrap()[0]
+}
+
+#[test]
+fn on_white_noise_the_floor_reads_as_the_residual() {
+    let x = record(0.2, 0.0, 1);
+    let (plain, floor) = (
+        noise_of(NoiseEstimate::Residual, &x),
+        noise_of(NoiseEstimate::BroadbandFloor, &x),
+    );
+    let ratio = floor.residual_noise_power / plain.residual_noise_power;
+    assert!(
+        (ratio - 1.0).abs() < 0.05,
+        "{ratio}: {floor:?} vs {plain:?}"
+    );
+    let ratio = floor.asynchronous_fraction / plain.asynchronous_fraction;
+    assert!((ratio - 1.0).abs() < 0.05, "{ratio}");
+}
+
+#[test]
+fn a_tone_raises_the_residual_estimate_but_not_the_floor() {
+    let quiet = record(0.05, 0.0, 2);
+    // A tone with 50 times the noise's power.
+    let loud = record(0.05, 0.05 * 100f64.sqrt(), 2);
+    let plain = |x: &[f64]| noise_of(NoiseEstimate::Residual, x);
+    let floor = |x: &[f64]| noise_of(NoiseEstimate::BroadbandFloor, x);
+    let rise = plain(&loud).residual_noise_power / plain(&quiet).residual_noise_power;
+    assert!(rise > 20.0, "the residual estimate counts the tone: {rise}");
+    let rise = floor(&loud).residual_noise_power / floor(&quiet).residual_noise_power;
+    assert!((rise - 1.0).abs() < 0.1, "the floor does not: {rise}");
+    let rise = floor(&loud).asynchronous_fraction / floor(&quiet).asynchronous_fraction;
+    // The record's energy grows by the tone, so the floor's share falls a little.
+    assert!(rise > 0.5 && rise < 1.1, "{rise}");
+    // The synchronous part itself is the same whichever estimate is read.
+    assert_eq!(
+        plain(&loud).shaft_speed_hz.to_bits(),
+        floor(&loud).shaft_speed_hz.to_bits()
+    );
+}
