@@ -407,3 +407,26 @@ fn healthy_recordings_alone_give_a_model_that_flags_a_broken_tooth_of_an_unseen_
         assert_eq!(broken.verdict, Verdict::Anomalous, "load {load}");
     }
 }
+
+/// The measured channels are what the dead, held and clipped checks of `POST /diagnose` take for
+/// vibration (docs/api.md): in each of the 64 channels no value repeats more than twice in a
+/// row, and the largest and the smallest value are each reached once.
+#[test]
+fn measured_channels_hold_no_value_and_clip_nothing() {
+    use gearbox_diag::learn::diagnosis::plausibility::{find_clipped, longest_held};
+    let manifest = Manifest::load(Path::new("data/spectraquest.toml")).unwrap();
+    let mut channels = 0;
+    for r in manifest.read_all().unwrap() {
+        for (name, c) in r.channel_names.iter().zip(&r.channels) {
+            let held = longest_held(c).unwrap();
+            assert!(held.len <= 2, "{name}: {held:?}");
+            let max = c.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let min = c.iter().copied().fold(f64::INFINITY, f64::min);
+            let count = |v: f64| c.iter().filter(|&&x| x == v).count();
+            assert_eq!((count(max), count(min)), (1, 1), "{name}");
+            assert_eq!(find_clipped(c), None, "{name}");
+            channels += 1;
+        }
+    }
+    assert_eq!(channels, 64);
+}

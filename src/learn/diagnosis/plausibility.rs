@@ -23,9 +23,10 @@
 //! - **Held values.** A stretch of at least [`MIN_HELD_SAMPLES`] equal consecutive samples (and
 //!   [`MIN_HELD_S`] at a known rate) is a dropout, a stuck converter or a buffer padded out:
 //!   vibration sampled by any converter changes from one sample to the next (the measured
-//!   recordings in `../shared/data/real/` repeat a value twice at most). A channel that holds
-//!   one value throughout is a dead sensor. Both are refused: 2 ms of zeros in a 1 s record
-//!   turned healthy records cracked, 50 ms hid 1.3 mm cracks (`scripts/sensor-glitches`).
+//!   recordings in `../shared/data/real/` repeat a value twice at most, `tests/recordings.rs`).
+//!   A channel that holds one value throughout is a dead sensor. Both are refused: 2 ms of
+//!   zeros in a 1 s record turned healthy records cracked, 50 ms hid 1.3 mm cracks
+//!   (`scripts/sensor-glitches`).
 //! - **Clipping.** A sensor, amplifier or converter driven beyond its range holds its extreme
 //!   value, so clipped samples sit exactly at the channel's largest or smallest value (a rail
 //!   counts once two samples or more sit on it; an unclipped record reaches each extreme once).
