@@ -4,7 +4,9 @@
 
 use std::f64::consts::TAU;
 
-use gearbox_diag::features::{ChannelNoise, FeatureConfig, NoiseEstimate, SampleRate};
+use gearbox_diag::features::{
+    ChannelNoise, FeatureConfig, NoiseEstimate, SampleRate, SynchronousMethod,
+};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 
@@ -71,9 +73,50 @@ fn a_tone_raises_the_residual_estimate_but_not_the_floor() {
     let rise = floor(&loud).asynchronous_fraction / floor(&quiet).asynchronous_fraction;
     // The record's energy grows by the tone, so the floor's share falls a little.
     assert!(rise > 0.5 && rise < 1.1, "{rise}");
-    // The synchronous part itself is the same whichever estimate is read.
-    assert_eq!(
-        plain(&loud).shaft_speed_hz.to_bits(),
-        floor(&loud).shaft_speed_hz.to_bits()
+}
+
+#[test]
+fn the_averaged_record_is_the_same_whichever_estimate_is_read() {
+    let x = record(0.05, 0.3, 3);
+    let averaged = |estimate| {
+        let config = FeatureConfig {
+            synchronous_average: true,
+            noise_estimate: estimate,
+            ..FeatureConfig::default()
+        };
+        let mut channels = vec![x.clone()];
+        let rate = SampleRate::from_option(Some(FS)).unwrap();
+        config
+            .build()
+            .unwrap()
+            .prepare_record(&mut channels, rate, Some(SHAFT_HZ))
+            .unwrap();
+        channels.remove(0)
+    };
+    let (plain, floor) = (
+        averaged(NoiseEstimate::Residual),
+        averaged(NoiseEstimate::BroadbandFloor),
     );
+    assert_ne!(plain, x, "the record was averaged");
+    assert_eq!(plain, floor);
+}
+
+#[test]
+fn the_floor_without_the_plain_fit_is_refused_at_build() {
+    for (synchronous_average, method) in [
+        (false, SynchronousMethod::HarmonicFit),
+        (true, SynchronousMethod::OrderTracking),
+    ] {
+        let config = FeatureConfig {
+            synchronous_average,
+            synchronous_method: method,
+            noise_estimate: NoiseEstimate::BroadbandFloor,
+            ..FeatureConfig::default()
+        };
+        let err = match config.build() {
+            Ok(_) => panic!("built with {synchronous_average} and {method:?}"),
+            Err(e) => e.to_string(),
+        };
+        assert!(err.contains("noise_estimate"), "{err}");
+    }
 }

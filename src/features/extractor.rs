@@ -245,6 +245,16 @@ impl FeatureConfig {
                 "enable at least one feature set",
             ));
         }
+        let plain_fit =
+            self.synchronous_average && self.synchronous_method == SynchronousMethod::HarmonicFit;
+        if self.noise_estimate == NoiseEstimate::BroadbandFloor && !plain_fit {
+            // The floor reads the plain fit's residual sample for sample; without it the
+            // setting would do nothing, unsaid.
+            return Err(FeatureError::config(
+                "noise_estimate",
+                "broadband_floor needs synchronous_average = true with the harmonic_fit method",
+            ));
+        }
         self.phase_space.check()?;
         let needed = self.phase_space.min_samples().max(8);
         if self.min_samples < needed {

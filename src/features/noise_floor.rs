@@ -16,22 +16,22 @@ use rustfft::num_complex::Complex;
 use super::spectrum::with_planner;
 
 /// Longest Welch segment, samples (20 Hz bins at 20 kHz: a tone fills about four of 460).
-const MAX_SEGMENT: usize = 1024;
+const MAX_SEGMENT_SAMPLES: usize = 1024;
 
 /// Shortest Welch segment, samples.
-const MIN_SEGMENT: usize = 32;
+const MIN_SEGMENT_SAMPLES: usize = 32;
 
 /// The white-noise variance per sample that would give `residual`'s Welch spectrum its median
 /// level over the bins up to `max_frequency_fraction` of the sample rate (Hann segments of a
-/// quarter of the record, at most [`MAX_SEGMENT`], overlapping by half). `None` for a record
-/// too short for two segments of [`MIN_SEGMENT`].
+/// quarter of the record, at most [`MAX_SEGMENT_SAMPLES`], overlapping by half). `None` for a
+/// record whose quarter is shorter than [`MIN_SEGMENT_SAMPLES`] (under 128 samples).
 ///
 /// Normalised so that white noise of variance s^2 reads s^2 (up to the median's bias, under
 /// 3 % for two dozen segments and under 1 % for a 1 s record's 38).
 pub fn broadband_variance(residual: &[f64], max_frequency_fraction: f64) -> Option<f64> {
     let n = residual.len();
-    let len = prev_power_of_two(n / 4).min(MAX_SEGMENT);
-    if len < MIN_SEGMENT {
+    let len = prev_power_of_two(n / 4).min(MAX_SEGMENT_SAMPLES);
+    if len < MIN_SEGMENT_SAMPLES {
         return None;
     }
     let hop = len / 2;
@@ -46,19 +46,18 @@ pub fn broadband_variance(residual: &[f64], max_frequency_fraction: f64) -> Opti
     let mut buf = vec![Complex::new(0.0, 0.0); len];
     // Two real segments per complex transform (one as the real part, one as the imaginary),
     // separated by the conjugate symmetry of real spectra.
-    for pair in (0..segments).collect::<Vec<_>>().chunks(2) {
+    for first in (0..segments).step_by(2) {
+        let second = (first + 1 < segments).then_some(first + 1);
         for (t, b) in buf.iter_mut().enumerate() {
-            let re = residual[pair[0] * hop + t] * window[t];
-            let im = pair
-                .get(1)
-                .map_or(0.0, |s| residual[s * hop + t] * window[t]);
+            let re = residual[first * hop + t] * window[t];
+            let im = second.map_or(0.0, |s| residual[s * hop + t] * window[t]);
             *b = Complex::new(re, im);
         }
         fft.process(&mut buf);
         for (k, p) in psd.iter_mut().enumerate() {
             let (z, mirror) = (buf[k], buf[(len - k) % len].conj());
             let (a, b) = ((z + mirror) * 0.5, (z - mirror) * Complex::new(0.0, -0.5));
-            *p += a.norm_sqr() + if pair.len() == 2 { b.norm_sqr() } else { 0.0 };
+            *p += a.norm_sqr() + if second.is_some() { b.norm_sqr() } else { 0.0 };
         }
     }
     // Bin 0 holds the mean the fit removed; it is no noise.

@@ -197,6 +197,14 @@ async fn dead_held_and_clipped_channels_are_refused_with_the_channel_named() {
         .post_json("/diagnose", "/diagnose", &with_channel(0, padded))
         .await;
     refused(&r, "2000 consecutive samples from index 18000");
+    // A channel stuck at zero but for one glitch sample: all but one sample on a rail, but a
+    // held stretch, not clipping.
+    let mut glitch = vec![0.0; samples(0).len()];
+    glitch[12_000] = 1.0;
+    let r = server
+        .post_json("/diagnose", "/diagnose", &with_channel(0, glitch))
+        .await;
+    refused(&r, "12000 consecutive samples from index 0 (600.0 ms)");
     // 15 equal samples are still vibration to these checks.
     let mut short = samples(0);
     short[9_000..9_015].fill(0.0);

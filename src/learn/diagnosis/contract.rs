@@ -214,7 +214,10 @@ impl InputContract {
         let mut channels = Vec::with_capacity(self.channels.len());
         for want in &self.channels {
             let (got, factor) = self.find_channel(request, want)?;
-            check_plausible(got, want, factor, request.sample_rate_hz, &mut warnings)?;
+            // The request's rate is the samples' own once the contract has a rate (checked by
+            // `decimation_for`); a per-sample model ignores it, and so do the checks.
+            let rate = self.sample_rate_hz.and(request.sample_rate_hz);
+            check_plausible(got, want, factor, rate, &mut warnings)?;
             channels.push(convert(&got.samples, factor, decimation));
         }
         for extra in request
@@ -492,8 +495,10 @@ fn check_plausible(
     Ok(())
 }
 
-/// A dead channel, a held stretch or clipping (refused; light clipping warned of), in that
-/// order: a channel of one value is dead, not clipped.
+/// A dead channel, a held stretch or clipping (refused; light clipping warned of). A held
+/// stretch is named before clipping (a channel stuck at zero but for one glitch has all its
+/// samples on one rail), unless it is one plateau of many on a clipped rail: heavy clipping
+/// holds its rails for a while at every peak, and is clipping.
 fn check_held_and_clipped(
     got: &ChannelRecord,
     sample_rate_hz: Option<f64>,
@@ -512,17 +517,11 @@ fn check_held_and_clipped(
         });
     }
     let clipped = plausibility::find_clipped(samples);
-    if let Some(c) = clipped.filter(|c| c.refused()) {
-        return Err(DiagnoseError::Clipped {
-            channel: channel(),
-            count: c.at_max + c.at_min,
-            percent: 100.0 * c.fraction,
-            min: c.min,
-            max: c.max,
-            limit_percent: 100.0 * plausibility::MAX_CLIPPED_FRACTION,
-        });
-    }
-    if held.too_long(sample_rate_hz) {
+    let refused = clipped.filter(|c| c.refused());
+    let one_plateau_of_many = refused.is_some_and(|c| {
+        (held.value == c.max || held.value == c.min) && 2 * held.len < c.at_max + c.at_min
+    });
+    if held.too_long(sample_rate_hz) && !one_plateau_of_many {
         return Err(DiagnoseError::HeldValue {
             channel: channel(),
             index: held.index,
@@ -531,6 +530,16 @@ fn check_held_and_clipped(
             duration: sample_rate_hz.map_or_else(String::new, |fs| {
                 format!(" ({:.1} ms)", 1e3 * held.len as f64 / fs)
             }),
+        });
+    }
+    if let Some(c) = refused {
+        return Err(DiagnoseError::Clipped {
+            channel: channel(),
+            count: c.at_max + c.at_min,
+            percent: 100.0 * c.fraction,
+            min: c.min,
+            max: c.max,
+            limit_percent: 100.0 * plausibility::MAX_CLIPPED_FRACTION,
         });
     }
     if let Some(c) = clipped {

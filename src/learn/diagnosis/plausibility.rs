@@ -330,6 +330,19 @@ mod tests {
     }
 
     #[test]
+    fn the_held_limit_is_16_samples_and_1_ms_at_a_known_rate() {
+        let held = |len| Held {
+            index: 0,
+            len,
+            value: 0.0,
+        };
+        assert!(!held(15).too_long(None) && held(16).too_long(None));
+        // At 20 kHz 1 ms is 20 samples, the limit that applies there.
+        assert!(!held(19).too_long(Some(20_000.0)) && held(20).too_long(Some(20_000.0)));
+        assert!(held(16).too_long(Some(5_000.0)));
+    }
+
+    #[test]
     fn clipping_is_counted_on_each_rail_and_refused_beyond_the_limit() {
         let x = noise(20_000, 6);
         let light = find_clipped(&clip(&x, 0.99)).unwrap();
@@ -337,8 +350,7 @@ mod tests {
         assert!(!light.refused(), "{light:?}");
         let heavy = find_clipped(&clip(&x, 0.6)).unwrap();
         assert!(heavy.refused(), "{heavy:?}");
-        let counted = (heavy.at_max + heavy.at_min) as f64 / x.len() as f64;
-        assert!((heavy.fraction - counted).abs() < 1e-15);
+        assert!(heavy.at_max > 100 && heavy.at_min > 100, "{heavy:?}");
         // One rail only (an offset signal saturating upwards).
         let top = 0.5 * x.iter().fold(0.0_f64, |m, v| m.max(*v));
         let upper: Vec<f64> = x.iter().map(|v| v.min(top)).collect();

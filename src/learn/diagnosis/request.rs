@@ -432,8 +432,8 @@ pub enum DiagnoseError {
     #[error(
         "channel `{channel}`: {len} consecutive samples from index {index}{duration} all hold \
              the value {value}: a dropout, a stuck converter or a buffer padded out, not gear \
-             vibration (which changes from one sample to the next); send the record without \
-             that stretch"
+             vibration (which changes from one sample to the next); send the part before or \
+             after it (a record spliced around it would break the shaft's phase)"
     )]
     HeldValue {
         /// The channel.
@@ -449,7 +449,7 @@ pub enum DiagnoseError {
     },
     /// So many samples sit at a channel's extreme values that its peaks are cut off.
     #[error(
-        "channel `{channel}`: {count} samples ({percent:.1}% of them) sit exactly at its \
+        "channel `{channel}`: {count} samples ({percent:.2}% of them) sit exactly at its \
              extreme values ({min} and {max}): clipped by a sensor, amplifier or converter \
              driven beyond its range, which cuts off the peaks the features read; lower the gain \
              or widen the range (at most {limit_percent}% clipped samples are diagnosed)"
