@@ -246,6 +246,11 @@ async fn dead_held_and_clipped_channels_are_refused_with_the_channel_named() {
         .await;
     assert_eq!(r.status, 200, "{}", r.body);
     assert_numbers(&r.body);
+    // So is a single 0.05 s window through it (1000 samples: 11 on its rails would refuse it).
+    let mut window = server.window(0.0, 9).await;
+    set_samples(&mut window, |_, v| (v / step).round() * step);
+    let r = server.post_json("/diagnose", "/diagnose", &window).await;
+    assert_eq!(r.status, 200, "{}", r.body);
     assert_still_serving(&server, &healthy).await;
     server.shutdown().await;
 }
