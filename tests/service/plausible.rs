@@ -5,7 +5,7 @@
 
 use serde_json::{json, Value};
 
-use crate::support::{assert_still_serving, config, Server};
+use crate::support::{assert_still_serving, config, Reply, Server};
 
 /// One simulated record of `duration_s` in the /diagnose shape.
 async fn record(server: &Server, crack_depth_mm: f64, duration_s: f64, seed: u64) -> Value {
@@ -135,6 +135,13 @@ async fn a_spike_inside_the_bound_warns_or_is_refused_but_never_reads_as_a_crack
     server.shutdown().await;
 }
 
+/// `POST /diagnose` of `body` with channel `k`'s samples replaced by `x`.
+async fn post_channel(server: &Server, body: &Value, k: usize, x: Vec<f64>) -> Reply {
+    let mut body = body.clone();
+    body["channels"][k]["samples"] = json!(x);
+    server.post_json("/diagnose", "/diagnose", &body).await
+}
+
 /// A plant's glitches that are not spikes: a dead channel, a dropout, a converter stuck on one
 /// value, a buffer padded with zeros and a clipped sensor are refused with the channel named;
 /// light clipping and an 8-bit converter are answered, the clipping with a warning.
@@ -151,12 +158,7 @@ async fn dead_held_and_clipped_channels_are_refused_with_the_channel_named() {
             .map(|v| v.as_f64().unwrap())
             .collect()
     };
-    let with_channel = |k: usize, x: Vec<f64>| {
-        let mut body = healthy.clone();
-        body["channels"][k]["samples"] = json!(x);
-        body
-    };
-    let refused = |r: &crate::support::Reply, needle: &str| {
+    let refused = |r: &Reply, needle: &str| {
         r.assert_problem(422, needle);
         assert_eq!(
             r.problem_type(),
@@ -164,8 +166,7 @@ async fn dead_held_and_clipped_channels_are_refused_with_the_channel_named() {
         );
     };
 
-    let dead = with_channel(1, vec![0.0; samples(1).len()]);
-    let r = server.post_json("/diagnose", "/diagnose", &dead).await;
+    let r = post_channel(&server, &healthy, 1, vec![0.0; samples(1).len()]).await;
     refused(
         &r,
         &format!("channel `{}`: every one of its 20000 samples is 0", name(1)),
@@ -174,9 +175,7 @@ async fn dead_held_and_clipped_channels_are_refused_with_the_channel_named() {
     // 2 ms of zeros (40 samples at 20 kHz), a held value and a zero-padded tail.
     let mut dropout = samples(0);
     dropout[9_000..9_040].fill(0.0);
-    let r = server
-        .post_json("/diagnose", "/diagnose", &with_channel(0, dropout))
-        .await;
+    let r = post_channel(&server, &healthy, 0, dropout).await;
     refused(
         &r,
         &format!(
@@ -187,39 +186,29 @@ async fn dead_held_and_clipped_channels_are_refused_with_the_channel_named() {
     let mut stuck = samples(1);
     let held = stuck[4_999];
     stuck[5_000..5_999].fill(held);
-    let r = server
-        .post_json("/diagnose", "/diagnose", &with_channel(1, stuck))
-        .await;
+    let r = post_channel(&server, &healthy, 1, stuck).await;
     refused(&r, "1000 consecutive samples from index 4999 (50.0 ms)");
     let mut padded = samples(0);
     padded[18_000..].fill(0.0);
-    let r = server
-        .post_json("/diagnose", "/diagnose", &with_channel(0, padded))
-        .await;
+    let r = post_channel(&server, &healthy, 0, padded).await;
     refused(&r, "2000 consecutive samples from index 18000");
     // A channel stuck at zero but for one glitch sample: all but one sample on a rail, but a
     // held stretch, not clipping.
     let mut glitch = vec![0.0; samples(0).len()];
     glitch[12_000] = 1.0;
-    let r = server
-        .post_json("/diagnose", "/diagnose", &with_channel(0, glitch))
-        .await;
+    let r = post_channel(&server, &healthy, 0, glitch).await;
     refused(&r, "12000 consecutive samples from index 0 (600.0 ms)");
     // 15 equal samples are still vibration to these checks.
     let mut short = samples(0);
     short[9_000..9_015].fill(0.0);
-    let r = server
-        .post_json("/diagnose", "/diagnose", &with_channel(0, short))
-        .await;
+    let r = post_channel(&server, &healthy, 0, short).await;
     assert_eq!(r.status, 200, "{}", r.body);
 
     // Clipped at 60 % of the peak: several per cent of the samples on the rails.
     let x = samples(0);
     let peak = x.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
     let clipped: Vec<f64> = x.iter().map(|v| v.clamp(-0.6 * peak, 0.6 * peak)).collect();
-    let r = server
-        .post_json("/diagnose", "/diagnose", &with_channel(0, clipped))
-        .await;
+    let r = post_channel(&server, &healthy, 0, clipped).await;
     refused(&r, &format!("channel `{}`: ", name(0)));
     r.assert_problem(422, "clipped by a sensor, amplifier or converter");
 
@@ -228,9 +217,7 @@ async fn dead_held_and_clipped_channels_are_refused_with_the_channel_named() {
     sorted.sort_by(f64::total_cmp);
     let top = sorted[x.len() - 40];
     let light: Vec<f64> = x.iter().map(|v| v.min(top)).collect();
-    let r = server
-        .post_json("/diagnose", "/diagnose", &with_channel(0, light))
-        .await;
+    let r = post_channel(&server, &healthy, 0, light).await;
     assert_eq!(r.status, 200, "{}", r.body);
     assert_numbers(&r.body);
     let warned = warnings(&r.body)
@@ -241,9 +228,7 @@ async fn dead_held_and_clipped_channels_are_refused_with_the_channel_named() {
     // An 8-bit converter repeats codes but holds no stretch and clips nothing.
     let step = peak / 128.0;
     let coarse: Vec<f64> = x.iter().map(|v| (v / step).round() * step).collect();
-    let r = server
-        .post_json("/diagnose", "/diagnose", &with_channel(0, coarse))
-        .await;
+    let r = post_channel(&server, &healthy, 0, coarse).await;
     assert_eq!(r.status, 200, "{}", r.body);
     assert_numbers(&r.body);
     // So is a single 0.05 s window through it (1000 samples: 11 on its rails would refuse it).
