@@ -29,14 +29,13 @@ use super::indicators::{
 };
 use super::kde::{BandwidthRule, KdeEstimator, KdeEvaluator, KdeScratch};
 use super::legendre::LegendreProjection;
-use super::noise_floor::broadband_variance;
+use super::noise_floor::broadband_noise;
 use super::order_tracking::tracked_synchronous_part_in_place;
 use super::phase_space::PhaseSpaceMethod;
 use super::spectrum::PaddedSpectrum;
 use super::statistics::{Statistic, Statistics};
 use super::synchronous::{
     refine_shaft_speed, refine_shaft_speed_in, synchronous_part_in_place, SynchronousFit,
-    MAX_HARMONIC_FRACTION,
 };
 use super::window::{FeatureError, SampleRate, Window};
 
@@ -305,32 +304,6 @@ pub struct ChannelNoise {
     /// Power per sample of the noise left in the averaged record outside the mesh harmonics,
     /// i.e. the noise's expected share of a window's mesh-synchronous residual.
     pub residual_noise_power: f64,
-}
-
-/// Replaces the fit's residual-based noise figures by the residual's broadband floor
-/// ([`super::noise_floor`]; `original` the channel before the fit, `averaged` its synchronous
-/// part): the white-noise variance that floor implies, in place of the residual's power per
-/// degree of freedom, and the share of the record's energy that noise would carry. A record
-/// too short for the floor keeps the fit's figures. Only for the plain fit, whose synchronous
-/// part lines up with the record sample for sample (an order-tracked one is read at the mean
-/// speed and keeps the fit's figures).
-fn broadband_noise(fit: &mut SynchronousFit, original: &[f64], averaged: &[f64]) {
-    let residual: Vec<f64> = original.iter().zip(averaged).map(|(x, s)| x - s).collect();
-    let Some(variance) = broadband_variance(&residual, MAX_HARMONIC_FRACTION) else {
-        return;
-    };
-    let n = original.len() as f64;
-    let kept = (2 * fit.harmonics + 1) as f64;
-    // The residual holds n - kept of the noise's n degrees of freedom, spread over the band.
-    let per_dof = variance * n / (n - kept).max(1.0);
-    fit.noise_power = per_dof * kept / n;
-    let mean = original.iter().sum::<f64>() / n;
-    let energy: f64 = original.iter().map(|v| (v - mean) * (v - mean)).sum();
-    fit.asynchronous_fraction = if energy > 0.0 {
-        (per_dof * (n - kept) / energy).min(1.0)
-    } else {
-        0.0
-    };
 }
 
 /// Names of [`noise_aware`]'s features, in order.

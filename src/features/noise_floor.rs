@@ -14,6 +14,7 @@ use std::f64::consts::TAU;
 use rustfft::num_complex::Complex;
 
 use super::spectrum::with_planner;
+use super::synchronous::{SynchronousFit, MAX_HARMONIC_FRACTION};
 
 /// Longest Welch segment, samples (20 Hz bins at 20 kHz: a tone fills about four of 460).
 const MAX_SEGMENT_SAMPLES: usize = 1024;
@@ -69,12 +70,34 @@ pub fn broadband_variance(residual: &[f64], max_frequency_fraction: f64) -> Opti
     Some(*levels.select_nth_unstable_by(mid, f64::total_cmp).1)
 }
 
-fn prev_power_of_two(n: usize) -> usize {
-    if n == 0 {
-        0
+/// Replaces the fit's residual-based noise figures by the residual's broadband floor
+/// ([`broadband_variance`]; `original` the channel before the fit, `averaged` its synchronous
+/// part): the white-noise variance that floor implies, in place of the residual's power per
+/// degree of freedom, and the share of the record's energy that noise would carry. A record
+/// too short for the floor keeps the fit's figures. Only for the plain fit, whose synchronous
+/// part lines up with the record sample for sample (an order-tracked one is read at the mean
+/// speed and keeps the fit's figures).
+pub fn broadband_noise(fit: &mut SynchronousFit, original: &[f64], averaged: &[f64]) {
+    let residual: Vec<f64> = original.iter().zip(averaged).map(|(x, s)| x - s).collect();
+    let Some(variance) = broadband_variance(&residual, MAX_HARMONIC_FRACTION) else {
+        return;
+    };
+    let n = original.len() as f64;
+    let kept = (2 * fit.harmonics + 1) as f64;
+    // The residual holds n - kept of the noise's n degrees of freedom, spread over the band.
+    let per_dof = variance * n / (n - kept).max(1.0);
+    fit.noise_power = per_dof * kept / n;
+    let mean = original.iter().sum::<f64>() / n;
+    let energy: f64 = original.iter().map(|v| (v - mean) * (v - mean)).sum();
+    fit.asynchronous_fraction = if energy > 0.0 {
+        (per_dof * (n - kept) / energy).min(1.0)
     } else {
-        1 << (usize::BITS - 1 - n.leading_zeros())
-    }
+        0.0
+    };
+}
+
+fn prev_power_of_two(n: usize) -> usize {
+    n.checked_ilog2().map_or(0, |log| 1 << log)
 }
 
 #[cfg(test)]
