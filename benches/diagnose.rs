@@ -13,6 +13,7 @@
 //! DAQ's 24-bit or float32 samples are (the JSON parse of 17-digit numbers is the slow case);
 //! `record_1s_base64` the same doubles as base64 of their little-endian bytes;
 //! `record_1s_drift_2pct` a 1 s record whose speed fluctuates +-2 % (order-tracked);
+//! `record_1s_25.6kHz` the 1 s record from a DAQ at 25.6 kHz, resampled in `prepare`;
 //! `record_1s_8_speeds` and `window_0.05s_8_speeds` eight such requests at 28.1-31.39 Hz in
 //! turn, so that nothing made for one record's speed serves the next (as in service: the others
 //! repeat one request), none a whole number of revolutions long (30 Hz over 1 s is: its
@@ -38,8 +39,20 @@ fn body_of(model: &DiagnosisModel, duration_s: f64, drift: f64) -> Vec<u8> {
 
 /// [`body_of`] about `speed_hz`.
 fn body_at(model: &DiagnosisModel, duration_s: f64, drift: f64, speed_hz: f64) -> Vec<u8> {
+    body_sampled_at(model, duration_s, drift, speed_hz, None)
+}
+
+/// [`body_at`] taken by a DAQ at `sample_rate_hz` (`None`: the model's rate).
+fn body_sampled_at(
+    model: &DiagnosisModel,
+    duration_s: f64,
+    drift: f64,
+    speed_hz: f64,
+    sample_rate_hz: Option<f64>,
+) -> Vec<u8> {
     let mut config = TrainingConfig::from_toml(include_str!("../models/default.toml")).unwrap();
     config.record_s = duration_s;
+    config.sample_rate_hz = sample_rate_hz.unwrap_or(config.sample_rate_hz);
     // One length of record, this one (the recipe's cycle is of training runs).
     config.variation.record_s_cycle.clear();
     config.runs_per_class = 4;
@@ -173,6 +186,9 @@ fn diagnose_request(c: &mut Criterion) {
         reply["shaft_speed"]
     );
     whole_and_parse(c, &model, "record_1s_drift_2pct", &drifting);
+    // The 1 s record from a DAQ at 25.6 kHz: `prepare` resamples it by 25/32.
+    let daq = body_sampled_at(&model, 1.0, 0.0, 30.0, Some(25_600.0));
+    request_stages(c, &model, "record_1s_25.6kHz", &daq);
     // A plant's records each at a speed of their own: the fit's plan (made per refined speed
     // and record length, and kept for the record's next channel) is made afresh each time, as
     // in service, where `record_1s` above reuses the last one. Speeds that hold no whole

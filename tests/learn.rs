@@ -113,6 +113,7 @@ fn synthetic(runs: usize, windows: usize) -> Dataset {
             windows_alone: false,
             speed_profile: Default::default(),
             anti_alias: Default::default(),
+            filtered_noise: false,
             record_s: None,
         });
         for w in 0..windows {

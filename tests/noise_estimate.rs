@@ -1,6 +1,9 @@
 //! The record step's noise estimate for the noise-aware indicators (`features.noise_estimate`):
 //! a steady tone that is no shaft harmonic averages out, so the broadband floor must not count
-//! it as noise, while the default residual estimate does; on white noise the two agree.
+//! it as noise, while the default residual estimate does; on white noise the two agree. Noise
+//! rolled off above 0.4 of the rate (as a DAQ's anti-alias filter leaves a sensor's) is denser
+//! in the fitted band than its power spread to the Nyquist frequency: the in-band estimate
+//! reads it there, and reads white noise as the residual does.
 
 use std::f64::consts::TAU;
 
@@ -75,6 +78,40 @@ fn a_tone_raises_the_residual_estimate_but_not_the_floor() {
     assert!(rise > 0.5 && rise < 1.1, "{rise}");
 }
 
+/// [`record`] without noise, with noise of standard deviation `sigma` through the default
+/// anti-alias filter added.
+fn filtered_record(sigma: f64, seed: u64) -> Vec<f64> {
+    let mut x = record(0.0, 0.0, seed);
+    let power = x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64;
+    let snr_db = 10.0 * (power / (sigma * sigma)).log10();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    gearbox_diag::dynamics::daq::add_filtered_noise(
+        &mut x,
+        snr_db,
+        &gearbox_diag::dynamics::daq::AntiAliasFilter::default(),
+        &mut rng,
+    );
+    x
+}
+
+#[test]
+fn the_in_band_level_reads_white_noise_as_the_residual_and_filtered_noise_where_it_lies() {
+    let plain = |x: &[f64]| noise_of(NoiseEstimate::Residual, x).residual_noise_power;
+    let in_band = |x: &[f64]| noise_of(NoiseEstimate::InBand, x).residual_noise_power;
+    let white = record(0.2, 0.0, 7);
+    let ratio = in_band(&white) / plain(&white);
+    assert!((ratio - 1.0).abs() < 0.03, "white: {ratio}");
+    // Filtered noise of the same power: the residual's power is spread to 0.5 of the rate,
+    // the noise the average keeps lies below 0.45 of it (the fitted band), about a tenth
+    // denser. Both estimates see the same power; only the in-band one places it.
+    let filtered = filtered_record(0.2, 8);
+    let ratio = in_band(&filtered) / plain(&filtered);
+    assert!(ratio > 1.06 && ratio < 1.2, "filtered: {ratio}");
+    // The same residual power either way: the plain estimate cannot tell them apart.
+    let ratio = plain(&filtered) / plain(&white);
+    assert!((ratio - 1.0).abs() < 0.05, "{ratio}");
+}
+
 #[test]
 fn the_averaged_record_is_the_same_whichever_estimate_is_read() {
     let x = record(0.05, 0.3, 3);
@@ -99,10 +136,11 @@ fn the_averaged_record_is_the_same_whichever_estimate_is_read() {
     );
     assert_ne!(plain, x, "the record was averaged");
     assert_eq!(plain, floor);
+    assert_eq!(plain, averaged(NoiseEstimate::InBand));
 }
 
 #[test]
-fn the_floor_without_the_plain_fit_is_refused_at_build() {
+fn the_floor_without_the_plain_fit_and_the_in_band_level_without_an_average_are_refused() {
     for (synchronous_average, method) in [
         (false, SynchronousMethod::HarmonicFit),
         (true, SynchronousMethod::OrderTracking),
@@ -118,5 +156,11 @@ fn the_floor_without_the_plain_fit_is_refused_at_build() {
             Err(e) => e.to_string(),
         };
         assert!(err.contains("noise_estimate"), "{err}");
+        // The in-band level reads an order-tracked residual too; it needs an average.
+        let in_band = FeatureConfig {
+            noise_estimate: NoiseEstimate::InBand,
+            ..config.clone()
+        };
+        assert_eq!(in_band.build().is_ok(), synchronous_average);
     }
 }

@@ -253,6 +253,76 @@ fn bad_recordings_fail_training_with_file_and_line() {
 }
 
 #[test]
+fn glitched_recordings_fail_training_naming_file_and_channel() {
+    // The checks a request meets guard training too: a dropout, a dead or a clipped channel in
+    // a labelled recording would be learnt as that label's vibration.
+    let dir = std::env::temp_dir().join(format!("gearbox-diag-rec-glitch-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let vibration = |i: usize, f: f64| (i as f64 * f).sin() + 0.3 * (i as f64 * 2.7 * f).cos();
+    let csv = |a2: &dyn Fn(usize) -> f64| -> String {
+        std::iter::once("a1,a2\n".to_owned())
+            .chain((0..3000).map(|i| format!("{},{}\n", vibration(i, 0.31), a2(i))))
+            .collect()
+    };
+    let files = [
+        ("good.csv", csv(&|i| vibration(i, 0.17))),
+        (
+            "dropout.csv",
+            csv(&|i| {
+                if (1000..1100).contains(&i) {
+                    0.0
+                } else {
+                    vibration(i, 0.17)
+                }
+            }),
+        ),
+        ("dead.csv", csv(&|_| 0.25)),
+        ("clipped.csv", csv(&|i| vibration(i, 0.17).clamp(-0.6, 0.6))),
+    ];
+    for (name, text) in &files {
+        std::fs::write(dir.join(name), text).unwrap();
+    }
+    let cancel = AtomicBool::new(false);
+    let mut config = small_config();
+    let source = config.recordings.as_mut().unwrap();
+    source.channels.clear();
+    source.window_samples = 64;
+    for (bad, want) in [
+        (
+            "dropout.csv",
+            "channel `a2`: 100 consecutive samples from index 1000 hold 0",
+        ),
+        (
+            "dead.csv",
+            "channel `a2`: every one of its 3000 samples is 0.25",
+        ),
+        ("clipped.csv", "channel `a2`: "),
+    ] {
+        let manifest = dir.join(format!("{bad}.toml"));
+        std::fs::write(
+            &manifest,
+            format!(
+                "[[recordings]]\nfile = \"good.csv\"\nlabel = \"healthy\"\n\n\
+                 [[recordings]]\nfile = \"{bad}\"\nlabel = \"broken_tooth\"\n"
+            ),
+        )
+        .unwrap();
+        config.recordings.as_mut().unwrap().manifest = manifest;
+        let err = train(&config.clone().check().unwrap(), &|_| {}, &cancel)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(bad) && err.contains(want), "{bad}: {err}");
+        if bad == "clipped.csv" {
+            assert!(
+                err.contains("extreme values -0.6 and 0.6 (clipped"),
+                "{err}"
+            );
+        }
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn recordings_source_parses_with_defaults_and_rejects_unknown_fields() {
     let c = TrainingConfig::from_toml("[recordings]\nmanifest = \"m.toml\"\n").unwrap();
     let s = c.recordings.as_ref().unwrap();

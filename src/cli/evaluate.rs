@@ -435,10 +435,13 @@ fn intro_md(s: &mut String, r: &EvaluationReport, model: &DiagnosisModel, args: 
 
 /// The test records' acquisition chain, when the evaluation sets its own.
 fn acquisition_line(a: &AcquisitionRanges) -> String {
+    let rate = a.sample_rate_hz.map_or(String::new(), |r| {
+        format!(" Sampled at {r} Hz and resampled to the model's rate by the service.")
+    });
     format!(
         "Acquisition chain of the test records (not the recipe's): anti-alias passband edge {:?}, \
          transition {:?} of the sample rate, stopband attenuation {:?} dB (at most 8 dB: no \
-         filter, a plain DAQ), drawn per run.",
+         filter, a plain DAQ), drawn per run.{rate}",
         a.pass_edge, a.transition, a.attenuation_db
     )
 }

@@ -307,6 +307,44 @@ pub fn add_white_noise<R: Rng>(samples: &mut [f64], snr_db: f64, rng: &mut R) {
     }
 }
 
+/// Adds Gaussian noise of the same variance as [`add_white_noise`], but through `filter` first,
+/// as a sensor's and amplifier's noise passes the DAQ's anti-alias filter before the converter:
+/// flat to the pass edge, rolled off above it, where white noise would be flat to the Nyquist
+/// frequency. A filter of at most 8 dB (none, a plain DAQ: one tap) leaves it white.
+pub fn add_filtered_noise<R: Rng>(
+    samples: &mut [f64],
+    snr_db: f64,
+    filter: &AntiAliasFilter,
+    rng: &mut R,
+) {
+    if samples.is_empty() {
+        return;
+    }
+    // Designed at the record's rate; a stop edge beyond its Nyquist frequency is cut there.
+    let taps = kaiser_lowpass(
+        filter.pass_edge.min(0.45),
+        filter.stop_edge.min(0.5),
+        filter.attenuation_db,
+    );
+    let n = samples.len();
+    // The valid part of the convolution of a longer white sequence: no edge effects.
+    let white: Vec<f64> = (0..n + taps.len() - 1)
+        .map(|_| rng.sample::<f64, _>(StandardNormal))
+        .collect();
+    let noise: Vec<f64> = (0..n)
+        .map(|i| dot(&taps, &white[i..i + taps.len()]))
+        .collect();
+    let variance = |x: &[f64]| {
+        let mean = x.iter().sum::<f64>() / x.len() as f64;
+        x.iter().map(|s| (s - mean) * (s - mean)).sum::<f64>() / x.len() as f64
+    };
+    let target = variance(samples) / 10f64.powf(snr_db / 10.0);
+    let scale = (target / variance(&noise).max(f64::MIN_POSITIVE)).sqrt();
+    for (s, z) in samples.iter_mut().zip(&noise) {
+        *s += scale * z;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -319,6 +357,44 @@ mod tests {
             im -= t * w.sin();
         }
         (re * re + im * im).sqrt()
+    }
+
+    #[test]
+    fn filtered_noise_has_the_white_noises_power_and_none_above_the_stop_edge() {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let signal: Vec<f64> = (0..8192).map(|i| (i as f64 * 0.05).sin()).collect();
+        let mut noisy = signal.clone();
+        add_filtered_noise(&mut noisy, 10.0, &AntiAliasFilter::default(), &mut rng);
+        let noise: Vec<f64> = noisy.iter().zip(&signal).map(|(a, b)| a - b).collect();
+        let power = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64;
+        let want = power(&signal) / 10.0;
+        assert!(
+            (power(&noise) / want - 1.0).abs() < 0.02,
+            "{}",
+            power(&noise) / want
+        );
+        // Per unit of bandwidth, white noise holds as much near the Nyquist frequency (in the
+        // filter's transition band, 0.4-0.5 of the rate) as in its pass band.
+        let band = |lo: f64, hi: f64| -> f64 {
+            let n = noise.len();
+            (((lo * n as f64) as usize)..((hi * n as f64) as usize))
+                .map(|k| {
+                    let w = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
+                    let (re, im) = noise
+                        .iter()
+                        .enumerate()
+                        .fold((0.0, 0.0), |(re, im), (i, v)| {
+                            (re + v * (w * i as f64).cos(), im - v * (w * i as f64).sin())
+                        });
+                    re * re + im * im
+                })
+                .sum::<f64>()
+                / (hi - lo)
+        };
+        let pass = band(0.1, 0.15);
+        assert!((band(0.3, 0.35) / pass - 1.0).abs() < 0.2);
+        assert!(band(0.48, 0.5) < 1e-2 * pass, "{}", band(0.48, 0.5) / pass);
     }
 
     #[test]

@@ -29,8 +29,8 @@ use super::indicators::{
 };
 use super::kde::{BandwidthRule, KdeEstimator, KdeEvaluator, KdeScratch};
 use super::legendre::LegendreProjection;
-use super::noise_floor::broadband_noise;
-use super::order_tracking::tracked_synchronous_part_in_place;
+use super::noise_floor::{broadband_noise, in_band_noise};
+use super::order_tracking::tracked_synchronous_part_with;
 use super::phase_space::PhaseSpaceMethod;
 use super::spectrum::PaddedSpectrum;
 use super::statistics::{Statistic, Statistics};
@@ -178,6 +178,11 @@ pub enum NoiseEstimate {
     /// The median level of the residual's spectrum ([`super::noise_floor`]): white noise counts,
     /// a few tones do not.
     BroadbandFloor,
+    /// The mean level of the residual's spectrum over the fitted band
+    /// ([`super::noise_floor::in_band_noise`]): as the residual's power for white noise, but
+    /// noise rolled off by a DAQ's anti-alias filter is read where the average meets it. An
+    /// order-tracked record reads it over its angle-domain residual.
+    InBand,
 }
 
 impl NoiseEstimate {
@@ -252,6 +257,12 @@ impl FeatureConfig {
             return Err(FeatureError::config(
                 "noise_estimate",
                 "broadband_floor needs synchronous_average = true with the harmonic_fit method",
+            ));
+        }
+        if self.noise_estimate == NoiseEstimate::InBand && !self.synchronous_average {
+            return Err(FeatureError::config(
+                "noise_estimate",
+                "in_band needs synchronous_average = true",
             ));
         }
         self.phase_space.check()?;
@@ -399,8 +410,9 @@ impl FeatureExtractor {
         spectra: &[PaddedSpectrum],
     ) -> Option<Vec<ChannelNoise>> {
         let teeth = self.config.pinion_teeth;
+        let in_band = self.config.noise_estimate == NoiseEstimate::InBand;
         self.prepare_record_by(channels, rate, shaft_speed_hz, spectra, |x, fs, f| {
-            tracked_synchronous_part_in_place(x, fs, f, teeth)
+            tracked_synchronous_part_with(x, fs, f, teeth, in_band)
                 .map(|t| (t.fit, t.mean_shaft_speed_hz))
         })
     }
@@ -453,17 +465,21 @@ impl FeatureExtractor {
     ) -> Option<(SynchronousFit, f64)> {
         if self.config.synchronous_method == SynchronousMethod::OrderTracking {
             let teeth = self.config.pinion_teeth;
+            let in_band = self.config.noise_estimate == NoiseEstimate::InBand;
             if let Some(t) =
-                tracked_synchronous_part_in_place(x, sample_rate_hz, shaft_speed_hz, teeth)
+                tracked_synchronous_part_with(x, sample_rate_hz, shaft_speed_hz, teeth, in_band)
             {
                 return Some((t.fit, t.mean_shaft_speed_hz));
             }
         }
-        let original =
-            (self.config.noise_estimate == NoiseEstimate::BroadbandFloor).then(|| x.to_vec());
+        let original = (self.config.noise_estimate != NoiseEstimate::Residual).then(|| x.to_vec());
         let mut fit = synchronous_part_in_place(x, sample_rate_hz / shaft_speed_hz)?;
         if let Some(original) = original {
-            broadband_noise(&mut fit, &original, x);
+            match self.config.noise_estimate {
+                NoiseEstimate::BroadbandFloor => broadband_noise(&mut fit, &original, x),
+                NoiseEstimate::InBand => in_band_noise(&mut fit, &original, x),
+                NoiseEstimate::Residual => {}
+            }
         }
         Some((fit, shaft_speed_hz))
     }

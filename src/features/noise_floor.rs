@@ -8,6 +8,15 @@
 //! a tone at -10 dB of a channel's power hid 1.3 mm cracks with no warning
 //! (`scripts/sensor-glitches`). The floor here is the median of the residual's Welch spectrum
 //! over the fitted band instead of its mean: tones fill a few bins, white noise all of them.
+//!
+//! The plain estimate also spreads the residual's power evenly up to the Nyquist frequency,
+//! but a real sensor's noise passes the DAQ's anti-alias filter: flat to its pass edge, rolled
+//! off above, so more of it lies in the fitted band (to 0.45 of the rate) than the even spread
+//! says, and the average keeps more than the estimate allows for (18 of 40 healthy records at
+//! 10 dB read cracked, docs/evaluation.md). The in-band level is the mean of the same Welch
+//! spectrum over the fitted band: white noise reads as the residual's power does, tones and
+//! the gear shaft's lines count as they do there, and noise rolled off above the band is not
+//! spread into it.
 
 use std::f64::consts::TAU;
 
@@ -30,6 +39,22 @@ const MIN_SEGMENT_SAMPLES: usize = 32;
 /// Normalised so that white noise of variance s^2 reads s^2 (up to the median's bias, under
 /// 3 % for two dozen segments and under 1 % for a 1 s record's 38).
 pub fn broadband_variance(residual: &[f64], max_frequency_fraction: f64) -> Option<f64> {
+    let mut levels = welch_levels(residual, max_frequency_fraction)?;
+    let mid = levels.len() / 2;
+    Some(*levels.select_nth_unstable_by(mid, f64::total_cmp).1)
+}
+
+/// The white-noise variance per sample that would give `residual`'s Welch spectrum its mean
+/// level over the bins up to `max_frequency_fraction` of the sample rate (the segments of
+/// [`broadband_variance`]; `None` likewise).
+pub fn in_band_variance(residual: &[f64], max_frequency_fraction: f64) -> Option<f64> {
+    let levels = welch_levels(residual, max_frequency_fraction)?;
+    Some(levels.iter().sum::<f64>() / levels.len() as f64)
+}
+
+/// The residual's Welch spectrum, normalised to a variance per sample, over the bins from the
+/// first to `max_frequency_fraction` of the sample rate.
+fn welch_levels(residual: &[f64], max_frequency_fraction: f64) -> Option<Vec<f64>> {
     let n = residual.len();
     let len = prev_power_of_two(n / 4).min(MAX_SEGMENT_SAMPLES);
     if len < MIN_SEGMENT_SAMPLES {
@@ -62,12 +87,12 @@ pub fn broadband_variance(residual: &[f64], max_frequency_fraction: f64) -> Opti
         }
     }
     // Bin 0 holds the mean the fit removed; it is no noise.
-    let mut levels: Vec<f64> = psd[1..]
-        .iter()
-        .map(|p| p / (segments as f64 * window_power))
-        .collect();
-    let mid = levels.len() / 2;
-    Some(*levels.select_nth_unstable_by(mid, f64::total_cmp).1)
+    Some(
+        psd[1..]
+            .iter()
+            .map(|p| p / (segments as f64 * window_power))
+            .collect(),
+    )
 }
 
 /// Replaces the fit's residual-based noise figures by the residual's broadband floor
@@ -94,6 +119,25 @@ pub fn broadband_noise(fit: &mut SynchronousFit, original: &[f64], averaged: &[f
     } else {
         0.0
     };
+}
+
+/// Replaces the fit's noise power by the residual's in-band level ([`in_band_variance`]): the
+/// variance per degree of freedom the residual holds in the fitted band, the fit's 2 K harmonic
+/// degrees of freedom taken out of the band's, times what the average keeps. The asynchronous
+/// share stays the fit's (a measured share, not a noise model). A record too short for the
+/// Welch spectrum keeps the fit's figures; the plain fit only, as [`broadband_noise`].
+pub fn in_band_noise(fit: &mut SynchronousFit, original: &[f64], averaged: &[f64]) {
+    let residual: Vec<f64> = original.iter().zip(averaged).map(|(x, s)| x - s).collect();
+    let Some(level) = in_band_variance(&residual, MAX_HARMONIC_FRACTION) else {
+        return;
+    };
+    let n = original.len() as f64;
+    let kept = (2 * fit.harmonics + 1) as f64;
+    // A real record's band to the fraction holds 2 fraction n degrees of freedom; the fit took
+    // 2 K of them (its mean is bin 0, outside the levels).
+    let band = 2.0 * MAX_HARMONIC_FRACTION * n;
+    let per_dof = level * band / (band - 2.0 * fit.harmonics as f64).max(1.0);
+    fit.noise_power = per_dof * kept / n;
 }
 
 fn prev_power_of_two(n: usize) -> usize {
@@ -142,6 +186,24 @@ mod tests {
             (with_tones / plain - 1.0).abs() < 0.05,
             "{with_tones} vs {plain}"
         );
+    }
+
+    #[test]
+    fn the_in_band_level_reads_white_noise_as_its_variance_and_filtered_noise_in_band() {
+        let x = white(20_000, 0.7, 5);
+        let got = in_band_variance(&x, 0.45).unwrap();
+        assert!((got / 0.49 - 1.0).abs() < 0.03, "{got}");
+        // The same power rolled off above 0.4 of the rate: denser below it.
+        let mut y = vec![0.0; 20_000];
+        let filter = crate::dynamics::daq::AntiAliasFilter::default();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+        let signal: Vec<f64> = (0..20_000).map(|t| (t as f64 * 0.01).sin()).collect();
+        y.copy_from_slice(&signal);
+        crate::dynamics::daq::add_filtered_noise(&mut y, 0.0, &filter, &mut rng);
+        let noise: Vec<f64> = y.iter().zip(&signal).map(|(a, b)| a - b).collect();
+        let variance = noise.iter().map(|v| v * v).sum::<f64>() / noise.len() as f64;
+        let in_band = in_band_variance(&noise, 0.45).unwrap();
+        assert!(in_band > 1.05 * variance, "{in_band} vs {variance}");
     }
 
     #[test]

@@ -29,6 +29,7 @@ use std::sync::OnceLock;
 
 use rustfft::num_complex::Complex;
 
+use super::noise_floor::in_band_noise;
 use super::spectrum::{with_planner, PaddedSpectrum};
 use super::synchronous::{synchronous_part_in_place, SynchronousFit, MAX_HARMONIC_FRACTION};
 
@@ -371,10 +372,27 @@ pub fn tracked_synchronous_part_in_place(
     shaft_speed_hz: f64,
     teeth: u32,
 ) -> Option<TrackedFit> {
+    tracked_synchronous_part_with(x, sample_rate_hz, shaft_speed_hz, teeth, false)
+}
+
+/// [`tracked_synchronous_part_in_place`], the fit's noise power read in band
+/// ([`in_band_noise`], over the angle-domain residual) when `in_band` is set, as the plain
+/// fit's is for `features.noise_estimate = "in_band"`.
+pub fn tracked_synchronous_part_with(
+    x: &mut [f64],
+    sample_rate_hz: f64,
+    shaft_speed_hz: f64,
+    teeth: u32,
+    in_band: bool,
+) -> Option<TrackedFit> {
     let (phase, passes) = track_shaft_phase(x, sample_rate_hz, shaft_speed_hz, teeth)?;
     let mut resampled = vec![0.0; x.len()];
     let step = resample_uniform(x, &phase, &mut resampled)?;
-    let fit = synchronous_part_in_place(&mut resampled, 1.0 / step)?;
+    let angle_domain = in_band.then(|| resampled.clone());
+    let mut fit = synchronous_part_in_place(&mut resampled, 1.0 / step)?;
+    if let Some(original) = angle_domain {
+        in_band_noise(&mut fit, &original, &resampled);
+    }
     x.copy_from_slice(&resampled);
     Some(TrackedFit {
         fit,

@@ -152,6 +152,16 @@ pub struct VariationConfig {
     /// trains one model for both.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub record_s_cycle: Vec<f64>,
+    /// Share of the noisy runs whose sensor noise passes the run's anti-alias filter (flat to
+    /// its pass edge, rolled off above), as a real sensor's and amplifier's noise does before
+    /// the converter; the others' is white to the Nyquist frequency, as the shipped models were
+    /// trained (default 0). A record resampled from a faster DAQ has such noise too.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub filtered_noise_fraction: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// Default ranges of the anti-alias variation: the one fixed filter.
@@ -205,6 +215,7 @@ impl Default for VariationConfig {
             anti_alias_transition: DEFAULT_TRANSITION,
             anti_alias_attenuation_db: DEFAULT_ATTENUATION_DB,
             record_s_cycle: Vec::new(),
+            filtered_noise_fraction: 0.0,
         }
     }
 }
@@ -947,6 +958,12 @@ impl TrainingConfig {
             return bad(
                 "variation.clean_fraction",
                 format!("{} is outside [0, 1]", v.clean_fraction),
+            );
+        }
+        if !(0.0..=1.0).contains(&v.filtered_noise_fraction) {
+            return bad(
+                "variation.filtered_noise_fraction",
+                format!("{} is outside [0, 1]", v.filtered_noise_fraction),
             );
         }
         Ok(())

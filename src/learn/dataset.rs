@@ -43,6 +43,10 @@ pub struct RunSpec {
     /// The DAQ's anti-alias filter for the run (the default unless the configuration varies it).
     #[serde(default, skip_serializing_if = "AntiAliasFilter::is_default")]
     pub anti_alias: AntiAliasFilter,
+    /// The run's sensor noise passes its anti-alias filter, as a real sensor's does, instead of
+    /// being white to the Nyquist frequency (`variation.filtered_noise_fraction`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub filtered_noise: bool,
     /// Length of this run's record, s (`None`: the configuration's `record_s`; set when the
     /// configuration mixes record lengths, `variation.record_s_cycle`).
     #[serde(default, skip_serializing_if = "Option::is_none")]

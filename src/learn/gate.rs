@@ -216,7 +216,7 @@ impl GateRuns {
             None => record_request(&self.config, run, record, contract),
             Some(snr_db) => {
                 let mut noisy = record.clone();
-                add_noise(&mut noisy, snr_db, run.seed);
+                add_noise(&mut noisy, snr_db, run);
                 record_request(&self.config, run, &noisy, contract)
             }
         }

@@ -39,6 +39,7 @@ use super::config::RecordingsSource;
 use super::config::{ClassSpec, TrainingConfig};
 use super::dataset::{assemble, window_features, Dataset, RecordStep, RecordedInput, RunSpec};
 use super::diagnosis::contract::ContractChannel;
+use super::diagnosis::plausibility::{self, Glitch};
 use super::{LearnError, Progress, Stage};
 use crate::dynamics::OperatingPoint;
 use crate::features::phase_space::{PhaseSpaceMethod, Quantity};
@@ -97,6 +98,7 @@ pub fn recorded_dataset(
     let columns = channel_columns(manifest, &names, recordings)?;
     let quantity = recorded_quantity(config, manifest)?;
     let rate_hz = common_rate(manifest, recordings)?;
+    check_glitches(manifest, recordings, &names, &columns, rate_hz)?;
     let rate = SampleRate::from_option(rate_hz)?;
     let extractor = config.features.build()?;
     let windowing = Windowing {
@@ -202,6 +204,52 @@ fn channel_columns(
                 .collect()
         })
         .collect()
+}
+
+/// Refuses a recording with a dead channel, a held stretch or clipping in a channel the model
+/// reads, by the checks a request meets ([`plausibility::held_or_clipped`]): a model trained on
+/// a dropout would learn it as the label's vibration, and a healthy label's dropouts would be
+/// answered healthy ever after.
+fn check_glitches(
+    manifest: &Manifest,
+    recordings: &[LabelledRecording],
+    names: &[String],
+    columns: &[Vec<usize>],
+    rate_hz: Option<f64>,
+) -> Result<(), LearnError> {
+    for (r, cols) in recordings.iter().zip(columns) {
+        for (name, &col) in names.iter().zip(cols) {
+            let samples = &r.channels[col];
+            let what = match plausibility::held_or_clipped(samples, rate_hz) {
+                None | Some(Glitch::LightlyClipped(_)) => continue,
+                Some(Glitch::Dead { value }) => {
+                    format!(
+                        "every one of its {} samples is {value} (a dead channel)",
+                        samples.len()
+                    )
+                }
+                Some(Glitch::Held(h)) => format!(
+                    "{} consecutive samples from index {} hold {} (a dropout or a stuck \
+                     converter); train on the part before or after it, as recordings of their own",
+                    h.len, h.index, h.value
+                ),
+                Some(Glitch::Clipped(c)) => format!(
+                    "{} samples ({:.2}%) sit exactly at its extreme values {} and {} (clipped, \
+                     more than {}% of them); record it again with a lower gain",
+                    c.at_max + c.at_min,
+                    100.0 * c.fraction,
+                    c.min,
+                    c.max,
+                    100.0 * plausibility::MAX_CLIPPED_FRACTION
+                ),
+            };
+            return Err(LearnError::Data(format!(
+                "{}: channel `{name}`: {what}",
+                file_of(manifest, r)
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// The manifest's quantity, which must be the one the phase-space features expect.
@@ -322,6 +370,7 @@ fn run_specs(
                 windows_alone: false,
                 speed_profile: Default::default(),
                 anti_alias: Default::default(),
+                filtered_noise: false,
                 record_s: None,
             }
         })

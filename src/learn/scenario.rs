@@ -27,7 +27,7 @@ use super::diagnosis::contract::{quantity_name, si_unit, InputContract};
 use super::diagnosis::request::{ChannelRecord, DiagnoseRequest};
 use super::diagnosis::speed::drift_seen;
 use super::LearnError;
-use crate::dynamics::daq::{add_white_noise, AntiAliasFilter};
+use crate::dynamics::daq::{add_filtered_noise, add_white_noise, AntiAliasFilter};
 use crate::dynamics::{
     GearboxSpec, OperatingPoint, ResolvedGearbox, SimulationConfig, SpeedProfile,
 };
@@ -93,6 +93,9 @@ pub fn plan_runs(config: &TrainingConfig) -> Vec<RunSpec> {
         } else {
             AntiAliasFilter::default()
         };
+        // Drawn after every other draw, and only when asked for.
+        let filtered_noise =
+            v.filtered_noise_fraction > 0.0 && rng.gen::<f64>() < v.filtered_noise_fraction;
         runs.push(RunSpec {
             id,
             class,
@@ -105,6 +108,7 @@ pub fn plan_runs(config: &TrainingConfig) -> Vec<RunSpec> {
             windows_alone,
             speed_profile,
             anti_alias,
+            filtered_noise,
             record_s,
         });
     };
@@ -249,12 +253,17 @@ pub fn simulate_run(
     })
 }
 
-/// Adds white Gaussian noise at `snr_db` to every channel (seeded by the run and the level).
-pub fn add_noise(record: &mut Record, snr_db: f64, seed: u64) {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6e6f_6973_655f_7372);
+/// Adds Gaussian noise at `snr_db` to every channel (seeded by the run and the level): white,
+/// or through the run's anti-alias filter when the run says so ([`RunSpec::filtered_noise`]).
+pub fn add_noise(record: &mut Record, snr_db: f64, run: &RunSpec) {
+    let mut rng = ChaCha8Rng::seed_from_u64(run.seed ^ 0x6e6f_6973_655f_7372);
     rng.set_stream(snr_db.to_bits());
     for s in record.samples.iter_mut() {
-        add_white_noise(s, snr_db, &mut rng);
+        if run.filtered_noise {
+            add_filtered_noise(s, snr_db, &run.anti_alias, &mut rng);
+        } else {
+            add_white_noise(s, snr_db, &mut rng);
+        }
     }
 }
 
@@ -275,7 +284,7 @@ pub fn simulate_runs(
             }
             let mut record = simulate_run(config, &gearbox, run, &tables)?;
             if let Some(snr) = run.snr_db {
-                add_noise(&mut record, snr, run.seed);
+                add_noise(&mut record, snr, run);
             }
             let n = done.fetch_add(1, Ordering::Relaxed) + 1;
             progress(n as f64 / runs.len() as f64);

@@ -4,6 +4,10 @@
 //! usual; decimated without one (a plain DAQ that keeps every fourth sample, folding the band
 //! above the model's Nyquist frequency into it) they lie far outside the training and are
 //! refused, 422 `outside-training`, not answered with a verdict the model would guess.
+//!
+//! A DAQ at 25.6 or 51.2 kHz, rates vibration systems use, is no integer multiple of the model's
+//! 20 kHz: the service resamples such records itself (25/32, 25/64), and the same gear at the same
+//! seed must look as it does at 20 kHz.
 
 use std::f64::consts::PI;
 
@@ -98,6 +102,98 @@ async fn a_filtered_chain_is_diagnosed_and_an_unfiltered_one_is_refused() {
         for part in ["without an anti-alias filter", "furthest: `", "of its span"] {
             assert!(detail.contains(part), "{depth} mm: {detail}");
         }
+    }
+    server.shutdown().await;
+}
+
+/// The samples of `record`'s channel `name`.
+fn channel(record: &Value, name: &str) -> Vec<f64> {
+    let c = record["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["name"] == name)
+        .unwrap();
+    serde_json::from_value(c["samples"].clone()).unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_daq_at_25_6_or_51_2_khz_is_resampled_and_diagnosed_alike() {
+    let server = Server::start(config("rational-rate")).await;
+    let at = |rate: f64, depth: f64, seed: u64| {
+        json!({"crack_depth_mm": depth, "seed": seed, "snr_db": 30, "duration_s": 1.0,
+               "sample_rate_hz": rate})
+    };
+    for (depth, expected, seed) in [(0.0, "healthy", 21), (3.1, "cracked", 22)] {
+        let base = server.simulate(&at(FS, depth, seed)).await;
+        let want = server.post_json("/diagnose", "/diagnose", &base).await;
+        assert_eq!(want.status, 200, "{}", want.body);
+        for rate in [25_600.0, 51_200.0] {
+            let record = server.simulate(&at(rate, depth, seed)).await;
+            let r = server.post_json("/diagnose", "/diagnose", &record).await;
+            assert_eq!(r.status, 200, "{rate} Hz, {depth} mm: {}", r.body);
+            assert_eq!(r.body["verdict"], expected, "{rate} Hz: {}", r.body);
+            assert_eq!(r.body["verdict"], want.body["verdict"]);
+            let warnings = r.body["warnings"].to_string();
+            assert!(
+                warnings.contains(&format!("resampled from {rate} Hz")),
+                "{warnings}"
+            );
+            assert!(!warnings.contains("outside the range"), "{warnings}");
+            // The speed read from the resampled record is the one read at 20 kHz: a wrong
+            // time base would scale it by the rate error.
+            let (got, base_speed) = (
+                r.body["shaft_speed"]["hz"].as_f64().unwrap(),
+                want.body["shaft_speed"]["hz"].as_f64().unwrap(),
+            );
+            assert!(
+                (got / base_speed - 1.0).abs() < 1e-4,
+                "{got} vs {base_speed}"
+            );
+        }
+    }
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_clean_record_resampled_from_25_6_khz_is_the_record_taken_at_20_khz() {
+    // An independent truth for the resampler: the simulator integrates the same gear at either
+    // rate, so below the DAQ's pass-band edge (8 kHz) the two must be one waveform; what differs
+    // is integration error and the two filters' transition bands.
+    let server = Server::start(config("rational-waveform")).await;
+    let at = |rate: f64| json!({"crack_depth_mm": 1.3, "seed": 5, "duration_s": 0.2, "sample_rate_hz": rate});
+    let direct = channel(&server.simulate(&at(FS)).await, "pinion_y");
+    let record = server.simulate(&at(25_600.0)).await;
+    let change =
+        gearbox_diag::learn::diagnosis::resample::RateChange::between(25_600.0, FS).unwrap();
+    let taken = channel(&record, "pinion_y");
+    let resampled = change.apply(&taken);
+    // The resampled record starts a filter's half-length into the one sent.
+    let direct = &direct[change.first_output(taken.len())..];
+    let n = direct.len().min(resampled.len());
+    let mid = 0..n;
+    let power = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64;
+    let diff: Vec<f64> = mid.clone().map(|i| resampled[i] - direct[i]).collect();
+    let relative = (power(&diff) / power(&direct[mid])).sqrt();
+    // 0.1 % in a run at the time of writing; one sample of misalignment makes it about 140 %.
+    assert!(relative < 0.01, "resampled differs by {relative} rms");
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_rate_that_is_no_short_fraction_of_the_models_is_refused_by_name() {
+    let server = Server::start(config("odd-rate")).await;
+    let mut record = server.window(0.0, 3).await;
+    // 3002/3001 of 20 kHz: no fraction with a denominator up to 1000 comes within a part per
+    // million, and a rate below the model's lacks its band.
+    for rate in [FS * 3002.0 / 3001.0, 19_000.0] {
+        record["sample_rate_hz"] = json!(rate);
+        let r = server.post_json("/diagnose", "/diagnose", &record).await;
+        r.assert_problem(422, "1.28x");
+        assert!(r.body["detail"]
+            .as_str()
+            .unwrap()
+            .contains(&format!("{rate} Hz")));
     }
     server.shutdown().await;
 }

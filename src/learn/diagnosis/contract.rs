@@ -11,11 +11,12 @@
 //! - units: `m/s^2` (also spelled `m/s2`, `m s^-2`, `m/s²`) and `g` (standard gravity,
 //!   9.80665 m/s^2) for acceleration; `m/s`, `mm/s` for velocity; `m`, `mm`, `um` for
 //!   displacement. A linear unit change does not alter the signal's shape.
-//! - sample rates: the contract's rate, or an integer multiple of it up to 16x, which is
-//!   low-pass filtered (Kaiser FIR, pass band to 0.4 of the model rate, stop band from 0.5 at
-//!   80 dB, the same edges as the simulator's DAQ chain) and decimated. Non-integer ratios and
-//!   lower rates are refused: the former would need interpolation whose error the model never
-//!   saw, the latter lacks the band the features were made from.
+//! - sample rates: the contract's rate, or a higher one up to 16x whose ratio to it is an integer
+//!   (decimated) or a fraction `down/up` with `up` up to 1000 (25.6, 51.2, 44.1 or 48 kHz for a
+//!   20 kHz model; resampled by a polyphase filter), both behind the low-pass of the simulator's
+//!   DAQ chain ([`super::resample`]), so the error they add is at its -80 dB. Lower rates are
+//!   refused: they lack the band the features were made from; so are rates that are no short
+//!   fraction of the model's, which would need an arbitrary interpolation.
 //! - a model trained in a non-SI unit (e.g. `raw`, an uncalibrated sensor) accepts exactly that
 //!   unit and no other: no factor between them is known.
 //! - a model trained without a sample rate (per-sample units, `sample_rate_hz: None`) accepts
@@ -31,10 +32,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::plausibility;
+use super::plausibility::{self, Glitch};
 use super::request::{ChannelRecord, DiagnoseError, DiagnoseRequest};
+use super::resample::{RateChange, MAX_RATIO, MAX_UP};
 use super::response::SpeedDrift;
-use crate::dynamics::daq::kaiser_lowpass;
 use crate::features::phase_space::Quantity;
 use crate::features::spectrum::PaddedSpectrum;
 use crate::features::speed::tachometer_speed;
@@ -44,9 +45,6 @@ pub const TACHOMETER_QUANTITY: &str = "tachometer";
 
 /// Most samples accepted per channel and record (60 s at 20 kHz).
 pub const MAX_SAMPLES_PER_CHANNEL: usize = 1_200_000;
-
-/// Largest integer ratio between a request's sample rate and the model's that is decimated.
-pub const MAX_DECIMATION: usize = 16;
 
 /// One channel the model needs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -167,8 +165,8 @@ impl InputContract {
             .collect();
         let rate = match self.sample_rate_hz {
             Some(r) => format!(
-                "at {r} Hz (or an integer multiple up to {MAX_DECIMATION}x), at least {} samples \
-                 ({} s)",
+                "at {r} Hz (or a higher rate up to {MAX_RATIO}x, an integer or short fraction of it \
+                 such as 1.28x), at least {} samples ({} s)",
                 self.window_samples,
                 self.window_s.unwrap_or(0.0)
             ),
@@ -196,12 +194,20 @@ impl InputContract {
     ) -> Result<PreparedRecord, DiagnoseError> {
         let mut warnings = Vec::new();
         self.check_shape(request)?;
-        let decimation = self.decimation_for(request.sample_rate_hz)?;
-        if decimation > 1 {
+        let rate_change = self.rate_change_for(request.sample_rate_hz)?;
+        if !rate_change.is_none() {
+            let how = if rate_change.is_integer() {
+                "decimated"
+            } else {
+                "resampled"
+            };
+            let model_hz = self.sample_rate_hz.unwrap_or(0.0);
             warnings.push(format!(
-                "decimated from {} Hz to the model's {} Hz",
+                "{how} from {} Hz to the model's {model_hz} Hz; the model was trained on records \
+                 taken at {model_hz} Hz, and through another DAQ rate simulated healthy records \
+                 read cracked more often (docs/evaluation.md, section 8): a plant at this rate \
+                 should train a model at it",
                 request.sample_rate_hz.unwrap_or(0.0),
-                self.sample_rate_hz.unwrap_or(0.0)
             ));
         }
         if let (None, Some(rate)) = (self.sample_rate_hz, request.sample_rate_hz) {
@@ -215,10 +221,10 @@ impl InputContract {
         for want in &self.channels {
             let (got, factor) = self.find_channel(request, want)?;
             // The request's rate is the samples' own once the contract has a rate (checked by
-            // `decimation_for`); a per-sample model ignores it, and so do the checks.
+            // `rate_change_for`); a per-sample model ignores it, and so do the checks.
             let rate = self.sample_rate_hz.and(request.sample_rate_hz);
             check_plausible(got, want, factor, rate, &mut warnings)?;
-            channels.push(convert(&got.samples, factor, decimation));
+            channels.push(convert(&got.samples, factor, rate_change));
         }
         for extra in request
             .channels
@@ -230,7 +236,7 @@ impl InputContract {
                 extra.name
             ));
         }
-        let windows = self.whole_windows(request, &channels, decimation, &mut warnings)?;
+        let windows = self.whole_windows(request, &channels, rate_change, &mut warnings)?;
         Ok(PreparedRecord {
             channels,
             windows,
@@ -391,7 +397,7 @@ impl InputContract {
         &self,
         request: &DiagnoseRequest,
         channels: &[Vec<f64>],
-        decimation: usize,
+        rate_change: RateChange,
         warnings: &mut Vec<String>,
     ) -> Result<usize, DiagnoseError> {
         let len = channels.first().map_or(0, Vec::len);
@@ -400,7 +406,7 @@ impl InputContract {
             return Err(DiagnoseError::TooShort {
                 channel: self.channels[0].name.clone(),
                 samples: request.channels[0].samples.len(),
-                needed: self.window_samples * decimation,
+                needed: rate_change.input_len(self.window_samples),
                 needed_s: self.window_s,
             });
         }
@@ -413,33 +419,22 @@ impl InputContract {
         Ok(windows)
     }
 
-    /// The integer decimation that brings the request's rate to the model's, or why none does.
-    fn decimation_for(&self, rate: Option<f64>) -> Result<usize, DiagnoseError> {
+    /// The rate change that brings the request's rate to the model's, or why none does.
+    fn rate_change_for(&self, rate: Option<f64>) -> Result<RateChange, DiagnoseError> {
         let Some(model_rate) = self.sample_rate_hz else {
-            return Ok(1);
+            return Ok(RateChange::NONE);
         };
         let Some(rate) = rate else {
             return Err(DiagnoseError::MissingSampleRate {
                 expected_hz: model_rate,
             });
         };
-        if !(rate.is_finite() && rate > 0.0) {
-            return Err(DiagnoseError::UnsupportedSampleRate {
-                got_hz: rate,
-                expected_hz: model_rate,
-                max_multiple: MAX_DECIMATION,
-            });
-        }
-        let ratio = rate / model_rate;
-        let k = ratio.round();
-        if k < 1.0 || k > MAX_DECIMATION as f64 || (ratio - k).abs() > 1e-6 * k {
-            return Err(DiagnoseError::UnsupportedSampleRate {
-                got_hz: rate,
-                expected_hz: model_rate,
-                max_multiple: MAX_DECIMATION,
-            });
-        }
-        Ok(k as usize)
+        RateChange::between(rate, model_rate).ok_or(DiagnoseError::UnsupportedSampleRate {
+            got_hz: rate,
+            expected_hz: model_rate,
+            max_ratio: MAX_RATIO,
+            max_up: MAX_UP,
+        })
     }
 }
 
@@ -506,23 +501,14 @@ fn check_held_and_clipped(
 ) -> Result<(), DiagnoseError> {
     let samples = &got.samples;
     let channel = || got.name.clone();
-    let Some(held) = plausibility::longest_held(samples) else {
-        return Ok(());
-    };
-    if held.whole(samples.len()) && held.too_long(sample_rate_hz) {
-        return Err(DiagnoseError::DeadChannel {
+    match plausibility::held_or_clipped(samples, sample_rate_hz) {
+        None => Ok(()),
+        Some(Glitch::Dead { value }) => Err(DiagnoseError::DeadChannel {
             channel: channel(),
             samples: samples.len(),
-            value: held.value,
-        });
-    }
-    let clipped = plausibility::find_clipped(samples);
-    let refused = clipped.filter(|c| c.refused());
-    let one_plateau_of_many = refused.is_some_and(|c| {
-        (held.value == c.max || held.value == c.min) && 2 * held.len < c.at_max + c.at_min
-    });
-    if held.too_long(sample_rate_hz) && !one_plateau_of_many {
-        return Err(DiagnoseError::HeldValue {
+            value,
+        }),
+        Some(Glitch::Held(held)) => Err(DiagnoseError::HeldValue {
             channel: channel(),
             index: held.index,
             len: held.len,
@@ -530,95 +516,36 @@ fn check_held_and_clipped(
             duration: sample_rate_hz.map_or_else(String::new, |fs| {
                 format!(" ({:.1} ms)", 1e3 * held.len as f64 / fs)
             }),
-        });
-    }
-    if let Some(c) = refused {
-        return Err(DiagnoseError::Clipped {
+        }),
+        Some(Glitch::Clipped(c)) => Err(DiagnoseError::Clipped {
             channel: channel(),
             count: c.at_max + c.at_min,
             percent: 100.0 * c.fraction,
             min: c.min,
             max: c.max,
             limit_percent: 100.0 * plausibility::MAX_CLIPPED_FRACTION,
-        });
+        }),
+        Some(Glitch::LightlyClipped(c)) => {
+            warnings.push(format!(
+                "channel `{}`: {} samples ({:.2}% of them) sit exactly at its extreme values ({} \
+                 and {}): lightly clipped (a sensor, amplifier or converter at the end of its \
+                 range?); the peaks the features read are cut off there",
+                got.name,
+                c.at_max + c.at_min,
+                100.0 * c.fraction,
+                c.min,
+                c.max
+            ));
+            Ok(())
+        }
     }
-    if let Some(c) = clipped {
-        warnings.push(format!(
-            "channel `{}`: {} samples ({:.2}% of them) sit exactly at its extreme values ({} and \
-             {}): lightly clipped (a sensor, amplifier or converter at the end of its range?); \
-             the peaks the features read are cut off there",
-            got.name,
-            c.at_max + c.at_min,
-            100.0 * c.fraction,
-            c.min,
-            c.max
-        ));
-    }
-    Ok(())
 }
 
 /// A channel at the contract's rate and in its unit.
-fn convert(samples: &[f64], factor: f64, decimation: usize) -> Vec<f64> {
-    let mut out = if decimation > 1 {
-        decimate(samples, decimation)
-    } else {
-        samples.to_vec()
-    };
+fn convert(samples: &[f64], factor: f64, rate_change: RateChange) -> Vec<f64> {
+    let mut out = rate_change.apply(samples);
     if factor != 1.0 {
         out.iter_mut().for_each(|s| *s *= factor);
     }
     out
-}
-
-/// Low-pass filters (zero phase, reflected ends) and keeps every `factor`-th sample.
-fn decimate(x: &[f64], factor: usize) -> Vec<f64> {
-    let f = factor as f64;
-    let taps = kaiser_lowpass(0.4 / f, 0.5 / f, 80.0);
-    let half = (taps.len() / 2) as isize;
-    let n = x.len() as isize;
-    let at = |i: isize| -> f64 {
-        // Reflection about the end samples keeps the signal continuous at the edges.
-        let mut j = i;
-        if n == 1 {
-            return x[0];
-        }
-        while j < 0 || j >= n {
-            j = if j < 0 { -j } else { 2 * (n - 1) - j };
-        }
-        x[j as usize]
-    };
-    (0..x.len() / factor)
-        .map(|o| {
-            let c = (o * factor) as isize;
-            taps.iter()
-                .enumerate()
-                .map(|(t, w)| w * at(c + t as isize - half))
-                .sum()
-        })
-        .collect()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn decimation_keeps_the_pass_band_and_removes_the_stop_band() {
-        let rate = 40_000.0;
-        let n = 4000;
-        let tone = |f: f64| -> Vec<f64> {
-            (0..n)
-                .map(|i| (2.0 * std::f64::consts::PI * f * i as f64 / rate).sin())
-                .collect()
-        };
-        let rms = |x: &[f64]| {
-            let m = &x[200..x.len() - 200];
-            (m.iter().map(|v| v * v).sum::<f64>() / m.len() as f64).sqrt()
-        };
-        let pass = decimate(&tone(1000.0), 2);
-        assert_eq!(pass.len(), 2000);
-        assert!((rms(&pass) - 0.5f64.sqrt()).abs() < 1e-3);
-        let stop = decimate(&tone(15_000.0), 2);
-        assert!(rms(&stop) < 1e-3);
-    }
 }

@@ -5,6 +5,7 @@
 //! - [`contract`]: the model's [`InputContract`], checked once against a request, which comes
 //!   out as a [`PreparedRecord`](contract::PreparedRecord) (channels in order, units converted,
 //!   resampled, at least one window);
+//! - [`resample`]: a record's rate brought to the model's, decimated or resampled;
 //! - [`plausibility`]: the physical bound of each quantity and the spike detector the contract
 //!   checks every used channel with;
 //! - [`diagnose`](mod@diagnose): `impl DiagnosisModel { diagnose_body, diagnose }`, the windows of a
@@ -24,6 +25,7 @@ pub mod diagnose;
 pub mod noise;
 pub mod plausibility;
 pub mod request;
+pub mod resample;
 pub mod response;
 pub mod rules;
 pub mod samples;

@@ -191,6 +191,45 @@ pub fn find_clipped(samples: &[f64]) -> Option<Clipped> {
     })
 }
 
+/// What a channel's repeated values say of its acquisition, for the request and training checks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Glitch {
+    /// One value throughout: a dead channel.
+    Dead {
+        /// The value.
+        value: f64,
+    },
+    /// A stretch held too long to be vibration (a dropout, a stuck converter).
+    Held(Held),
+    /// Too many samples on a rail to be read.
+    Clipped(Clipped),
+    /// Some samples on a rail: readable, with a warning.
+    LightlyClipped(Clipped),
+}
+
+/// The worst glitch of a channel (finite samples) at `sample_rate_hz` (`None`: per-sample
+/// units), or `None` for vibration. A held stretch is named before clipping unless it is one
+/// plateau of many on a clipped rail (then the clipping is the cause).
+pub fn held_or_clipped(samples: &[f64], sample_rate_hz: Option<f64>) -> Option<Glitch> {
+    let held = longest_held(samples)?;
+    if held.whole(samples.len()) && held.too_long(sample_rate_hz) {
+        return Some(Glitch::Dead { value: held.value });
+    }
+    let clipped = find_clipped(samples);
+    let refused = clipped.filter(Clipped::refused);
+    let one_plateau_of_many = refused.is_some_and(|c| {
+        (held.value == c.max || held.value == c.min) && 2 * held.len < c.at_max + c.at_min
+    });
+    if held.too_long(sample_rate_hz) && !one_plateau_of_many {
+        return Some(Glitch::Held(held));
+    }
+    match (refused, clipped) {
+        (Some(c), _) => Some(Glitch::Clipped(c)),
+        (None, Some(c)) => Some(Glitch::LightlyClipped(c)),
+        (None, None) => None,
+    }
+}
+
 /// The spikes of one channel (see the module docs).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Spikes {

@@ -172,15 +172,17 @@ pub enum DiagnoseError {
         /// The model's rate.
         expected_hz: f64,
     },
-    /// The sample rate is neither the model's nor an integer multiple of it.
-    #[error("sample rate {got_hz} Hz cannot be used; the model needs {expected_hz} Hz or an integer multiple of it up to {max_multiple}x")]
+    /// The sample rate is not the model's, nor a higher one it can be brought down from.
+    #[error("sample rate {got_hz} Hz cannot be used; the model needs {expected_hz} Hz or a higher rate up to {max_ratio}x whose ratio to it is an integer or a fraction down/up with up at most {max_up}, such as 1.28x (25600 Hz for a 20000 Hz model) or 2.205x")]
     UnsupportedSampleRate {
         /// The request's rate.
         got_hz: f64,
         /// The model's rate.
         expected_hz: f64,
-        /// Largest multiple that is decimated.
-        max_multiple: usize,
+        /// Largest ratio that is brought down.
+        max_ratio: usize,
+        /// Largest `up` of a fractional ratio.
+        max_up: usize,
     },
     /// The model needs the shaft speed and cannot read it from the record (it works in
     /// per-sample units, or knows no trained speed range to search).

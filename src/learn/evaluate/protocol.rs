@@ -37,6 +37,7 @@ use crate::features::FeatureSet;
 use crate::learn::config::{check_anti_alias_ranges, check_operating_ranges};
 use crate::learn::config::{OperatingRanges, Range2, TrainingConfig};
 use crate::learn::dataset::{Dataset, RunSpec};
+use crate::learn::diagnosis::resample::{RateChange, MAX_RATIO, MAX_UP};
 use crate::learn::diagnosis::rules::{combine_windows, decide_class, median};
 use crate::learn::folds::{group_k_fold, random_window_folds, Split};
 use crate::learn::grid::{grid_search, pick, StandardisedFolds};
@@ -88,6 +89,15 @@ pub struct EvaluationConfig {
     /// faster or harder than the model was trained for (`None`: the recipe's ranges).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub operating: Option<OperatingOverride>,
+    /// The simulator's lowest internal rate for the test runs when it is not the recipe's, Hz
+    /// (`min_internal_rate_hz`; the shipped recipe's 120 kHz): the same gear integrated with
+    /// another step, which a model that learnt the gear and not the integrator answers alike.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub internal_rate_hz: Option<f64>,
+    /// Share of the noisy test runs whose noise passes their anti-alias filter, as a real
+    /// sensor's does, when it is not the recipe's (`variation.filtered_noise_fraction`; 1: all).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub filtered_noise_fraction: Option<f64>,
 }
 
 /// Operating ranges of the test runs; a range left out is the recipe's.
@@ -124,6 +134,13 @@ pub struct AcquisitionRanges {
     pub transition: Range2,
     /// Stopband attenuation, dB.
     pub attenuation_db: Range2,
+    /// The DAQ's sample rate when it is not the model's, Hz (e.g. 25600 for a 20 kHz model):
+    /// the records are simulated and sent at it, so the request's resampler
+    /// ([`crate::learn::diagnosis::resample`]) brings them to the model's. Section 8 alone
+    /// (`evaluate --speed-errors-only`) sends records as requests; the other sections extract
+    /// features at the model's rate and refuse it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sample_rate_hz: Option<f64>,
 }
 
 impl Default for AcquisitionRanges {
@@ -133,6 +150,7 @@ impl Default for AcquisitionRanges {
             pass_edge: v.anti_alias_pass_edge,
             transition: v.anti_alias_transition,
             attenuation_db: v.anti_alias_attenuation_db,
+            sample_rate_hz: None,
         }
     }
 }
@@ -153,6 +171,8 @@ impl Default for EvaluationConfig {
             speed_errors: true,
             acquisition: None,
             operating: None,
+            internal_rate_hz: None,
+            filtered_noise_fraction: None,
         }
     }
 }
@@ -522,9 +542,14 @@ fn test_config(trained: &TrainingConfig, eval: &EvaluationConfig) -> TrainingCon
         c.variation.anti_alias_pass_edge = a.pass_edge;
         c.variation.anti_alias_transition = a.transition;
         c.variation.anti_alias_attenuation_db = a.attenuation_db;
+        c.sample_rate_hz = a.sample_rate_hz.unwrap_or(c.sample_rate_hz);
     }
     if let Some(o) = eval.operating {
         c.operating = o.over(&trained.operating);
+    }
+    c.min_internal_rate_hz = eval.internal_rate_hz.unwrap_or(c.min_internal_rate_hz);
+    if let Some(f) = eval.filtered_noise_fraction {
+        c.variation.filtered_noise_fraction = f;
     }
     c
 }
@@ -535,7 +560,7 @@ fn noisy(records: &[Record], runs: &[RunSpec], snr_db: f64) -> Vec<Record> {
         .zip(runs)
         .map(|(r, run)| {
             let mut r = r.clone();
-            add_noise(&mut r, snr_db, run.seed);
+            add_noise(&mut r, snr_db, run);
             r
         })
         .collect()
@@ -577,6 +602,13 @@ pub fn evaluate_model(
 ) -> Result<EvaluationReport, LearnError> {
     let t0 = Instant::now();
     let trained = evaluated_config(model, eval)?;
+    if eval.acquisition.is_some_and(|a| a.sample_rate_hz.is_some()) {
+        return Err(LearnError::Config(
+            "acquisition.sample_rate_hz is measured by section 8 alone (`evaluate \
+             --speed-errors-only`): the other sections extract features at the model's rate"
+                .into(),
+        ));
+    }
     let step = |fraction: f64| {
         progress(Progress {
             stage: Stage::Evaluating,
@@ -676,11 +708,47 @@ fn evaluated_config(
     }
     if let Some(a) = eval.acquisition {
         check_anti_alias_ranges("acquisition.", a.pass_edge, a.transition, a.attenuation_db)?;
+        check_daq_rate(a.sample_rate_hz, trained.sample_rate_hz)?;
     }
     if let Some(o) = eval.operating {
         check_operating_ranges("operating.", &o.over(&trained.operating))?;
     }
+    if eval
+        .filtered_noise_fraction
+        .is_some_and(|f| !(0.0..=1.0).contains(&f))
+    {
+        return Err(LearnError::Config(
+            "filtered_noise_fraction must lie in [0, 1]".into(),
+        ));
+    }
+    if let Some(rate) = eval.internal_rate_hz {
+        let daq_hz = eval
+            .acquisition
+            .and_then(|a| a.sample_rate_hz)
+            .unwrap_or(trained.sample_rate_hz);
+        if !(rate.is_finite() && (2.0 * daq_hz..=4.0e6).contains(&rate)) {
+            return Err(LearnError::Config(format!(
+                "internal_rate_hz: {rate} Hz is outside [{}, 4000000] Hz (twice the records' \
+                 rate, at least)",
+                2.0 * daq_hz
+            )));
+        }
+    }
     Ok(trained)
+}
+
+/// Refuses a DAQ rate the requests' resampler would refuse, naming the field.
+fn check_daq_rate(rate_hz: Option<f64>, model_hz: f64) -> Result<(), LearnError> {
+    match rate_hz {
+        Some(rate) if RateChange::between(rate, model_hz).is_none() => {
+            Err(LearnError::Config(format!(
+                "acquisition.sample_rate_hz: {rate} Hz cannot be brought to the model's {model_hz} Hz \
+                 (a higher rate up to {MAX_RATIO}x whose ratio to it is an integer or a fraction \
+                 down/up with up at most {MAX_UP})"
+            )))
+        }
+        _ => Ok(()),
+    }
 }
 
 /// Simulates the runs of `config` and extracts their dataset.
@@ -1144,6 +1212,52 @@ mod tests {
 
     /// Evaluation settings `settings` are refused for the default model, the error naming
     /// `field`.
+    #[test]
+    fn another_daq_rate_simulates_the_test_runs_at_it_and_only_for_section_8() {
+        let trained = TrainingConfig::default();
+        let at = |rate: &str| -> EvaluationConfig {
+            toml::from_str(&format!(
+                "seed = {}\nruns_per_class = 1\n[acquisition]\nsample_rate_hz = {rate}",
+                trained.seed + 1
+            ))
+            .unwrap()
+        };
+        let eval = at("25600.0");
+        let config = test_config(&trained, &eval);
+        assert_eq!(config.sample_rate_hz, 25_600.0);
+        // The filter ranges left out are the recipe's own.
+        assert_eq!(
+            config.variation.anti_alias_pass_edge,
+            trained.variation.anti_alias_pass_edge
+        );
+        assert_refused_naming(
+            "[acquisition]\nsample_rate_hz = 19000.0",
+            "acquisition.sample_rate_hz",
+        );
+        let err = evaluate_model(
+            &crate::learn::default_model(),
+            &eval,
+            &|_| {},
+            &AtomicBool::new(false),
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("--speed-errors-only"), "{err}");
+    }
+
+    #[test]
+    fn another_integration_step_changes_the_test_runs_step_alone() {
+        let trained = TrainingConfig::default();
+        let eval: EvaluationConfig = toml::from_str(&format!(
+            "seed = {}\nruns_per_class = 1\ninternal_rate_hz = 210000.0",
+            trained.seed + 1
+        ))
+        .unwrap();
+        let config = test_config(&trained, &eval);
+        assert_eq!(config.min_internal_rate_hz, 210_000.0);
+        assert_eq!(config.sample_rate_hz, trained.sample_rate_hz);
+        assert_refused_naming("internal_rate_hz = 30000.0", "internal_rate_hz");
+    }
+
     fn assert_refused_naming(settings: &str, field: &str) {
         let eval: EvaluationConfig = toml::from_str(settings).unwrap();
         let err = evaluated_config(&crate::learn::default_model(), &eval)

@@ -170,7 +170,7 @@ fn rows_at(
             .map(|(r, run)| {
                 let mut r = r.clone();
                 if let Some(snr) = snr {
-                    add_noise(&mut r, snr, run.seed);
+                    add_noise(&mut r, snr, run);
                 }
                 r
             })
