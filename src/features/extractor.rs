@@ -161,7 +161,8 @@ pub struct FeatureConfig {
     pub synchronous_method: SynchronousMethod,
     /// How the noise-aware indicators estimate the noise the average leaves (default
     /// `residual`, what the shipped models were trained with; `broadband_floor` is blind to
-    /// tones, see [`super::noise_floor`]).
+    /// tones, `in_band` reads noise rolled off by an anti-alias filter where the average meets
+    /// it, see [`super::noise_floor`]).
     #[serde(skip_serializing_if = "NoiseEstimate::is_residual")]
     pub noise_estimate: NoiseEstimate,
 }

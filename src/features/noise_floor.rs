@@ -125,7 +125,8 @@ pub fn broadband_noise(fit: &mut SynchronousFit, original: &[f64], averaged: &[f
 /// variance per degree of freedom the residual holds in the fitted band, the fit's 2 K harmonic
 /// degrees of freedom taken out of the band's, times what the average keeps. The asynchronous
 /// share stays the fit's (a measured share, not a noise model). A record too short for the
-/// Welch spectrum keeps the fit's figures; the plain fit only, as [`broadband_noise`].
+/// Welch spectrum keeps the fit's figures. `original` and `averaged` are sample for sample: the
+/// plain fit's record, or an order-tracked one's angle-domain resampling.
 pub fn in_band_noise(fit: &mut SynchronousFit, original: &[f64], averaged: &[f64]) {
     let residual: Vec<f64> = original.iter().zip(averaged).map(|(x, s)| x - s).collect();
     let Some(level) = in_band_variance(&residual, MAX_HARMONIC_FRACTION) else {

@@ -160,6 +160,7 @@ pub struct VariationConfig {
     pub filtered_noise_fraction: f64,
 }
 
+/// Whether a share is the default 0 (serialisation omits it, so older files read the same).
 fn is_zero(x: &f64) -> bool {
     *x == 0.0
 }

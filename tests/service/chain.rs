@@ -181,7 +181,7 @@ async fn a_clean_record_resampled_from_25_6_khz_is_the_record_taken_at_20_khz() 
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_rate_that_is_no_short_fraction_of_the_models_is_refused_by_name() {
+async fn an_odd_rate_is_refused_by_name_and_a_short_record_told_what_it_needs() {
     let server = Server::start(config("odd-rate")).await;
     let mut record = server.window(0.0, 3).await;
     // 3002/3001 of 20 kHz: no fraction with a denominator up to 1000 comes within a part per
@@ -195,5 +195,14 @@ async fn a_rate_that_is_no_short_fraction_of_the_models_is_refused_by_name() {
             .unwrap()
             .contains(&format!("{rate} Hz")));
     }
+    // At 25.6 kHz a window takes 1280 samples, and the resampler's ends 64 more: a record of
+    // 1300 is refused with the count and the time it spans there.
+    let record = server
+        .simulate(&json!({"crack_depth_mm": 0.0, "seed": 4, "snr_db": 30,
+                          "duration_s": 1300.0 / 25_600.0, "sample_rate_hz": 25_600.0}))
+        .await;
+    assert_eq!(channel(&record, "pinion_y").len(), 1300);
+    let r = server.post_json("/diagnose", "/diagnose", &record).await;
+    r.assert_problem(422, "needs at least 1344 (one window of 0.0525 s)");
     server.shutdown().await;
 }

@@ -34,7 +34,7 @@ use serde::{Deserialize, Serialize};
 
 use super::plausibility::{self, Glitch};
 use super::request::{ChannelRecord, DiagnoseError, DiagnoseRequest};
-use super::resample::{RateChange, MAX_RATIO, MAX_UP};
+use super::resample::{RateChange, MAX_DOWN, MAX_RATIO, MAX_UP};
 use super::response::SpeedDrift;
 use crate::features::phase_space::Quantity;
 use crate::features::spectrum::PaddedSpectrum;
@@ -403,20 +403,36 @@ impl InputContract {
         let len = channels.first().map_or(0, Vec::len);
         let windows = len / self.window_samples;
         if windows == 0 {
-            return Err(DiagnoseError::TooShort {
-                channel: self.channels[0].name.clone(),
-                samples: request.channels[0].samples.len(),
-                needed: rate_change.input_len(self.window_samples),
-                needed_s: self.window_s,
-            });
+            return Err(self.too_short(request, rate_change));
         }
         let tail = len - windows * self.window_samples;
         if tail > 0 {
+            let at = if rate_change.is_none() {
+                ""
+            } else {
+                " at the model's rate"
+            };
             warnings.push(format!(
-                "the last {tail} samples (less than one window) were not used"
+                "the last {tail} samples{at} (less than one window) were not used"
             ));
         }
         Ok(windows)
+    }
+
+    /// Why a request holds no whole window: the samples one needs at the request's rate (with
+    /// a resampling filter's ends) and the time they span.
+    fn too_short(&self, request: &DiagnoseRequest, rate_change: RateChange) -> DiagnoseError {
+        let needed = rate_change.input_len(self.window_samples);
+        let needed_s = match (rate_change.is_none(), request.sample_rate_hz) {
+            (false, Some(rate)) => Some(needed as f64 / rate),
+            _ => self.window_s,
+        };
+        DiagnoseError::TooShort {
+            channel: self.channels[0].name.clone(),
+            samples: request.channels[0].samples.len(),
+            needed,
+            needed_s,
+        }
     }
 
     /// The rate change that brings the request's rate to the model's, or why none does.
@@ -434,6 +450,7 @@ impl InputContract {
             expected_hz: model_rate,
             max_ratio: MAX_RATIO,
             max_up: MAX_UP,
+            max_down: MAX_DOWN,
         })
     }
 }

@@ -173,7 +173,7 @@ pub enum DiagnoseError {
         expected_hz: f64,
     },
     /// The sample rate is not the model's, nor a higher one it can be brought down from.
-    #[error("sample rate {got_hz} Hz cannot be used; the model needs {expected_hz} Hz or a higher rate up to {max_ratio}x whose ratio to it is an integer or a fraction down/up with up at most {max_up}, such as 1.28x (25600 Hz for a 20000 Hz model) or 2.205x")]
+    #[error("sample rate {got_hz} Hz cannot be used; the model needs {expected_hz} Hz or a higher rate up to {max_ratio}x whose ratio to it is an integer or a fraction down/up with up at most {max_up} and down at most {max_down}, such as 1.28x (25600 Hz for a 20000 Hz model) or 2.205x")]
     UnsupportedSampleRate {
         /// The request's rate.
         got_hz: f64,
@@ -183,6 +183,8 @@ pub enum DiagnoseError {
         max_ratio: usize,
         /// Largest `up` of a fractional ratio.
         max_up: usize,
+        /// Largest `down`.
+        max_down: usize,
     },
     /// The model needs the shaft speed and cannot read it from the record (it works in
     /// per-sample units, or knows no trained speed range to search).
@@ -356,7 +358,7 @@ pub enum DiagnoseError {
         samples: usize,
         /// Samples needed at the request's rate.
         needed: usize,
-        /// Window length, s.
+        /// The time they span, s: a window, and a resampling filter's ends.
         needed_s: Option<f64>,
     },
     /// Channels of one record differ in length.

@@ -20,9 +20,13 @@ use crate::features::dot;
 pub const MAX_RATIO: usize = 16;
 
 /// Largest `up` of a rational rate change: 44.1 kHz to 20 kHz is 200/441. With a part per
-/// million of tolerance nearly every rate in range is some such fraction; the bound keeps the
-/// filter's design (a Bessel function per tap, `up` times as many taps) within tens of ms.
+/// million of tolerance most rates in range are some such fraction.
 pub const MAX_UP: usize = 1000;
+
+/// Largest `down`: the filter has about 50 `down` taps (a Bessel function each to design), so
+/// this bounds a design at about 200,000 taps, a few ms, whatever rate a request names. 65.536 kHz
+/// is 2048/625 of 20 kHz.
+pub const MAX_DOWN: usize = 4096;
 
 /// How a record's rate becomes the model's: `up` samples in for every `down` out, in lowest terms.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -39,7 +43,7 @@ impl RateChange {
 
     /// The change from `from_hz` to `to_hz`, the smallest `up` for which `down` is an integer
     /// within one part per million; `None` for a lower rate, a ratio above [`MAX_RATIO`] or one
-    /// that is no fraction with `up` up to [`MAX_UP`].
+    /// that is no fraction with `up` up to [`MAX_UP`] and `down` up to [`MAX_DOWN`].
     pub fn between(from_hz: f64, to_hz: f64) -> Option<Self> {
         if !(from_hz.is_finite() && to_hz.is_finite() && from_hz > 0.0 && to_hz > 0.0) {
             return None;
@@ -51,7 +55,7 @@ impl RateChange {
         (1..=MAX_UP).find_map(|up| {
             let down = (ratio * up as f64).round();
             let close = (ratio * up as f64 - down).abs() <= 1e-6 * down;
-            (close && down >= up as f64).then_some(Self {
+            (close && down >= up as f64 && down <= MAX_DOWN as f64).then_some(Self {
                 up,
                 down: down as usize,
             })
@@ -160,11 +164,20 @@ fn phases(up: usize, down: usize) -> Arc<Polyphase> {
     type Kept = Vec<((usize, usize), Arc<Polyphase>)>;
     static DESIGNED: Mutex<Kept> = Mutex::new(Vec::new());
     let key = (up, down);
-    if let Some((_, p)) = lock(&DESIGNED).iter().find(|(k, _)| *k == key) {
-        return Arc::clone(p);
+    let find = |kept: &Kept| {
+        kept.iter()
+            .find(|(k, _)| *k == key)
+            .map(|(_, p)| Arc::clone(p))
+    };
+    if let Some(p) = find(&lock(&DESIGNED)) {
+        return p;
     }
     let designed = Arc::new(design(up, down));
     let mut kept = lock(&DESIGNED);
+    // Another request may have designed it meanwhile: keep one copy.
+    if let Some(p) = find(&kept) {
+        return p;
+    }
     if kept.len() >= KEPT {
         kept.remove(0);
     }
@@ -214,11 +227,10 @@ mod tests {
             .collect()
     }
 
-    /// The largest difference from `want` away from the first and last `margin` samples.
-    fn max_error(got: &[f64], want: &[f64], margin: usize) -> f64 {
-        got[margin..got.len() - margin]
-            .iter()
-            .zip(&want[margin..])
+    /// The largest difference from `want`.
+    fn max_error(got: &[f64], want: &[f64]) -> f64 {
+        got.iter()
+            .zip(want)
             .map(|(g, w)| (g - w).abs())
             .fold(0.0, f64::max)
     }
@@ -234,12 +246,26 @@ mod tests {
         assert_eq!(change(44_100.0), Some((200, 441)));
         // A rate stated to within a part per million is the rate.
         assert_eq!(change(25_600.01), Some((25, 32)));
-        // Lower, too high, or no short fraction.
+        // Lower, or too high.
         assert_eq!(change(19_000.0), None);
         assert_eq!(change(400_000.0), None);
+        // An arbitrary rate is some fraction within a part per million, or none.
         assert_eq!(change(23_456.789), Some((81, 95)));
         assert_eq!(change(20_000.0 * (1.0 + 1.0 / 3_001.0)), None);
         assert_eq!(change(f64::NAN), None);
+        // Over rates across the range: every change found is within a part per million and
+        // its filter short enough to design per request (about 50 `down` taps).
+        let mut found = 0;
+        for k in 0..3000 {
+            let from = 20_000.0 * (1.0 + 15.0 * k as f64 / 3000.0) * (1.0 + 1.23e-5);
+            if let Some(c) = RateChange::between(from, 20_000.0) {
+                let ratio = from / 20_000.0;
+                assert!(c.up <= MAX_UP && c.down <= MAX_DOWN, "{from}: {c:?}");
+                assert!((ratio * c.up as f64 - c.down as f64).abs() <= 1e-6 * c.down as f64);
+                found += 1;
+            }
+        }
+        assert!(found > 100, "{found}");
     }
 
     #[test]
@@ -273,7 +299,7 @@ mod tests {
             assert_eq!(got.len(), change.output_len(n_in));
             let first = change.first_output(n_in);
             let want = tone(f_hz, 20_000.0, first + got.len(), 0.3);
-            let err = max_error(&got, &want[first..], 0);
+            let err = max_error(&got, &want[first..]);
             assert!(err < 1e-3, "{from} Hz, {f_hz} Hz tone: error {err}");
         }
     }

@@ -726,9 +726,10 @@ fn evaluated_config(
             .acquisition
             .and_then(|a| a.sample_rate_hz)
             .unwrap_or(trained.sample_rate_hz);
-        if !(rate.is_finite() && (2.0 * daq_hz..=4.0e6).contains(&rate)) {
+        // The bounds of the recipe's `min_internal_rate_hz`.
+        if !(rate.is_finite() && (2.0 * daq_hz..=2.0e6).contains(&rate)) {
             return Err(LearnError::Config(format!(
-                "internal_rate_hz: {rate} Hz is outside [{}, 4000000] Hz (twice the records' \
+                "internal_rate_hz: {rate} Hz is outside [{}, 2000000] Hz (twice the records' \
                  rate, at least)",
                 2.0 * daq_hz
             )));
@@ -1210,8 +1211,6 @@ mod tests {
         assert_refused_naming("[operating]\nspeed_hz = [35.0, 25.0]", "operating.speed_hz");
     }
 
-    /// Evaluation settings `settings` are refused for the default model, the error naming
-    /// `field`.
     #[test]
     fn another_daq_rate_simulates_the_test_runs_at_it_and_only_for_section_8() {
         let trained = TrainingConfig::default();
@@ -1258,6 +1257,8 @@ mod tests {
         assert_refused_naming("internal_rate_hz = 30000.0", "internal_rate_hz");
     }
 
+    /// Evaluation settings `settings` are refused for the default model, the error naming
+    /// `field`.
     fn assert_refused_naming(settings: &str, field: &str) {
         let eval: EvaluationConfig = toml::from_str(settings).unwrap();
         let err = evaluated_config(&crate::learn::default_model(), &eval)
