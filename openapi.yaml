@@ -74,7 +74,7 @@ paths:
         A record holds simultaneous channels at one sample rate. It is checked against the active
         model's input contract (`GET /model`): the channels it names, their quantity and unit, the
         sample rate (or a higher one up to 16x whose ratio to it is an integer, decimated, or a
-        fraction down/up with up <= 1000 such as 25.6 kHz for 20 kHz, resampled). Records longer than one
+        fraction down/up with up <= 1000 and down <= 4096 such as 25.6 kHz for 20 kHz, resampled). Records longer than one
         window are split into windows, each diagnosed, and the windows combined.
         `shaft_speed_hz` is optional for a model with a sample rate: the speed is read from the
         record's mesh lines (the model's trained range widened by 20 %, or +-10 % around a given

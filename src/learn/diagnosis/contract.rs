@@ -12,7 +12,7 @@
 //!   9.80665 m/s^2) for acceleration; `m/s`, `mm/s` for velocity; `m`, `mm`, `um` for
 //!   displacement. A linear unit change does not alter the signal's shape.
 //! - sample rates: the contract's rate, or a higher one up to 16x whose ratio to it is an integer
-//!   (decimated) or a fraction `down/up` with `up` up to 1000 (25.6, 51.2, 44.1 or 48 kHz for a
+//!   (decimated) or a fraction `down/up` with `up` up to 1000 and `down` up to 4096 (25.6, 51.2, 44.1 or 48 kHz for a
 //!   20 kHz model; resampled by a polyphase filter), both behind the low-pass of the simulator's
 //!   DAQ chain ([`super::resample`]), so the error they add is at its -80 dB. Lower rates are
 //!   refused: they lack the band the features were made from; so are rates that are no short
