@@ -65,6 +65,18 @@ fn malformed_files_name_file_and_line() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// A manifest of `good.csv` as healthy and `bad` as a broken tooth, at `path`.
+fn write_pair_manifest(path: &Path, bad: &str) {
+    std::fs::write(
+        path,
+        format!(
+            "[[recordings]]\nfile = \"good.csv\"\nlabel = \"healthy\"\n\n\
+             [[recordings]]\nfile = \"{bad}\"\nlabel = \"broken_tooth\"\n"
+        ),
+    )
+    .unwrap();
+}
+
 /// A small configuration for training on a few recordings: short grids, few windows per fit.
 fn small_config() -> TrainingConfig {
     let toml = r#"
@@ -188,14 +200,7 @@ fn bad_recordings_fail_training_with_file_and_line() {
     let mut config = small_config();
     let train_with = |config: &mut TrainingConfig, bad: &str| {
         let manifest = dir.join("m.toml");
-        std::fs::write(
-            &manifest,
-            format!(
-                "[[recordings]]\nfile = \"good.csv\"\nlabel = \"healthy\"\n\n\
-                 [[recordings]]\nfile = \"{bad}\"\nlabel = \"broken_tooth\"\n"
-            ),
-        )
-        .unwrap();
+        write_pair_manifest(&manifest, bad);
         config.recordings.as_mut().unwrap().manifest = manifest;
         config.recordings.as_mut().unwrap().channels.clear();
         config.recordings.as_mut().unwrap().window_samples = 64;
@@ -299,14 +304,7 @@ fn glitched_recordings_fail_training_naming_file_and_channel() {
         ("clipped.csv", "channel `a2`: "),
     ] {
         let manifest = dir.join(format!("{bad}.toml"));
-        std::fs::write(
-            &manifest,
-            format!(
-                "[[recordings]]\nfile = \"good.csv\"\nlabel = \"healthy\"\n\n\
-                 [[recordings]]\nfile = \"{bad}\"\nlabel = \"broken_tooth\"\n"
-            ),
-        )
-        .unwrap();
+        write_pair_manifest(&manifest, bad);
         config.recordings.as_mut().unwrap().manifest = manifest;
         let err = train(&config.clone().check().unwrap(), &|_| {}, &cancel)
             .unwrap_err()

@@ -103,8 +103,7 @@ fn welch_levels(residual: &[f64], max_frequency_fraction: f64) -> Option<Vec<f64
 /// part lines up with the record sample for sample (an order-tracked one is read at the mean
 /// speed and keeps the fit's figures).
 pub fn broadband_noise(fit: &mut SynchronousFit, original: &[f64], averaged: &[f64]) {
-    let residual: Vec<f64> = original.iter().zip(averaged).map(|(x, s)| x - s).collect();
-    let Some(variance) = broadband_variance(&residual, MAX_HARMONIC_FRACTION) else {
+    let Some(variance) = residual_level(original, averaged, broadband_variance) else {
         return;
     };
     let n = original.len() as f64;
@@ -128,8 +127,7 @@ pub fn broadband_noise(fit: &mut SynchronousFit, original: &[f64], averaged: &[f
 /// Welch spectrum keeps the fit's figures. `original` and `averaged` are sample for sample: the
 /// plain fit's record, or an order-tracked one's angle-domain resampling.
 pub fn in_band_noise(fit: &mut SynchronousFit, original: &[f64], averaged: &[f64]) {
-    let residual: Vec<f64> = original.iter().zip(averaged).map(|(x, s)| x - s).collect();
-    let Some(level) = in_band_variance(&residual, MAX_HARMONIC_FRACTION) else {
+    let Some(level) = residual_level(original, averaged, in_band_variance) else {
         return;
     };
     let n = original.len() as f64;
@@ -139,6 +137,16 @@ pub fn in_band_noise(fit: &mut SynchronousFit, original: &[f64], averaged: &[f64
     let band = 2.0 * MAX_HARMONIC_FRACTION * n;
     let per_dof = level * band / (band - 2.0 * fit.harmonics as f64).max(1.0);
     fit.noise_power = per_dof * kept / n;
+}
+
+/// `read` (a level of [`welch_levels`]) of what the fit left of `original` over the fitted band.
+fn residual_level(
+    original: &[f64],
+    averaged: &[f64],
+    read: fn(&[f64], f64) -> Option<f64>,
+) -> Option<f64> {
+    let residual: Vec<f64> = original.iter().zip(averaged).map(|(x, s)| x - s).collect();
+    read(&residual, MAX_HARMONIC_FRACTION)
 }
 
 fn prev_power_of_two(n: usize) -> usize {
