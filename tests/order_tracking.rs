@@ -3,7 +3,9 @@
 
 use std::f64::consts::TAU;
 
-use gearbox_diag::dynamics::{Channel, GearboxSpec, SimulationConfig, SpeedProfile};
+use gearbox_diag::dynamics::{
+    Channel, GearboxSpec, OperatingPoint, SimulationConfig, SpeedProfile,
+};
 use gearbox_diag::features::order_tracking::{
     track_shaft_phase, tracked_synchronous_part_in_place,
 };
@@ -120,17 +122,32 @@ fn a_record_without_a_mesh_line_in_range_is_refused() {
     assert_eq!(unchanged, comb);
 }
 
-/// One pinion-y acceleration record of the simulator.
+/// One pinion-y acceleration record of the simulator at 30 Hz and 20 dB.
 fn simulated(depth_mm: f64, profile: SpeedProfile, seed: u64) -> Vec<f64> {
+    simulated_at(depth_mm, profile, SHAFT_HZ, Some(20.0), seed)
+}
+
+/// [`simulated`] at another mean speed and SNR (`None`: clean).
+fn simulated_at(
+    depth_mm: f64,
+    profile: SpeedProfile,
+    speed_hz: f64,
+    snr_db: Option<f64>,
+    seed: u64,
+) -> Vec<f64> {
     let spec = GearboxSpec::with_crack_mm(depth_mm);
     let table = spec.stiffness_table(1 << 14).unwrap();
     let config = SimulationConfig {
+        operating_point: OperatingPoint {
+            input_speed_hz: speed_hz,
+            load_torque_nm: 45.0,
+        },
         speed_profile: profile,
         duration_s: 1.0,
         transient_s: 0.1,
         min_internal_rate_hz: 100_000.0,
         stiffness_levels: 128,
-        snr_db: Some(20.0),
+        snr_db,
         seed,
         cracked_tooth_angle_rad: 0.37 * seed as f64,
         channels: vec![Channel::PinionYAcceleration],
@@ -150,12 +167,17 @@ fn extractor(method: SynchronousMethod) -> FeatureExtractor {
     .unwrap()
 }
 
-/// Feature vectors of the 0.05 s windows of one record, averaged by the extractor first.
+/// Feature vectors of the 0.05 s windows of one record at 30 Hz, averaged by the extractor first.
 fn window_features(ex: &FeatureExtractor, record: &[f64]) -> Vec<Vec<f64>> {
+    window_features_at(ex, record, SHAFT_HZ)
+}
+
+/// [`window_features`] of a record at another mean speed.
+fn window_features_at(ex: &FeatureExtractor, record: &[f64], speed_hz: f64) -> Vec<Vec<f64>> {
     let rate = SampleRate::from_hz(FS).unwrap();
     let mut channels = vec![record.to_vec()];
     let noise = ex
-        .prepare_record(&mut channels, rate, Some(SHAFT_HZ))
+        .prepare_record(&mut channels, rate, Some(speed_hz))
         .unwrap();
     let mut scratch = ExtractScratch::default();
     split_windows(record.len(), 1000)
@@ -164,33 +186,33 @@ fn window_features(ex: &FeatureExtractor, record: &[f64]) -> Vec<Vec<f64>> {
         .map(|r| {
             let w = Window::new(&[("pinion_y", &channels[0][r])], rate, 64).unwrap();
             let mut out = Vec::new();
-            ex.extract_window_in_record(&w, Some(SHAFT_HZ), &noise, &mut scratch, &mut out)
+            ex.extract_window_in_record(&w, Some(speed_hz), &noise, &mut scratch, &mut out)
                 .unwrap();
             out
         })
         .collect()
 }
 
-#[test]
-fn on_a_constant_speed_record_order_tracking_gives_the_plain_fits_features() {
-    let record = simulated(0.0, SpeedProfile::Constant, 1);
-    let plain = window_features(&extractor(SynchronousMethod::HarmonicFit), &record);
-    let tracked = window_features(&extractor(SynchronousMethod::OrderTracking), &record);
-    let names = extractor(SynchronousMethod::HarmonicFit).feature_names(&["pinion_y"]);
-    // Compare each feature's window mean, relative to its spread over the windows plus 1.5 % of
-    // its value plus 1e-3 (PST coefficients are densities' Legendre coefficients of order 0.1-1,
-    // and a near-zero one such as `acc.pst.c1` moves by 3e-4): the tracked phase's noise and
-    // the resampling move the features a little.
+/// Each window-mean feature of `tracked` against `plain`'s, relative to its spread over the
+/// windows plus 1.5 % of its value plus 1e-3 plus `leeway[f]`: the largest, with its name, and
+/// the features above half the allowance.
+fn worst_difference(
+    names: &[String],
+    plain: &[Vec<f64>],
+    tracked: &[Vec<f64>],
+    leeway: &[f64],
+) -> (f64, String, Vec<String>) {
+    let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
     let mut worst = (0.0, String::new());
     let mut over: Vec<String> = Vec::new();
     for (f, name) in names.iter().enumerate() {
         let col = |v: &[Vec<f64>]| v.iter().map(|w| w[f]).collect::<Vec<_>>();
-        let (a, b) = (col(&plain), col(&tracked));
-        let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+        let (a, b) = (col(plain), col(tracked));
         let spread = (a.iter().map(|v| (v - mean(&a)).powi(2)).sum::<f64>() / a.len() as f64)
             .sqrt()
             .max(1e-12);
-        let d = (mean(&a) - mean(&b)).abs() / (spread + 0.015 * mean(&a).abs() + 1e-3);
+        let allowed = spread + 0.015 * mean(&a).abs() + 1e-3 + leeway[f];
+        let d = (mean(&a) - mean(&b)).abs() / allowed;
         if d > 0.5 {
             over.push(format!("{name} {d:.2}"));
         }
@@ -198,7 +220,44 @@ fn on_a_constant_speed_record_order_tracking_gives_the_plain_fits_features() {
             worst = (d, format!("{name}: {} vs {}", mean(&a), mean(&b)));
         }
     }
-    assert!(worst.0 < 1.0, "worst {:.3}: {} {over:?}", worst.0, worst.1);
+    (worst.0, worst.1, over)
+}
+
+#[test]
+fn on_a_constant_speed_record_order_tracking_gives_the_plain_fits_features() {
+    let plain_ex = extractor(SynchronousMethod::HarmonicFit);
+    let tracked_ex = extractor(SynchronousMethod::OrderTracking);
+    let names = plain_ex.feature_names(&["pinion_y"]);
+    let mean =
+        |rows: &[Vec<f64>], f: usize| rows.iter().map(|w| w[f]).sum::<f64>() / rows.len() as f64;
+    // PST coefficients are densities' Legendre coefficients of order 0.1-1, and a near-zero one
+    // such as `acc.pst.c1` moves by 3e-4: the tracked phase's noise and the resampling move the
+    // features a little. Clean, nothing else may differ.
+    let clean = simulated_at(0.0, SpeedProfile::Constant, SHAFT_HZ, None, 1);
+    let (plain, tracked) = (
+        window_features(&plain_ex, &clean),
+        window_features(&tracked_ex, &clean),
+    );
+    let (worst, which, over) = worst_difference(&names, &plain, &tracked, &vec![0.0; names.len()]);
+    assert!(worst < 1.0, "clean: worst {worst:.3}: {which} {over:?}");
+    // At 20 dB the tracked average leaves out the record's first and last two revolutions, so
+    // it holds another share of the noise: each feature may also move by as much as the plain
+    // fit's does from the first noise draw to any of five others (the displacement's phase-space features hinge
+    // on the average's lowest shaft orders, where the noise is all there is).
+    let noisy: Vec<Vec<Vec<f64>>> = (1..=6)
+        .map(|seed| window_features(&plain_ex, &simulated(0.0, SpeedProfile::Constant, seed)))
+        .collect();
+    let leeway: Vec<f64> = (0..names.len())
+        .map(|f| {
+            noisy[1..]
+                .iter()
+                .map(|other| (mean(other, f) - mean(&noisy[0], f)).abs())
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    let tracked = window_features(&tracked_ex, &simulated(0.0, SpeedProfile::Constant, 1));
+    let (worst, which, over) = worst_difference(&names, &noisy[0], &tracked, &leeway);
+    assert!(worst < 1.0, "20 dB: worst {worst:.3}: {which} {over:?}");
 }
 
 /// A drifting comb with, optionally, a short burst once per revolution at a fixed shaft angle
@@ -261,5 +320,43 @@ fn with_two_percent_drift_simulated_healthy_and_cracked_records_are_still_told_a
     assert!(
         least_cracked > 0.03 && least_cracked > 2.0 * worst_healthy,
         "tsa_excess healthy {healthy:?} vs cracked {cracked:?}"
+    );
+}
+
+/// The ends of a tracked record are left out of its average and filled from it: there the
+/// tracked phase is least sure and the resampling repeats the end samples, and a mesh harmonic
+/// so misplaced spread into every shaft order of the average. Averaged whole, this clean healthy
+/// record drifting +-2 % at 26.3 Hz read a mesh-synchronous residual 0.40 of a 1.3 mm crack's at
+/// constant speed (0.0080 against 0.0200); without its ends under a quarter.
+#[test]
+fn a_clean_healthy_record_drifting_at_low_speed_reads_far_below_a_small_crack() {
+    let speed_hz = 26.3;
+    let drift = SpeedProfile::Sinusoidal {
+        relative_amplitude: 0.02,
+        period_s: 1.0,
+        phase_rad: 0.7,
+    };
+    let ex = extractor(SynchronousMethod::OrderTracking);
+    let names = ex.feature_names(&["pinion_y"]);
+    let index = names
+        .iter()
+        .position(|n| n.ends_with("ind.tsa_residual"))
+        .unwrap();
+    let level = |depth: f64, profile: SpeedProfile| {
+        let record = simulated_at(depth, profile, speed_hz, None, 3);
+        let rows = window_features_at(&ex, &record, speed_hz);
+        rows.iter().map(|w| w[index]).sum::<f64>() / rows.len() as f64
+    };
+    let healthy = level(0.0, drift);
+    let cracked = level(1.3, SpeedProfile::Constant);
+    let cracked_drifting = level(1.3, drift);
+    assert!(
+        healthy < 0.25 * cracked,
+        "tsa_residual: healthy drifting {healthy}, 1.3 mm at constant speed {cracked}"
+    );
+    // The crack reads as at constant speed.
+    assert!(
+        (cracked_drifting / cracked - 1.0).abs() < 0.2,
+        "1.3 mm drifting {cracked_drifting} vs constant {cracked}"
     );
 }

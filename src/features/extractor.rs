@@ -29,7 +29,7 @@ use super::indicators::{
 };
 use super::kde::{BandwidthRule, KdeEstimator, KdeEvaluator, KdeScratch};
 use super::legendre::LegendreProjection;
-use super::noise_floor::{broadband_noise, in_band_noise};
+use super::noise_floor::{broadband_noise, in_band_noise, NoiseReader};
 use super::order_tracking::tracked_synchronous_part_with;
 use super::phase_space::PhaseSpaceMethod;
 use super::spectrum::PaddedSpectrum;
@@ -190,6 +190,16 @@ impl NoiseEstimate {
     /// Whether this is the default (model files then omit the field and read as before).
     pub fn is_residual(&self) -> bool {
         *self == NoiseEstimate::Residual
+    }
+
+    /// What reads the noise into a fit in place of its residual estimate (`None`: the fit's
+    /// own); `tracked` for an order-tracked record, which the broadband floor does not read.
+    fn reader(self, tracked: bool) -> Option<NoiseReader> {
+        match self {
+            NoiseEstimate::Residual => None,
+            NoiseEstimate::BroadbandFloor => (!tracked).then_some(broadband_noise as NoiseReader),
+            NoiseEstimate::InBand => Some(in_band_noise),
+        }
     }
 }
 
@@ -411,9 +421,9 @@ impl FeatureExtractor {
         spectra: &[PaddedSpectrum],
     ) -> Option<Vec<ChannelNoise>> {
         let teeth = self.config.pinion_teeth;
-        let in_band = self.config.noise_estimate == NoiseEstimate::InBand;
+        let noise = self.config.noise_estimate.reader(true);
         self.prepare_record_by(channels, rate, shaft_speed_hz, spectra, |x, fs, f| {
-            tracked_synchronous_part_with(x, fs, f, teeth, in_band)
+            tracked_synchronous_part_with(x, fs, f, teeth, noise)
                 .map(|t| (t.fit, t.mean_shaft_speed_hz))
         })
     }
@@ -466,21 +476,18 @@ impl FeatureExtractor {
     ) -> Option<(SynchronousFit, f64)> {
         if self.config.synchronous_method == SynchronousMethod::OrderTracking {
             let teeth = self.config.pinion_teeth;
-            let in_band = self.config.noise_estimate == NoiseEstimate::InBand;
+            let noise = self.config.noise_estimate.reader(true);
             if let Some(t) =
-                tracked_synchronous_part_with(x, sample_rate_hz, shaft_speed_hz, teeth, in_band)
+                tracked_synchronous_part_with(x, sample_rate_hz, shaft_speed_hz, teeth, noise)
             {
                 return Some((t.fit, t.mean_shaft_speed_hz));
             }
         }
-        let original = (self.config.noise_estimate != NoiseEstimate::Residual).then(|| x.to_vec());
+        let noise = self.config.noise_estimate.reader(false);
+        let original = noise.map(|read| (read, x.to_vec()));
         let mut fit = synchronous_part_in_place(x, sample_rate_hz / shaft_speed_hz)?;
-        if let Some(original) = original {
-            match self.config.noise_estimate {
-                NoiseEstimate::BroadbandFloor => broadband_noise(&mut fit, &original, x),
-                NoiseEstimate::InBand => in_band_noise(&mut fit, &original, x),
-                NoiseEstimate::Residual => {}
-            }
+        if let Some((read, original)) = original {
+            read(&mut fit, &original, x);
         }
         Some((fit, shaft_speed_hz))
     }

@@ -139,6 +139,10 @@ pub fn in_band_noise(fit: &mut SynchronousFit, original: &[f64], averaged: &[f64
     fit.noise_power = per_dof * kept / n;
 }
 
+/// A reader of a record's noise into its fit ([`broadband_noise`], [`in_band_noise`]): the fit,
+/// the channel before it, its synchronous part, sample for sample.
+pub type NoiseReader = fn(&mut SynchronousFit, &[f64], &[f64]);
+
 /// `read` (a level of [`welch_levels`]) of what the fit left of `original` over the fitted band.
 fn residual_level(
     original: &[f64],

@@ -29,9 +29,20 @@ use std::sync::OnceLock;
 
 use rustfft::num_complex::Complex;
 
-use super::noise_floor::in_band_noise;
+use super::noise_floor::NoiseReader;
 use super::spectrum::{with_planner, PaddedSpectrum};
 use super::synchronous::{synchronous_part_in_place, SynchronousFit, MAX_HARMONIC_FRACTION};
+
+/// Revolutions at each end of a tracked record left out of its average, and filled with the
+/// average. There the phase is least sure (the mesh-line band's kernel spans about two
+/// revolutions and is cut by the record's end; the tracked phase of a +-2 % drift was off by
+/// 5e-4 revolution at the first sample against 2e-5 inside) and the interpolator repeats the end
+/// samples: a mesh harmonic of order 285 so misplaced puts a broadband burst into the ends, which
+/// the average spreads over every shaft order. Averaged whole, a clean healthy record drifting
+/// +-2 % at 26.3 Hz read a mesh-synchronous residual 0.40 of a 1.3 mm crack's at constant speed;
+/// without its ends below a quarter (`tests/order_tracking.rs`), and clean healthy drifting
+/// records that read cracked at low speeds read healthy (docs/evaluation.md, section 8).
+const EDGE_REVOLUTIONS: f64 = 2.0;
 
 /// Most refining passes (each: one resampling, one forward FFT and one inverse per mesh line).
 pub const MAX_PASSES: usize = 3;
@@ -372,33 +383,59 @@ pub fn tracked_synchronous_part_in_place(
     shaft_speed_hz: f64,
     teeth: u32,
 ) -> Option<TrackedFit> {
-    tracked_synchronous_part_with(x, sample_rate_hz, shaft_speed_hz, teeth, false)
+    tracked_synchronous_part_with(x, sample_rate_hz, shaft_speed_hz, teeth, None)
 }
 
-/// [`tracked_synchronous_part_in_place`], the fit's noise power read in band
-/// ([`in_band_noise`], over the angle-domain residual) when `in_band` is set, as the plain
-/// fit's is for `features.noise_estimate = "in_band"`.
+/// [`tracked_synchronous_part_in_place`], the fit's noise read by `noise` (over the
+/// angle-domain record and its synchronous part) when given, as the plain fit's is for
+/// `features.noise_estimate = "in_band"`.
 pub fn tracked_synchronous_part_with(
     x: &mut [f64],
     sample_rate_hz: f64,
     shaft_speed_hz: f64,
     teeth: u32,
-    in_band: bool,
+    noise: Option<NoiseReader>,
 ) -> Option<TrackedFit> {
     let (phase, passes) = track_shaft_phase(x, sample_rate_hz, shaft_speed_hz, teeth)?;
     let mut resampled = vec![0.0; x.len()];
     let step = resample_uniform(x, &phase, &mut resampled)?;
-    let angle_domain = in_band.then(|| resampled.clone());
-    let mut fit = synchronous_part_in_place(&mut resampled, 1.0 / step)?;
-    if let Some(original) = angle_domain {
-        in_band_noise(&mut fit, &original, &resampled);
+    let n = x.len();
+    let period = 1.0 / step;
+    let edge = ((EDGE_REVOLUTIONS * period).ceil() as usize).min(n / 4);
+    let interior = &mut resampled[edge..n - edge];
+    let angle_domain = noise.map(|read| (read, interior.to_vec()));
+    let mut fit = synchronous_part_in_place(interior, period)?;
+    if let Some((read, original)) = angle_domain {
+        read(&mut fit, &original, interior);
     }
+    extend_periodically(&mut resampled, edge, period);
     x.copy_from_slice(&resampled);
     Some(TrackedFit {
         fit,
         mean_shaft_speed_hz: step * sample_rate_hz,
         passes,
     })
+}
+
+/// Fills the `edge` samples at each end of `x` with the periodic part fitted between them
+/// (period `period` samples), read whole periods inside by the band-limited interpolator.
+fn extend_periodically(x: &mut [f64], edge: usize, period: f64) {
+    let n = x.len();
+    if edge == 0 {
+        return;
+    }
+    let fitted = x[edge..n - edge].to_vec();
+    let (lo, hi) = (HALF_TAPS as f64, (fitted.len() - HALF_TAPS - 1) as f64);
+    for t in (0..edge).chain(n - edge..n) {
+        let mut u = t as f64 - edge as f64;
+        while u < lo {
+            u += period;
+        }
+        while u > hi {
+            u -= period;
+        }
+        x[t] = interpolate(&fitted, u);
+    }
 }
 
 /// The correction of the current angle grid from the mesh lines of the resampled record's
