@@ -35,9 +35,8 @@ use super::synchronous::{synchronous_part_in_place, SynchronousFit, MAX_HARMONIC
 
 /// Revolutions at each end of a tracked record left out of its average, and filled with the
 /// average. There the phase is least sure (the mesh-line band's kernel spans about two
-/// revolutions and is cut by the record's end; the tracked phase of a +-2 % drift was off by
-/// 5e-4 revolution at the first sample against 2e-5 inside) and the interpolator repeats the end
-/// samples: a mesh harmonic of order 285 so misplaced puts a broadband burst into the ends, which
+/// revolutions and is cut by the record's end; a drifting record's tracked phase is furthest off
+/// there) and the interpolator repeats the end samples: a mesh harmonic of order 285 so misplaced puts a broadband burst into the ends, which
 /// the average spreads over every shaft order. Averaged whole, a clean healthy record drifting
 /// +-2 % at 26.3 Hz read a mesh-synchronous residual 0.40 of a 1.3 mm crack's at constant speed;
 /// without its ends below a quarter (`tests/order_tracking.rs`), and clean healthy drifting

@@ -203,10 +203,10 @@ impl InputContract {
             };
             let model_hz = self.sample_rate_hz.unwrap_or(0.0);
             warnings.push(format!(
-                "{how} from {} Hz to the model's {model_hz} Hz; noisy healthy records brought \
-                 down from a faster DAQ read cracked more often than those taken at {model_hz} \
-                 Hz (docs/evaluation.md, section 8): a plant at this rate should train a model \
-                 at it",
+                "{how} from {} Hz to the model's {model_hz} Hz; a record's noise brought down \
+                 from a faster DAQ is not the white noise the model was trained on \
+                 (docs/evaluation.md, section 8): a plant at this rate should train a model at \
+                 it",
                 request.sample_rate_hz.unwrap_or(0.0),
             ));
         }
