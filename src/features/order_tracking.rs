@@ -22,7 +22,9 @@
 //! The last resampled record holds the same number of samples at uniform angle; read at the
 //! record's rate it is a constant-speed record at the mean speed, so the synchronous fit
 //! ([`super::synchronous::synchronous_part_in_place`]) averages it exactly and windows and
-//! indicators downstream keep their lengths. Pure numerics: slices in, values out.
+//! indicators downstream keep their lengths. The fit leaves out `EDGE_REVOLUTIONS` at each
+//! end, where the tracked phase is least sure, and fills them from its periodic part. Pure
+//! numerics: slices in, values out.
 
 use std::f64::consts::{PI, TAU};
 use std::sync::OnceLock;
@@ -35,12 +37,13 @@ use super::synchronous::{synchronous_part_in_place, SynchronousFit, MAX_HARMONIC
 
 /// Revolutions at each end of a tracked record left out of its average, and filled with the
 /// average. There the phase is least sure (the mesh-line band's kernel spans about two
-/// revolutions and is cut by the record's end; a drifting record's tracked phase is furthest off
-/// there) and the interpolator repeats the end samples: a mesh harmonic of order 285 so misplaced puts a broadband burst into the ends, which
-/// the average spreads over every shaft order. Averaged whole, a clean healthy record drifting
-/// +-2 % at 26.3 Hz read a mesh-synchronous residual 0.40 of a 1.3 mm crack's at constant speed;
-/// without its ends below a quarter (`tests/order_tracking.rs`), and clean healthy drifting
-/// records that read cracked at low speeds read healthy (docs/evaluation.md, section 8).
+/// revolutions and is cut by the record's end; a drifting record's tracked phase is furthest
+/// off there) and the interpolator repeats the end samples: a mesh harmonic of order 285 so
+/// misplaced puts a broadband burst into the ends, which the average spreads over every shaft
+/// order. Averaged whole, a clean healthy record drifting +-2 % at 26.3 Hz read a
+/// mesh-synchronous residual 0.40 of a 1.3 mm crack's at constant speed; without its ends below
+/// a quarter (`tests/order_tracking.rs`), and the clean drifting records that read cracked read
+/// healthy (docs/evaluation.md, section 8).
 const EDGE_REVOLUTIONS: f64 = 2.0;
 
 /// Most refining passes (each: one resampling, one forward FFT and one inverse per mesh line).
