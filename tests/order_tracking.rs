@@ -193,6 +193,19 @@ fn window_features_at(ex: &FeatureExtractor, record: &[f64], speed_hz: f64) -> V
         .collect()
 }
 
+/// Column of the pinion channel's feature whose name ends with `suffix`.
+fn feature_index(ex: &FeatureExtractor, suffix: &str) -> usize {
+    ex.feature_names(&["pinion_y"])
+        .iter()
+        .position(|n| n.ends_with(suffix))
+        .unwrap()
+}
+
+/// Mean over the windows of column `index`.
+fn window_mean(rows: &[Vec<f64>], index: usize) -> f64 {
+    rows.iter().map(|w| w[index]).sum::<f64>() / rows.len() as f64
+}
+
 /// Each window-mean feature of `tracked` against `plain`'s, relative to its spread over the
 /// windows plus 1.5 % of its value plus 1e-3 plus `leeway[f]`: the largest, with its name, and
 /// the features above half the allowance.
@@ -228,8 +241,6 @@ fn on_a_constant_speed_record_order_tracking_gives_the_plain_fits_features() {
     let plain_ex = extractor(SynchronousMethod::HarmonicFit);
     let tracked_ex = extractor(SynchronousMethod::OrderTracking);
     let names = plain_ex.feature_names(&["pinion_y"]);
-    let mean =
-        |rows: &[Vec<f64>], f: usize| rows.iter().map(|w| w[f]).sum::<f64>() / rows.len() as f64;
     // PST coefficients are densities' Legendre coefficients of order 0.1-1, and a near-zero one
     // such as `acc.pst.c1` moves by 3e-4: the tracked phase's noise and the resampling move the
     // features a little. Clean, nothing else may differ.
@@ -251,7 +262,7 @@ fn on_a_constant_speed_record_order_tracking_gives_the_plain_fits_features() {
         .map(|f| {
             noisy[1..]
                 .iter()
-                .map(|other| (mean(other, f) - mean(&noisy[0], f)).abs())
+                .map(|other| (window_mean(other, f) - window_mean(&noisy[0], f)).abs())
                 .fold(0.0, f64::max)
         })
         .collect();
@@ -277,14 +288,10 @@ fn drifting_comb_with_burst(burst: bool) -> Vec<f64> {
 
 #[test]
 fn with_two_percent_drift_a_once_per_revolution_burst_is_still_told_apart() {
-    let names = extractor(SynchronousMethod::HarmonicFit).feature_names(&["pinion_y"]);
-    let index = names
-        .iter()
-        .position(|n| n.ends_with("ind.tsa_excess"))
-        .unwrap();
+    let index = feature_index(&extractor(SynchronousMethod::HarmonicFit), "ind.tsa_excess");
     let level = |method: SynchronousMethod, burst: bool| {
         let rows = window_features(&extractor(method), &drifting_comb_with_burst(burst));
-        rows.iter().map(|w| w[index]).sum::<f64>() / rows.len() as f64
+        window_mean(&rows, index)
     };
     let (healthy, cracked) = (
         level(SynchronousMethod::OrderTracking, false),
@@ -304,14 +311,9 @@ fn with_two_percent_drift_simulated_healthy_and_cracked_records_are_still_told_a
         phase_rad: 0.0,
     };
     let ex = extractor(SynchronousMethod::OrderTracking);
-    let names = ex.feature_names(&["pinion_y"]);
-    let index = names
-        .iter()
-        .position(|n| n.ends_with("ind.tsa_excess"))
-        .unwrap();
+    let index = feature_index(&ex, "ind.tsa_excess");
     let level = |depth: f64, seed: u64| {
-        let rows = window_features(&ex, &simulated(depth, drift, seed));
-        rows.iter().map(|w| w[index]).sum::<f64>() / rows.len() as f64
+        window_mean(&window_features(&ex, &simulated(depth, drift, seed)), index)
     };
     let healthy: Vec<f64> = (1..=2).map(|s| level(0.0, s)).collect();
     let cracked: Vec<f64> = (1..=2).map(|s| level(3.1, s)).collect();
@@ -337,15 +339,10 @@ fn a_clean_healthy_record_drifting_at_low_speed_reads_far_below_a_small_crack() 
         phase_rad: 0.7,
     };
     let ex = extractor(SynchronousMethod::OrderTracking);
-    let names = ex.feature_names(&["pinion_y"]);
-    let index = names
-        .iter()
-        .position(|n| n.ends_with("ind.tsa_residual"))
-        .unwrap();
+    let index = feature_index(&ex, "ind.tsa_residual");
     let level = |depth: f64, profile: SpeedProfile| {
         let record = simulated_at(depth, profile, speed_hz, None, 3);
-        let rows = window_features_at(&ex, &record, speed_hz);
-        rows.iter().map(|w| w[index]).sum::<f64>() / rows.len() as f64
+        window_mean(&window_features_at(&ex, &record, speed_hz), index)
     };
     let healthy = level(0.0, drift);
     let cracked = level(1.3, SpeedProfile::Constant);
