@@ -193,6 +193,15 @@ fn window_features_at(ex: &FeatureExtractor, record: &[f64], speed_hz: f64) -> V
         .collect()
 }
 
+/// The simulator's speed fluctuating +-2 % sinusoidally, one period of `period_s`.
+fn two_percent_drift(period_s: f64, phase_rad: f64) -> SpeedProfile {
+    SpeedProfile::Sinusoidal {
+        relative_amplitude: 0.02,
+        period_s,
+        phase_rad,
+    }
+}
+
 /// Column of the pinion channel's feature whose name ends with `suffix`.
 fn feature_index(ex: &FeatureExtractor, suffix: &str) -> usize {
     ex.feature_names(&["pinion_y"])
@@ -305,11 +314,7 @@ fn with_two_percent_drift_a_once_per_revolution_burst_is_still_told_apart() {
 
 #[test]
 fn with_two_percent_drift_simulated_healthy_and_cracked_records_are_still_told_apart() {
-    let drift = SpeedProfile::Sinusoidal {
-        relative_amplitude: 0.02,
-        period_s: 0.7,
-        phase_rad: 0.0,
-    };
+    let drift = two_percent_drift(0.7, 0.0);
     let ex = extractor(SynchronousMethod::OrderTracking);
     let index = feature_index(&ex, "ind.tsa_excess");
     let level = |depth: f64, seed: u64| {
@@ -333,11 +338,7 @@ fn with_two_percent_drift_simulated_healthy_and_cracked_records_are_still_told_a
 #[test]
 fn a_clean_healthy_record_drifting_at_low_speed_reads_far_below_a_small_crack() {
     let speed_hz = 26.3;
-    let drift = SpeedProfile::Sinusoidal {
-        relative_amplitude: 0.02,
-        period_s: 1.0,
-        phase_rad: 0.7,
-    };
+    let drift = two_percent_drift(1.0, 0.7);
     let ex = extractor(SynchronousMethod::OrderTracking);
     let index = feature_index(&ex, "ind.tsa_residual");
     let level = |depth: f64, profile: SpeedProfile| {
