@@ -480,7 +480,7 @@ impl GearIndicatorEngine {
             for (k, &r) in role.iter().enumerate().skip(1) {
                 if r & remove != 0 {
                     work[k] = Complex::default();
-                    work[(n - k) % n] = Complex::default();
+                    work[n - k] = Complex::default();
                 }
             }
             inverse.process_with_scratch(work, fft);

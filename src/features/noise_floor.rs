@@ -81,7 +81,9 @@ fn welch_levels(residual: &[f64], max_frequency_fraction: f64) -> Option<Vec<f64
         }
         fft.process(&mut buf);
         for (k, p) in psd.iter_mut().enumerate() {
-            let (z, mirror) = (buf[k], buf[(len - k) % len].conj());
+            // Bin -k, with no division per bin.
+            let mirror = if k == 0 { 0 } else { len - k };
+            let (z, mirror) = (buf[k], buf[mirror].conj());
             let (a, b) = ((z + mirror) * 0.5, (z - mirror) * Complex::new(0.0, -0.5));
             *p += a.norm_sqr() + if second.is_some() { b.norm_sqr() } else { 0.0 };
         }

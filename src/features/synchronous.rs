@@ -66,7 +66,7 @@ pub fn synchronous_part_in_place(x: &mut [f64], period_samples: f64) -> Option<S
     let harmonics = ((MAX_HARMONIC_FRACTION * period_samples).floor() as usize).max(1);
     let mut plan = FitPlan::take(period_samples, n, harmonics);
     let b = plan.chirp.harmonic_projections(x);
-    let c = solve_toeplitz_cg(&plan.dirichlet, &b, harmonics);
+    let c = solve_toeplitz_cg(&mut plan.gram, plan.dirichlet[0].0, &b);
     // Sums in four lanes: one serial chain of 20,000 adds is 25 us, and a 1 s record took
     // three per channel.
     let mean = super::sum(x) / n as f64;
@@ -93,15 +93,18 @@ pub fn synchronous_part_in_place(x: &mut [f64], period_samples: f64) -> Option<S
 }
 
 /// What the fit of a record of `n` samples at one period needs before it reads the record: the
-/// chirp-z transform's chirp and kernel spectrum and the Gram matrix's Dirichlet sums. The
-/// channels of a record are mostly averaged at the same refined speed, so each thread keeps
-/// its last plan: the second channel then skips a transform, `n` chirp steps and 2 K + 1
-/// Dirichlet sums, and no request allocates the transform's buffers afresh.
+/// chirp-z transform's chirp and kernel spectrum, the Gram matrix's Dirichlet sums and its
+/// circulant's spectrum. The channels of a record are mostly averaged at the same refined
+/// speed, so each thread keeps its last plan: the second channel then skips two transforms,
+/// `n` chirp steps and 2 K + 1 Dirichlet sums, and no request allocates the transforms'
+/// buffers afresh.
 struct FitPlan {
     /// (period's bits, n, K) it was made for.
     key: (u64, usize, usize),
     chirp: ChirpZ,
     dirichlet: Vec<Cx>,
+    /// Products with the Gram matrix built on `dirichlet`.
+    gram: ToeplitzProduct,
 }
 
 thread_local! {
@@ -116,11 +119,15 @@ impl FitPlan {
         let last = LAST_PLAN.with(|cell| cell.borrow_mut().take());
         match last {
             Some(plan) if plan.key == key => plan,
-            _ => Self {
-                key,
-                chirp: ChirpZ::new(period_samples, n, harmonics),
-                dirichlet: dirichlet_sums(n, TAU / period_samples, 2 * harmonics),
-            },
+            _ => {
+                let dirichlet = dirichlet_sums(n, TAU / period_samples, 2 * harmonics);
+                Self {
+                    key,
+                    chirp: ChirpZ::new(period_samples, n, harmonics),
+                    gram: ToeplitzProduct::gram(&dirichlet, harmonics),
+                    dirichlet,
+                }
+            }
         }
     }
 
@@ -368,7 +375,6 @@ impl ChirpZ {
     /// signal: c_{-k} = conj c_k), given `c` for k = 0..=K, at every sample t < n of the record.
     fn synthesise(&mut self, c: &[Cx], mut sink: impl FnMut(usize, f64)) {
         let n = self.n;
-        let len = self.buf.len();
         // conj(y_t) = conj(chirp(t)) sum_k [conj(c_k) conj(chirp(k))] chirp(t - k), j = t - k in
         // -K..n: the projection kernel reversed, whose spectrum is the kernel's at -f.
         self.buf.fill(Complex::new(0.0, 0.0));
@@ -377,8 +383,14 @@ impl ChirpZ {
         }
         self.forward
             .process_with_scratch(&mut self.buf, &mut self.scratch);
-        for (f, b) in self.buf.iter_mut().enumerate() {
-            *b *= self.kernel[(len - f) % len];
+        // The kernel at -f: bin 0 itself, then the bins from the top down.
+        let (first, rest) = self
+            .buf
+            .split_first_mut()
+            .expect("a transform of length >= 1");
+        *first *= self.kernel[0];
+        for (b, k) in rest.iter_mut().zip(self.kernel[1..].iter().rev()) {
+            *b *= *k;
         }
         self.inverse
             .process_with_scratch(&mut self.buf, &mut self.scratch);
@@ -478,6 +490,19 @@ struct ToeplitzProduct {
 }
 
 impl ToeplitzProduct {
+    /// The fit's Gram matrix `G[j][l] = D(l - j)` (D(-m) = conj D(m)) for harmonics up to K,
+    /// from the Dirichlet sums `D(0..=2 K)`.
+    fn gram(dirichlet: &[Cx], harmonics: usize) -> Self {
+        let d = |k: isize| -> Cx {
+            if k >= 0 {
+                dirichlet[k as usize]
+            } else {
+                conj(dirichlet[(-k) as usize])
+            }
+        };
+        Self::new(2 * harmonics + 1, d)
+    }
+
     fn new(m: usize, t: impl Fn(isize) -> Cx) -> Self {
         let harmonics = (m - 1) / 2;
         let l = (2 * m).next_power_of_two();
@@ -554,7 +579,9 @@ impl ToeplitzProduct {
         self.inverse
             .process_with_scratch(&mut self.buf, &mut self.scratch);
         for (k, (o, back)) in out.iter_mut().zip(&self.back).enumerate() {
-            let (z, mirror) = (self.buf[k], self.buf[(half - k) % half].conj());
+            // Bin -k, i.e. half - k but bin 0 for k = 0 (no division per harmonic).
+            let mirror = if k == 0 { 0 } else { half - k };
+            let (z, mirror) = (self.buf[k], self.buf[mirror].conj());
             let (a, b) = ((z + mirror) * 0.5, (z - mirror) * Complex::new(0.0, -0.5));
             let y = a + back * b;
             *o = (y.re, y.im);
@@ -562,22 +589,13 @@ impl ToeplitzProduct {
     }
 }
 
-/// Solves `G c = b`, `G[j][l] = D(l - j)` (D(-m) = conj D(m)), by conjugate gradients on the
-/// harmonics 0..=K alone (`b` and `c` hold those): `b` and so every iterate are
-/// conjugate-symmetric (see [`ToeplitzProduct`]), and the inner products count each harmonic
-/// k >= 1 twice.
-fn solve_toeplitz_cg(dirichlet: &[Cx], b: &[Cx], harmonics: usize) -> Vec<Cx> {
-    let m = 2 * harmonics + 1;
-    let d = |k: isize| -> Cx {
-        if k >= 0 {
-            dirichlet[k as usize]
-        } else {
-            conj(dirichlet[(-k) as usize])
-        }
-    };
-    let mut toeplitz = ToeplitzProduct::new(m, d);
-    let n = harmonics + 1;
-    let diag = dirichlet[0].0;
+/// Solves `G c = b`, `G[j][l] = D(l - j)` (D(-m) = conj D(m)), with `toeplitz` its products
+/// and `diag` its diagonal D(0), by conjugate gradients on the harmonics 0..=K alone (`b` and
+/// `c` hold those): `b` and so every iterate are conjugate-symmetric (see [`ToeplitzProduct`]),
+/// and the inner products count each harmonic k >= 1 twice.
+fn solve_toeplitz_cg(toeplitz: &mut ToeplitzProduct, diag: f64, b: &[Cx]) -> Vec<Cx> {
+    let n = b.len();
+    let m = 2 * n - 1;
     let mut c: Vec<Cx> = b.iter().map(|v| (v.0 / diag, v.1 / diag)).collect();
     let mut gc = vec![(0.0, 0.0); n];
     toeplitz.apply(&c, &mut gc);
