@@ -454,3 +454,39 @@ fn the_diagnose_command_prints_what_the_library_answers() {
     assert!(!out.status.success());
     assert_eq!(String::from_utf8_lossy(&out.stderr).lines().count(), 1);
 }
+
+#[test]
+fn clean_healthy_records_just_above_the_lowest_trained_speed_read_healthy() {
+    // At 25.01-25.05 Hz the average of a clean healthy record keeps a residual 64 dB below the
+    // signal, peaked once per revolution; read as a bare peak-to-median ratio it looked like a
+    // 1.3 mm crack: the model trained so called 3 of these 5 records cracked and some windows
+    // of the other two.
+    let model = gearbox_diag::learn::default_model();
+    let mut config = model.payload().training.config.clone();
+    config.seed = 7_200_001;
+    config.record_s = 1.0;
+    config.variation.record_s_cycle.clear();
+    config.variation.snr_db.clear();
+    config.variation.speed_drift = [0.0, 0.0];
+    let healthy = plan_runs(&config)
+        .into_iter()
+        .find(|r| r.crack_depth_mm == 0.0)
+        .unwrap();
+    for speed_hz in [25.01, 25.02, 25.03, 25.05, 25.22] {
+        let mut run = healthy.clone();
+        run.operating_point.input_speed_hz = speed_hz;
+        run.snr_db = None;
+        run.windows_alone = false;
+        let response = model.diagnose(&request(&model, &config, &run)).unwrap();
+        let wrong = response
+            .windows
+            .iter()
+            .filter(|w| w.class != "healthy")
+            .count();
+        assert_eq!(
+            (response.class.as_str(), wrong),
+            ("healthy", 0),
+            "clean healthy at {speed_hz} Hz"
+        );
+    }
+}
