@@ -457,10 +457,10 @@ fn the_diagnose_command_prints_what_the_library_answers() {
 
 #[test]
 fn clean_healthy_records_just_above_the_lowest_trained_speed_read_healthy() {
-    // At 25.01-25.05 Hz the average of a clean healthy record keeps a residual 64 dB below the
-    // signal, peaked once per revolution; read as a bare peak-to-median ratio it looked like a
-    // 1.3 mm crack: the model trained so called 3 of these 5 records cracked and some windows
-    // of the other two.
+    // Just above 25 Hz the average of a clean healthy record keeps a faint residual peaked once
+    // per revolution; read as a bare peak-to-median ratio (`tsa_peak` without its floor) it
+    // looked like a 1.3 mm crack, and the model trained so called the 25.01 Hz record cracked in
+    // every window.
     let model = gearbox_diag::learn::default_model();
     let mut config = model.payload().training.config.clone();
     config.seed = 7_200_001;

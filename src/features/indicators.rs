@@ -583,8 +583,9 @@ fn residual_with_factor(
 /// Power per sample, relative to the window's, that every mesh period's residual is read
 /// above (-50 dB): the floor of any real acquisition chain and plant, so the peak-to-median
 /// ratio weighs residuals that stand out of it. Without it the ratio of a clean healthy record
-/// read the shape of a residual 64 dB down (what is left of the average at a few speeds: at
-/// 25.01 Hz a 14-fold peak where a 1.3 mm crack reads 17), and such records were called cracked.
+/// read the shape of whatever the average left, however faint (just above 25 Hz, a residual
+/// peaked once per revolution, read as high as a 1.3 mm crack's), and such records were called
+/// cracked (`tests/learn.rs`).
 const RESIDUAL_FLOOR: f64 = 1e-5;
 
 /// Harmonics of the mesh period `2 pi / w` that [`mesh_synchronous_residual`] fits in a window of
@@ -899,9 +900,11 @@ mod tests {
             .collect();
         per.sort_by(f64::total_cmp);
         let energy: f64 = residual.iter().map(|r| r * r).sum();
+        // Every period's power read above the floor, 50 dB below the window's.
+        let floor = 1e-5 * signal / n as f64;
         (
             (energy / signal).sqrt(),
-            (per[per.len() - 1] / per[per.len() / 2]).sqrt(),
+            ((per[per.len() - 1] + floor) / (per[per.len() / 2] + floor)).sqrt(),
         )
     }
 
