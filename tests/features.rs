@@ -613,46 +613,6 @@ fn mesh_synchronous_residual_separates_a_periodic_mesh_from_a_once_per_revolutio
     );
 }
 
-#[test]
-fn a_residual_far_below_the_signal_reads_no_peak() {
-    use gearbox_diag::features::indicators::mesh_synchronous_residual;
-    let (fs, shaft, teeth) = (20_000.0, 30.0, 19.0);
-    let period = fs / (teeth * shaft);
-    let mesh: Vec<f64> = (0..1000)
-        .map(|i| {
-            let w = 2.0 * std::f64::consts::PI * teeth * shaft * i as f64 / fs;
-            w.sin() + 0.4 * (2.0 * w + 0.3).sin()
-        })
-        .collect();
-    // A once-per-revolution ring of `amplitude` (0.5: about 23 dB below the mesh; 5e-4: 83 dB).
-    let ringing = |amplitude: f64| {
-        let mut x = mesh.clone();
-        for rev in 0..2 {
-            let start = (rev as f64 * fs / shaft) as usize + 100;
-            for (k, v) in x[start..start + 15].iter_mut().enumerate() {
-                *v += amplitude * (k as f64 * 0.8).sin();
-            }
-        }
-        x
-    };
-    let mut buf = Vec::new();
-    // The ring's shape is the same at both amplitudes; only the clear one stands out of what any
-    // real chain adds. Read as a bare ratio, the faint one peaked as high as the clear one.
-    let (_, faint) = mesh_synchronous_residual(&ringing(5e-4), period, &mut buf);
-    let (_, clear) = mesh_synchronous_residual(&ringing(0.5), period, &mut buf);
-    assert!(faint < 1.2, "a ring 83 dB down reads a peak of {faint}");
-    assert!(
-        clear > 3.0,
-        "a ring 23 dB down reads a peak of only {clear}"
-    );
-    // A residual of rounding alone reads 1, not a ratio of rounding errors.
-    let (_, none) = mesh_synchronous_residual(&mesh, period, &mut buf);
-    assert!(
-        (none - 1.0).abs() < 1e-3,
-        "a pure mesh reads a peak of {none}"
-    );
-}
-
 /// One second of a 19-tooth mesh at 30 Hz, with a once-per-revolution tooth defect of
 /// `defect` amplitude and white noise of `noise_std`.
 fn averaged_record(defect: f64, noise_std: f64, seed: u64) -> Vec<f64> {

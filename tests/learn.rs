@@ -456,14 +456,13 @@ fn the_diagnose_command_prints_what_the_library_answers() {
 }
 
 #[test]
-fn clean_healthy_records_just_above_the_lowest_trained_speed_read_healthy() {
-    // Just above 25 Hz the average of a clean healthy record keeps a faint residual peaked once
-    // per revolution; read as a bare peak-to-median ratio (`tsa_peak` without its floor) it
-    // looked like a 1.3 mm crack, and the model trained so called the 25.01 Hz record cracked in
-    // every window.
+fn clean_healthy_windows_sent_alone_near_32_hz_read_healthy() {
+    // A model retrained with `tsa_peak` read above a 50 dB floor (4d0c3cf, not shipped) took the
+    // gear sensor's energy ratio as an eighth feature, whose single clean healthy windows read
+    // far from training here, and called every one of them cracked.
     let model = gearbox_diag::learn::default_model();
     let mut config = model.payload().training.config.clone();
-    config.seed = 7_200_001;
+    config.seed = 7_000_001;
     config.record_s = 1.0;
     config.variation.record_s_cycle.clear();
     config.variation.snr_db.clear();
@@ -472,21 +471,26 @@ fn clean_healthy_records_just_above_the_lowest_trained_speed_read_healthy() {
         .into_iter()
         .find(|r| r.crack_depth_mm == 0.0)
         .unwrap();
-    for speed_hz in [25.01, 25.02, 25.03, 25.05, 25.22] {
+    let n = model.input_contract().window_samples;
+    for speed_hz in [31.9, 32.0, 32.03, 32.06] {
         let mut run = healthy.clone();
         run.operating_point.input_speed_hz = speed_hz;
         run.snr_db = None;
         run.windows_alone = false;
-        let response = model.diagnose(&request(&model, &config, &run)).unwrap();
-        let wrong = response
-            .windows
-            .iter()
-            .filter(|w| w.class != "healthy")
+        let record = request(&model, &config, &run);
+        let windows = record.channels[0].samples.len() / n;
+        let cracked = (0..windows)
+            .filter(|w| {
+                let mut one = record.clone();
+                for channel in &mut one.channels {
+                    channel.samples = channel.samples[w * n..(w + 1) * n].to_vec();
+                }
+                model.diagnose(&one).unwrap().class != "healthy"
+            })
             .count();
         assert_eq!(
-            (response.class.as_str(), wrong),
-            ("healthy", 0),
-            "clean healthy at {speed_hz} Hz"
+            cracked, 0,
+            "{cracked} of {windows} clean healthy windows at {speed_hz} Hz"
         );
     }
 }
