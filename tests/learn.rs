@@ -454,3 +454,43 @@ fn the_diagnose_command_prints_what_the_library_answers() {
     assert!(!out.status.success());
     assert_eq!(String::from_utf8_lossy(&out.stderr).lines().count(), 1);
 }
+
+#[test]
+fn clean_healthy_windows_sent_alone_near_32_hz_read_healthy() {
+    // A model retrained with `tsa_peak` read above a 50 dB floor (4d0c3cf, not shipped) took the
+    // gear sensor's energy ratio as an eighth feature, whose single clean healthy windows read
+    // far from training here, and called every one of them cracked.
+    let model = gearbox_diag::learn::default_model();
+    let mut config = model.payload().training.config.clone();
+    config.seed = 7_000_001;
+    config.record_s = 1.0;
+    config.variation.record_s_cycle.clear();
+    config.variation.snr_db.clear();
+    config.variation.speed_drift = [0.0, 0.0];
+    let healthy = plan_runs(&config)
+        .into_iter()
+        .find(|r| r.crack_depth_mm == 0.0)
+        .unwrap();
+    let n = model.input_contract().window_samples;
+    for speed_hz in [31.9, 32.0, 32.03, 32.06] {
+        let mut run = healthy.clone();
+        run.operating_point.input_speed_hz = speed_hz;
+        run.snr_db = None;
+        run.windows_alone = false;
+        let record = request(&model, &config, &run);
+        let windows = record.channels[0].samples.len() / n;
+        let cracked = (0..windows)
+            .filter(|w| {
+                let mut one = record.clone();
+                for channel in &mut one.channels {
+                    channel.samples = channel.samples[w * n..(w + 1) * n].to_vec();
+                }
+                model.diagnose(&one).unwrap().class != "healthy"
+            })
+            .count();
+        assert_eq!(
+            cracked, 0,
+            "{cracked} of {windows} clean healthy windows at {speed_hz} Hz"
+        );
+    }
+}
