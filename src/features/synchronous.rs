@@ -66,7 +66,8 @@ pub fn synchronous_part_in_place(x: &mut [f64], period_samples: f64) -> Option<S
     let harmonics = ((MAX_HARMONIC_FRACTION * period_samples).floor() as usize).max(1);
     let mut plan = FitPlan::take(period_samples, n, harmonics);
     let b = plan.chirp.harmonic_projections(x);
-    let c = solve_toeplitz_cg(&mut plan.gram, plan.dirichlet[0].0, &b);
+    // The Gram matrix's diagonal is D(0) = n.
+    let c = solve_toeplitz_cg(&mut plan.gram, n as f64, &b);
     // Sums in four lanes: one serial chain of 20,000 adds is 25 us, and a 1 s record took
     // three per channel.
     let mean = super::sum(x) / n as f64;
@@ -93,8 +94,8 @@ pub fn synchronous_part_in_place(x: &mut [f64], period_samples: f64) -> Option<S
 }
 
 /// What the fit of a record of `n` samples at one period needs before it reads the record: the
-/// chirp-z transform's chirp and kernel spectrum, the Gram matrix's Dirichlet sums and its
-/// circulant's spectrum. The channels of a record are mostly averaged at the same refined
+/// chirp-z transform's chirp and kernel spectrum and the spectrum of the circulant that holds
+/// the Gram matrix (from its Dirichlet sums). The channels of a record are mostly averaged at the same refined
 /// speed, so each thread keeps its last plan: the second channel then skips two transforms,
 /// `n` chirp steps and 2 K + 1 Dirichlet sums, and no request allocates the transforms'
 /// buffers afresh.
@@ -102,8 +103,7 @@ struct FitPlan {
     /// (period's bits, n, K) it was made for.
     key: (u64, usize, usize),
     chirp: ChirpZ,
-    dirichlet: Vec<Cx>,
-    /// Products with the Gram matrix built on `dirichlet`.
+    /// Products with the Gram matrix.
     gram: ToeplitzProduct,
 }
 
@@ -125,7 +125,6 @@ impl FitPlan {
                     key,
                     chirp: ChirpZ::new(period_samples, n, harmonics),
                     gram: ToeplitzProduct::gram(&dirichlet, harmonics),
-                    dirichlet,
                 }
             }
         }
