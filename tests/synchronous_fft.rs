@@ -353,11 +353,10 @@ mod reference {
 use std::f64::consts::TAU;
 use std::sync::atomic::AtomicBool;
 
-use gearbox_diag::features::noise_floor::{broadband_noise, in_band_noise};
 use gearbox_diag::features::synchronous::{
     refine_shaft_speed, synchronous_part_in_place, SynchronousFit,
 };
-use gearbox_diag::features::{ChannelNoise, ExtractScratch, NoiseEstimate, SampleRate, Window};
+use gearbox_diag::features::{ChannelNoise, ExtractScratch, SampleRate, Window};
 use gearbox_diag::learn::diagnosis::contract::PreparedRecord;
 use gearbox_diag::learn::scenario::{plan_runs, record_request, simulate_runs};
 use gearbox_diag::learn::{default_model, DiagnoseRequest, DiagnosisModel, TrainingConfig};
@@ -502,10 +501,9 @@ fn reference_windows(
                 let original = x.clone();
                 let mut fit = reference::synchronous_part_in_place(x, fs / speed).unwrap();
                 // The model's own noise estimate, read over the reference fit's residual.
-                match model.payload().feature_config.noise_estimate {
-                    NoiseEstimate::Residual => {}
-                    NoiseEstimate::InBand => in_band_noise(&mut fit, &original, x),
-                    NoiseEstimate::BroadbandFloor => broadband_noise(&mut fit, &original, x),
+                let estimate = model.payload().feature_config.noise_estimate;
+                if let Some(read) = estimate.reader(false) {
+                    read(&mut fit, &original, x);
                 }
                 let k = fit.harmonics as f64;
                 let outside_mesh =

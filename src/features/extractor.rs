@@ -194,7 +194,7 @@ impl NoiseEstimate {
 
     /// What reads the noise into a fit in place of its residual estimate (`None`: the fit's
     /// own); `tracked` for an order-tracked record, which the broadband floor does not read.
-    fn reader(self, tracked: bool) -> Option<NoiseReader> {
+    pub fn reader(self, tracked: bool) -> Option<NoiseReader> {
         match self {
             NoiseEstimate::Residual => None,
             NoiseEstimate::BroadbandFloor => (!tracked).then_some(broadband_noise as NoiseReader),
