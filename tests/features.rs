@@ -613,6 +613,105 @@ fn mesh_synchronous_residual_separates_a_periodic_mesh_from_a_once_per_revolutio
     );
 }
 
+#[test]
+fn a_residual_far_below_the_signal_reads_no_peak() {
+    use gearbox_diag::features::indicators::mesh_synchronous_residual;
+    let (fs, shaft, teeth) = (20_000.0, 30.0, 19.0);
+    let period = fs / (teeth * shaft);
+    let mesh: Vec<f64> = (0..1000)
+        .map(|i| {
+            let w = 2.0 * std::f64::consts::PI * teeth * shaft * i as f64 / fs;
+            w.sin() + 0.4 * (2.0 * w + 0.3).sin()
+        })
+        .collect();
+    // A once-per-revolution ring of `amplitude` (0.5: about 23 dB below the mesh; 5e-4: 83 dB).
+    let ringing = |amplitude: f64| {
+        let mut x = mesh.clone();
+        for rev in 0..2 {
+            let start = (rev as f64 * fs / shaft) as usize + 100;
+            for (k, v) in x[start..start + 15].iter_mut().enumerate() {
+                *v += amplitude * (k as f64 * 0.8).sin();
+            }
+        }
+        x
+    };
+    let mut buf = Vec::new();
+    // The ring's shape is the same at both amplitudes; only the clear one stands out of what any
+    // real chain adds. Read as a bare ratio, the faint one peaked as high as the clear one.
+    let (_, faint) = mesh_synchronous_residual(&ringing(5e-4), period, &mut buf);
+    let (_, clear) = mesh_synchronous_residual(&ringing(0.5), period, &mut buf);
+    assert!(faint < 1.2, "a ring 83 dB down reads a peak of {faint}");
+    assert!(
+        clear > 3.0,
+        "a ring 23 dB down reads a peak of only {clear}"
+    );
+    // A residual of rounding alone reads 1, not a ratio of rounding errors.
+    let (_, none) = mesh_synchronous_residual(&mesh, period, &mut buf);
+    assert!(
+        (none - 1.0).abs() < 1e-3,
+        "a pure mesh reads a peak of {none}"
+    );
+}
+
+#[test]
+fn a_mesh_line_just_above_the_average_s_cut_leaves_a_window_sent_alone_mesh_periodic() {
+    use gearbox_diag::features::indicators::mesh_synchronous_residual;
+    use gearbox_diag::features::synchronous::{
+        fitted_harmonics, synchronous_part_to_mesh_in_place,
+    };
+    // 31.9 Hz at 20 kHz: the fit's cut, 0.45 fs, is shaft order 282; the 15th mesh harmonic
+    // (order 285) lies just above it. A perfectly mesh-periodic window of 1.6 revolutions,
+    // harmonics 1 to 15 falling as 1 / m.
+    let (fs, shaft, teeth) = (20_000.0, 31.9, 19u32);
+    let period = fs / shaft;
+    let mesh_period = period / f64::from(teeth);
+    let window: Vec<f64> = (0..1000)
+        .map(|i| {
+            let w = 2.0 * PI * i as f64 / mesh_period;
+            (1..=15)
+                .map(|m| (m as f64 * w + 0.7 * m as f64).sin() / m as f64)
+                .sum()
+        })
+        .collect();
+    assert_eq!(fitted_harmonics(period, 1), 282);
+    assert_eq!(fitted_harmonics(period, teeth), 266);
+    let residual_after = |teeth: u32| {
+        let mut x = window.clone();
+        synchronous_part_to_mesh_in_place(&mut x, period, teeth).unwrap();
+        mesh_synchronous_residual(&x, mesh_period, &mut Vec::new()).0
+    };
+    // Ending at a shaft order, the line 3 orders above the cut leaks into the orders below it,
+    // which are no mesh orders (0.0056 of the window here); ending at the 14th mesh order, the
+    // line left out is 19 orders away and leaks less than half as much (0.0024). On 1.6
+    // revolutions the fit keeps half the window's degrees of freedom, so some leaks anyway.
+    let (plain, to_mesh) = (residual_after(1), residual_after(teeth));
+    assert!(
+        plain > 0.004,
+        "the plain fit leaves a residual of only {plain}"
+    );
+    assert!(
+        to_mesh < plain / 2.0,
+        "ending at a mesh order leaves {to_mesh}, the plain fit {plain}"
+    );
+    // A mesh line below every cut: a window of harmonics 1 to 14 alone is kept exactly.
+    let low: Vec<f64> = (0..1000)
+        .map(|i| {
+            let w = 2.0 * PI * i as f64 / mesh_period;
+            (1..=14).map(|m| (m as f64 * w).cos() / m as f64).sum()
+        })
+        .collect();
+    let mut x = low.clone();
+    synchronous_part_to_mesh_in_place(&mut x, period, teeth).unwrap();
+    let err = x
+        .iter()
+        .zip(&low)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(err < 1e-6, "a band-limited mesh moved by {err}");
+    // Fewer shaft orders below the cut than teeth: the plain fit.
+    assert_eq!(fitted_harmonics(30.0, teeth), 13);
+}
+
 /// One second of a 19-tooth mesh at 30 Hz, with a once-per-revolution tooth defect of
 /// `defect` amplitude and white noise of `noise_std`.
 fn averaged_record(defect: f64, noise_std: f64, seed: u64) -> Vec<f64> {

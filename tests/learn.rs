@@ -209,6 +209,50 @@ fn held_out_runs_do_not_leak_into_the_fitted_model() {
 }
 
 #[test]
+fn a_recipe_s_own_features_are_kept_as_named_and_an_unknown_one_is_refused() {
+    let fit = |features: &[&str]| {
+        let mut config = TrainingConfig {
+            classes: vec![ClassSpec::with_depth(0.0), ClassSpec::with_depth(3.1)],
+            report_pairs: vec![],
+            ..tiny_config()
+        };
+        config.selection.features = features.iter().map(|f| f.to_string()).collect();
+        fit_model(
+            &config,
+            &synthetic(20, 3),
+            &|_| {},
+            &AtomicBool::new(false),
+            std::time::Instant::now(),
+            StageTimings::default(),
+        )
+    };
+    // The noise columns, which forward selection would never pick before the class's own.
+    let pinned = ["pinion_y.stat.crest_factor", "pinion_y.stat.kurtosis"];
+    let model = fit(&pinned).unwrap().model;
+    assert_eq!(model.payload().selected_features, pinned);
+    let selected = fit(&[]).unwrap().model.payload().selected_features.clone();
+    assert_eq!(selected[0], "pinion_y.stat.rms");
+    match fit(&["pinion_y.stat.rms", "gear_y.ind.fm0"]) {
+        Err(LearnError::Config(m)) => {
+            assert!(
+                m.contains("selection.features") && m.contains("gear_y.ind.fm0"),
+                "{m}"
+            )
+        }
+        other => panic!(
+            "an unknown feature was not refused: {:?}",
+            other.map(|_| ())
+        ),
+    }
+    let mut twice = tiny_config();
+    twice.selection.features = vec!["pinion_y.stat.rms".into(), "pinion_y.stat.rms".into()];
+    assert!(
+        matches!(twice.check(), Err(LearnError::Config(ref m)) if m.contains("selection.features")),
+        "a feature named twice was not refused"
+    );
+}
+
+#[test]
 fn the_same_seed_gives_the_same_dataset_bit_for_bit_on_any_thread_count() {
     let config = tiny_config();
     let runs = plan_runs(&config);
@@ -491,6 +535,42 @@ fn clean_healthy_windows_sent_alone_near_32_hz_read_healthy() {
         assert_eq!(
             cracked, 0,
             "{cracked} of {windows} clean healthy windows at {speed_hz} Hz"
+        );
+    }
+}
+
+#[test]
+fn clean_healthy_records_just_above_the_lowest_trained_speed_read_healthy() {
+    // At 25.01-25.05 Hz the average of a clean healthy record keeps a residual 64 dB below the
+    // signal, peaked once per revolution; read as a bare peak-to-median ratio it looked like a
+    // 1.3 mm crack: the model trained so called 3 of these 5 records cracked and some windows
+    // of the other two.
+    let model = gearbox_diag::learn::default_model();
+    let mut config = model.payload().training.config.clone();
+    config.seed = 7_200_001;
+    config.record_s = 1.0;
+    config.variation.record_s_cycle.clear();
+    config.variation.snr_db.clear();
+    config.variation.speed_drift = [0.0, 0.0];
+    let healthy = plan_runs(&config)
+        .into_iter()
+        .find(|r| r.crack_depth_mm == 0.0)
+        .unwrap();
+    for speed_hz in [25.01, 25.02, 25.03, 25.05, 25.22] {
+        let mut run = healthy.clone();
+        run.operating_point.input_speed_hz = speed_hz;
+        run.snr_db = None;
+        run.windows_alone = false;
+        let response = model.diagnose(&request(&model, &config, &run)).unwrap();
+        let wrong = response
+            .windows
+            .iter()
+            .filter(|w| w.class != "healthy")
+            .count();
+        assert_eq!(
+            (response.class.as_str(), wrong),
+            ("healthy", 0),
+            "clean healthy at {speed_hz} Hz"
         );
     }
 }

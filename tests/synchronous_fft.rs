@@ -14,6 +14,16 @@ mod reference {
     const REANCHOR_SAMPLES: usize = 512;
 
     pub fn synchronous_part_in_place(x: &mut [f64], period_samples: f64) -> Option<SynchronousFit> {
+        synchronous_part_to_mesh(x, period_samples, 1)
+    }
+
+    /// The fit ending at the highest multiple of `teeth` below the cut (when there is one), as
+    /// the extractor's average does.
+    pub fn synchronous_part_to_mesh(
+        x: &mut [f64],
+        period_samples: f64,
+        teeth: u32,
+    ) -> Option<SynchronousFit> {
         let n = x.len();
         if !(period_samples.is_finite() && period_samples > 4.0)
             || (n as f64) < MIN_REVOLUTIONS * period_samples
@@ -21,7 +31,13 @@ mod reference {
             return None;
         }
         let w = TAU / period_samples;
-        let harmonics = ((MAX_HARMONIC_FRACTION * period_samples).floor() as usize).max(1);
+        let below_cut = ((MAX_HARMONIC_FRACTION * period_samples).floor() as usize).max(1);
+        let teeth = teeth as usize;
+        let harmonics = if below_cut >= teeth {
+            below_cut - below_cut % teeth
+        } else {
+            below_cut
+        };
         let b = harmonic_projections(x, w, harmonics);
         let dirichlet = dirichlet_sums(n, w, 2 * harmonics);
         let c = solve_toeplitz_cg(&dirichlet, &b, harmonics);
@@ -499,7 +515,7 @@ fn reference_windows(
             .map(|x| {
                 let speed = reference::refine_shaft_speed(x, fs, shaft, teeth);
                 let original = x.clone();
-                let mut fit = reference::synchronous_part_in_place(x, fs / speed).unwrap();
+                let mut fit = reference::synchronous_part_to_mesh(x, fs / speed, teeth).unwrap();
                 // The model's own noise estimate, read over the reference fit's residual.
                 let estimate = model.payload().feature_config.noise_estimate;
                 if let Some(read) = estimate.reader(false) {

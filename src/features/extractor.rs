@@ -35,7 +35,7 @@ use super::phase_space::PhaseSpaceMethod;
 use super::spectrum::PaddedSpectrum;
 use super::statistics::{Statistic, Statistics};
 use super::synchronous::{
-    refine_shaft_speed, refine_shaft_speed_in, synchronous_part_in_place, SynchronousFit,
+    refine_shaft_speed, refine_shaft_speed_in, synchronous_part_to_mesh_in_place, SynchronousFit,
 };
 use super::window::{FeatureError, SampleRate, Window};
 
@@ -485,7 +485,8 @@ impl FeatureExtractor {
         }
         let noise = self.config.noise_estimate.reader(false);
         let original = noise.map(|read| (read, x.to_vec()));
-        let mut fit = synchronous_part_in_place(x, sample_rate_hz / shaft_speed_hz)?;
+        let teeth = self.config.pinion_teeth;
+        let mut fit = synchronous_part_to_mesh_in_place(x, sample_rate_hz / shaft_speed_hz, teeth)?;
         if let Some((read, original)) = original {
             read(&mut fit, &original, x);
         }

@@ -508,8 +508,10 @@ impl GearIndicatorEngine {
 /// periods at 30 Hz). On simulated clean signals at 30 Hz the residual ratio is 0.010 healthy,
 /// 0.020 for a 1.3 mm crack and 0.073 for 3.1 mm. Returns the residual RMS over the signal's RMS
 /// about its mean, and the largest per-mesh-period residual RMS over the median one (the cracked
-/// tooth's period stands out; white noise spreads evenly). `period_samples` is fs / f_mesh. Both
-/// are 0 when the window holds fewer than three mesh periods.
+/// tooth's period stands out; white noise spreads evenly), each period's residual power read
+/// above a floor 50 dB below the window's ([`RESIDUAL_FLOOR`]; a residual wholly below it reads
+/// 1). `period_samples` is fs / f_mesh. Both are 0 when the window holds fewer than three mesh
+/// periods.
 ///
 /// Cost: a Goertzel pass over the window for the projections, the Gram matrix in closed form
 /// (Dirichlet sums), a Cholesky solve of at most 2 H + 1 = 81 unknowns and a Clenshaw pass for
@@ -571,8 +573,19 @@ fn residual_with_factor(
     per_period.sort_by(f64::total_cmp);
     let median = per_period[per_period.len() / 2];
     let peak = per_period[per_period.len() - 1];
-    (ratio(residual, signal).sqrt(), ratio(peak, median).sqrt())
+    let floor = RESIDUAL_FLOOR * signal / nf;
+    (
+        ratio(residual, signal).sqrt(),
+        ratio(peak + floor, median + floor).sqrt(),
+    )
 }
+
+/// Power per sample, relative to the window's, that every mesh period's residual is read
+/// above (-50 dB): the floor of any real acquisition chain and plant, so the peak-to-median
+/// ratio weighs residuals that stand out of it. Without it the ratio of a clean healthy record
+/// read the shape of a residual 64 dB down (what is left of the average at a few speeds: at
+/// 25.01 Hz a 14-fold peak where a 1.3 mm crack reads 17), and such records were called cracked.
+const RESIDUAL_FLOOR: f64 = 1e-5;
 
 /// Harmonics of the mesh period `2 pi / w` that [`mesh_synchronous_residual`] fits in a window of
 /// `n` samples: every one below Nyquist, kept two resolution bins away from it (there the cos
@@ -886,9 +899,11 @@ mod tests {
             .collect();
         per.sort_by(f64::total_cmp);
         let energy: f64 = residual.iter().map(|r| r * r).sum();
+        // Each period's power read above a floor 50 dB below the window's.
+        let floor = 1e-5 * signal / n as f64;
         (
             (energy / signal).sqrt(),
-            (per[per.len() - 1] / per[per.len() / 2]).sqrt(),
+            ((per[per.len() - 1] + floor) / (per[per.len() / 2] + floor)).sqrt(),
         )
     }
 

@@ -33,7 +33,9 @@ use rustfft::num_complex::Complex;
 
 use super::noise_floor::NoiseReader;
 use super::spectrum::{with_planner, PaddedSpectrum};
-use super::synchronous::{synchronous_part_in_place, SynchronousFit, MAX_HARMONIC_FRACTION};
+use super::synchronous::{
+    synchronous_part_to_mesh_in_place, SynchronousFit, MAX_HARMONIC_FRACTION,
+};
 
 /// Revolutions at each end of a tracked record left out of its average, and filled with the
 /// average. There the phase is least sure (the mesh-line band's kernel spans about two
@@ -406,7 +408,7 @@ pub fn tracked_synchronous_part_with(
     let edge = ((EDGE_REVOLUTIONS * period).ceil() as usize).min(n / 4);
     let interior = &mut resampled[edge..n - edge];
     let angle_domain = noise.map(|read| (read, interior.to_vec()));
-    let mut fit = synchronous_part_in_place(interior, period)?;
+    let mut fit = synchronous_part_to_mesh_in_place(interior, period, teeth)?;
     if let Some((read, original)) = angle_domain {
         read(&mut fit, &original, interior);
     }

@@ -13,7 +13,8 @@
 //!
 //! The fit: `x[t] ~ sum over k in -K..=K of c_k exp(i k w t)` with `w = 2 pi / P`, `P` samples
 //! per revolution, harmonics up to 0.45 of the sample rate (above it the anti-alias filter of
-//! any DAQ has removed the content). Its normal equations `G c = b` have a Hermitian Toeplitz
+//! any DAQ has removed the content; the extractor ends them at the last mesh order below it,
+//! [`synchronous_part_to_mesh_in_place`]). Its normal equations `G c = b` have a Hermitian Toeplitz
 //! Gram matrix `G[j][l] = D(l - j)`, `D` the Dirichlet sum, which is diagonally dominant once the
 //! record holds a few revolutions; conjugate gradients solve it in a few dozen iterations.
 //! Cost per channel of a 1 s record at 20 kHz and 30 Hz (K = 300): two passes of K rotations
@@ -57,13 +58,32 @@ pub struct SynchronousFit {
 /// leaves `x` unchanged when the record holds fewer than [`MIN_REVOLUTIONS`] revolutions or the
 /// period is not usable.
 pub fn synchronous_part_in_place(x: &mut [f64], period_samples: f64) -> Option<SynchronousFit> {
+    synchronous_part_to_mesh_in_place(x, period_samples, 1)
+}
+
+/// [`synchronous_part_in_place`] with the fit ending at the highest harmonic of `teeth` (the
+/// mesh order) below [`MAX_HARMONIC_FRACTION`] of the rate, not at the shaft order nearest it.
+///
+/// A mesh line just above a cut that falls between mesh orders is not fitted, and over a record
+/// of finite length it leaks into the shaft orders just below the cut. Those are not mesh orders,
+/// so the mesh-synchronous residual (`features::indicators`) reads them as a modulation once per
+/// revolution, as it reads a crack: a clean healthy window sent alone at 31.9 Hz kept a residual
+/// 40 dB below the signal, three quarters of it at 0.44-0.46 fs, where a 1.3 mm crack's is about
+/// 34 dB down, and a clean 1 s record at 25.01 Hz one 70 dB down shaped the same way. Ending at a
+/// mesh order puts the nearest line not fitted `teeth` orders above the fit. `teeth` 1 is the
+/// plain fit; a mesh line above the cut leaves the plain fit too.
+pub fn synchronous_part_to_mesh_in_place(
+    x: &mut [f64],
+    period_samples: f64,
+    teeth: u32,
+) -> Option<SynchronousFit> {
     let n = x.len();
     if !(period_samples.is_finite() && period_samples > 4.0)
         || (n as f64) < MIN_REVOLUTIONS * period_samples
     {
         return None;
     }
-    let harmonics = ((MAX_HARMONIC_FRACTION * period_samples).floor() as usize).max(1);
+    let harmonics = fitted_harmonics(period_samples, teeth);
     let mut plan = FitPlan::take(period_samples, n, harmonics);
     let b = plan.chirp.harmonic_projections(x);
     // The Gram matrix's diagonal is D(0) = n.
@@ -91,6 +111,18 @@ pub fn synchronous_part_in_place(x: &mut [f64], period_samples: f64) -> Option<S
         noise_power: residual / (n as f64 - kept).max(1.0) * kept / n as f64,
         asynchronous_fraction: if energy > 0.0 { residual / energy } else { 0.0 },
     })
+}
+
+/// Shaft harmonics the synchronous fit keeps: every one below [`MAX_HARMONIC_FRACTION`] of the
+/// rate, down to the last multiple of `teeth` among them when there is one (see
+/// [`synchronous_part_to_mesh_in_place`]).
+pub fn fitted_harmonics(period_samples: f64, teeth: u32) -> usize {
+    let below_cut = ((MAX_HARMONIC_FRACTION * period_samples).floor() as usize).max(1);
+    let teeth = (teeth as usize).max(1);
+    match below_cut / teeth * teeth {
+        0 => below_cut,
+        mesh => mesh,
+    }
 }
 
 /// What the fit of a record of `n` samples at one period needs before it reads the record: the

@@ -267,6 +267,12 @@ pub struct SelectionConfig {
     pub patience: usize,
     /// Smallest gain in cross-validated accuracy that counts as an improvement.
     pub min_gain: f64,
+    /// Features kept instead of selected, by the names the training report gives them
+    /// (`gear_y.ind.tsa_excess`); empty: forward selection picks them. The C x gamma grid still
+    /// runs again on them. For a recipe whose features were settled on more runs than one
+    /// selection sees (one step's gain of 0.2 % in cross-validation is 2 or 3 of its windows).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub features: Vec<String>,
 }
 
 impl Default for SelectionConfig {
@@ -278,6 +284,7 @@ impl Default for SelectionConfig {
             candidates: 30,
             patience: 2,
             min_gain: 0.002,
+            features: Vec::new(),
         }
     }
 }
@@ -1249,6 +1256,11 @@ impl TrainingConfig {
                     "selection.min_gain",
                     format!("{} is outside [0, 1)", sel.min_gain),
                 );
+            }
+            for (i, f) in sel.features.iter().enumerate() {
+                if f.trim().is_empty() || sel.features[..i].contains(f) {
+                    return bad("selection.features", format!("`{f}` is empty or repeated"));
+                }
             }
         }
         Ok(())

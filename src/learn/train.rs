@@ -284,6 +284,9 @@ fn select_features(
             path: Vec::new(),
         });
     }
+    if !config.selection.features.is_empty() {
+        return pinned_features(&config.selection.features, dataset);
+    }
     let splits = group_k_fold(
         &problem.groups,
         &problem.labels,
@@ -316,6 +319,31 @@ fn select_features(
     Ok(Selection {
         selected: outcome.selected,
         path,
+    })
+}
+
+/// The recipe's own features (`selection.features`), found among the dataset's.
+fn pinned_features(names: &[String], dataset: &Dataset) -> Result<Selection, LearnError> {
+    let selected = names
+        .iter()
+        .map(|name| {
+            dataset
+                .feature_names
+                .iter()
+                .position(|f| f == name)
+                .ok_or_else(|| {
+                    LearnError::Config(format!(
+                        "`selection.features`: `{name}` is not among this recipe's {} features \
+                         (e.g. `{}`)",
+                        dataset.feature_names.len(),
+                        dataset.feature_names.first().map_or("", String::as_str)
+                    ))
+                })
+        })
+        .collect::<Result<_, _>>()?;
+    Ok(Selection {
+        selected,
+        path: Vec::new(),
     })
 }
 

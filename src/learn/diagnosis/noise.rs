@@ -55,8 +55,9 @@ pub struct ChannelSnr {
 
 /// A channel's SNR from its synchronous fit (`None` if it was not averaged).
 ///
-/// The fit keeps 2 K + 1 of the record's n = R P degrees of freedom, K = 0.45 P to within one
-/// (P the revolution in samples), so 0.9 / R of them.
+/// The fit keeps 2 K + 1 of the record's n = R P degrees of freedom, K = 0.45 P to within the
+/// tooth count (P the revolution in samples; the fit ends at a mesh order), so about 0.9 / R of
+/// them: at most 7 % too many at 25-35 Hz, a few tenths of a dB on a window sent alone.
 pub fn channel_snr(noise: &ChannelNoise) -> Option<ChannelSnr> {
     let a = noise.asynchronous_fraction;
     let kept = 2.0 * MAX_HARMONIC_FRACTION / noise.revolutions;
