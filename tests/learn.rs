@@ -501,9 +501,11 @@ fn the_diagnose_command_prints_what_the_library_answers() {
 
 #[test]
 fn clean_healthy_windows_sent_alone_near_32_hz_read_healthy() {
-    // A model retrained with `tsa_peak` read above a 50 dB floor (4d0c3cf, not shipped) took the
-    // gear sensor's energy ratio as an eighth feature, whose single clean healthy windows read
-    // far from training here, and called every one of them cracked.
+    // At 31.9 Hz the 15th mesh line lies just above the plain average's cut (0.45 fs) and leaks
+    // into the shaft orders below it; a single window (1.6 revolutions) keeps that leak. A
+    // model trained with `tsa_peak` read above a 50 dB floor on the plain average (4d0c3cf, not
+    // shipped) called every one of these windows cracked (docs/evaluation.md, section 8, **Why,
+    // and the fix**).
     let model = gearbox_diag::learn::default_model();
     let mut config = model.payload().training.config.clone();
     config.seed = 7_000_001;
@@ -541,10 +543,10 @@ fn clean_healthy_windows_sent_alone_near_32_hz_read_healthy() {
 
 #[test]
 fn clean_healthy_records_just_above_the_lowest_trained_speed_read_healthy() {
-    // At 25.01-25.05 Hz the average of a clean healthy record keeps a residual 64 dB below the
-    // signal, peaked once per revolution; read as a bare peak-to-median ratio it looked like a
-    // 1.3 mm crack: the model trained so called 3 of these 5 records cracked and some windows
-    // of the other two.
+    // At 25.01-25.05 Hz the 19th mesh line lies just above the plain average's cut, and its
+    // leak below the cut left a clean healthy record a residual 64-70 dB down, peaked once per
+    // revolution; read as a bare peak-to-median ratio it looked like a 1.3 mm crack: the model
+    // before 2026-12-25 called the record at 25.01 Hz cracked, every window.
     let model = gearbox_diag::learn::default_model();
     let mut config = model.payload().training.config.clone();
     config.seed = 7_200_001;

@@ -67,11 +67,11 @@ pub fn synchronous_part_in_place(x: &mut [f64], period_samples: f64) -> Option<S
 /// A mesh line just above a cut that falls between mesh orders is not fitted, and over a record
 /// of finite length it leaks into the shaft orders just below the cut. Those are not mesh orders,
 /// so the mesh-synchronous residual (`features::indicators`) reads them as a modulation once per
-/// revolution, as it reads a crack: a clean healthy window sent alone at 31.9 Hz kept a residual
-/// 40 dB below the signal, three quarters of it at 0.44-0.46 fs, where a 1.3 mm crack's is about
-/// 34 dB down, and a clean 1 s record at 25.01 Hz one 70 dB down shaped the same way. Ending at a
-/// mesh order puts the nearest line not fitted `teeth` orders above the fit. `teeth` 1 is the
-/// plain fit; a mesh line above the cut leaves the plain fit too.
+/// revolution, as it reads a crack: clean healthy windows sent alone at 31.9 Hz (the 15th mesh
+/// line 3 orders above the cut) and a clean 1 s record at 25.01 Hz (the 19th, 2 above) were
+/// called cracked so (docs/evaluation.md, section 8). Ending at a mesh order puts the nearest
+/// line not fitted `teeth` orders above the fit (`tests/features.rs` measures the leak on a
+/// window). `teeth` 1 is the plain fit; a mesh line above the cut leaves the plain fit too.
 pub fn synchronous_part_to_mesh_in_place(
     x: &mut [f64],
     period_samples: f64,
