@@ -509,7 +509,7 @@ impl GearIndicatorEngine {
 /// 0.020 for a 1.3 mm crack and 0.073 for 3.1 mm. Returns the residual RMS over the signal's RMS
 /// about its mean, and the largest per-mesh-period residual RMS over the median one (the cracked
 /// tooth's period stands out; white noise spreads evenly), each period's residual power read
-/// above a floor 50 dB below the window's ([`RESIDUAL_FLOOR`]; a residual wholly below it reads
+/// above a floor 50 dB below the window's (`RESIDUAL_FLOOR`; a residual wholly below it reads
 /// 1). `period_samples` is fs / f_mesh. Both are 0 when the window holds fewer than three mesh
 /// periods.
 ///
@@ -583,8 +583,10 @@ fn residual_with_factor(
 /// Power per sample, relative to the window's, that every mesh period's residual is read
 /// above (-50 dB): the floor of any real acquisition chain and plant, so the peak-to-median
 /// ratio weighs residuals that stand out of it. Without it the ratio of a clean healthy record
-/// read the shape of a residual 64 dB down (what is left of the average at a few speeds: at
-/// 25.01 Hz a 14-fold peak where a 1.3 mm crack reads 17), and such records were called cracked.
+/// read the shape of a residual 64 dB down (at 25.01 Hz a 14-fold peak where a 1.3 mm crack
+/// reads 17: the leak of a mesh line past the plain average's cut, which
+/// [`crate::features::synchronous::synchronous_part_to_mesh_in_place`] now avoids), and such
+/// records were called cracked.
 const RESIDUAL_FLOOR: f64 = 1e-5;
 
 /// Harmonics of the mesh period `2 pi / w` that [`mesh_synchronous_residual`] fits in a window of
