@@ -499,16 +499,15 @@ fn the_diagnose_command_prints_what_the_library_answers() {
     assert_eq!(String::from_utf8_lossy(&out.stderr).lines().count(), 1);
 }
 
-#[test]
-fn clean_healthy_windows_sent_alone_near_32_hz_read_healthy() {
-    // At 31.9 Hz the 15th mesh line lies just above the plain average's cut (0.45 fs) and leaks
-    // into the shaft orders below it; a single window (1.6 revolutions) keeps that leak. A
-    // model trained with `tsa_peak` read above a 50 dB floor on the plain average (4d0c3cf, not
-    // shipped) called every one of these windows cracked (docs/evaluation.md, section 8, **Why,
-    // and the fix**).
-    let model = gearbox_diag::learn::default_model();
+/// Clean healthy 1 s requests of the default model's recipe at each of `speeds`: the first
+/// healthy run that `seed` plans, at constant speed.
+fn clean_healthy_requests(
+    model: &DiagnosisModel,
+    seed: u64,
+    speeds: &[f64],
+) -> Vec<(f64, DiagnoseRequest)> {
     let mut config = model.payload().training.config.clone();
-    config.seed = 7_000_001;
+    config.seed = seed;
     config.record_s = 1.0;
     config.variation.record_s_cycle.clear();
     config.variation.snr_db.clear();
@@ -517,13 +516,29 @@ fn clean_healthy_windows_sent_alone_near_32_hz_read_healthy() {
         .into_iter()
         .find(|r| r.crack_depth_mm == 0.0)
         .unwrap();
+    speeds
+        .iter()
+        .map(|&speed_hz| {
+            let mut run = healthy.clone();
+            run.operating_point.input_speed_hz = speed_hz;
+            run.snr_db = None;
+            run.windows_alone = false;
+            (speed_hz, request(model, &config, &run))
+        })
+        .collect()
+}
+
+#[test]
+fn clean_healthy_windows_sent_alone_near_32_hz_read_healthy() {
+    // At 31.9 Hz the 15th mesh line lies just above the plain average's cut (0.45 fs) and leaks
+    // into the shaft orders below it; a single window (1.6 revolutions) keeps that leak. A
+    // model trained with `tsa_peak` read above a 50 dB floor on the plain average (4d0c3cf, not
+    // shipped) called every one of these windows cracked (docs/evaluation.md, section 8, **Why,
+    // and the fix**).
+    let model = gearbox_diag::learn::default_model();
     let n = model.input_contract().window_samples;
-    for speed_hz in [31.9, 32.0, 32.03, 32.06] {
-        let mut run = healthy.clone();
-        run.operating_point.input_speed_hz = speed_hz;
-        run.snr_db = None;
-        run.windows_alone = false;
-        let record = request(&model, &config, &run);
+    for (speed_hz, record) in clean_healthy_requests(&model, 7_000_001, &[31.9, 32.0, 32.03, 32.06])
+    {
         let windows = record.channels[0].samples.len() / n;
         let cracked = (0..windows)
             .filter(|w| {
@@ -544,26 +559,13 @@ fn clean_healthy_windows_sent_alone_near_32_hz_read_healthy() {
 #[test]
 fn clean_healthy_records_just_above_the_lowest_trained_speed_read_healthy() {
     // At 25.01-25.05 Hz the 19th mesh line lies just above the plain average's cut, and its
-    // leak below the cut left a clean healthy record a residual 64-70 dB down, peaked once per
+    // leak below the cut left a clean healthy record a residual 64 dB down, peaked once per
     // revolution; read as a bare peak-to-median ratio it looked like a 1.3 mm crack: the model
     // before 2026-12-25 called the record at 25.01 Hz cracked, every window.
     let model = gearbox_diag::learn::default_model();
-    let mut config = model.payload().training.config.clone();
-    config.seed = 7_200_001;
-    config.record_s = 1.0;
-    config.variation.record_s_cycle.clear();
-    config.variation.snr_db.clear();
-    config.variation.speed_drift = [0.0, 0.0];
-    let healthy = plan_runs(&config)
-        .into_iter()
-        .find(|r| r.crack_depth_mm == 0.0)
-        .unwrap();
-    for speed_hz in [25.01, 25.02, 25.03, 25.05, 25.22] {
-        let mut run = healthy.clone();
-        run.operating_point.input_speed_hz = speed_hz;
-        run.snr_db = None;
-        run.windows_alone = false;
-        let response = model.diagnose(&request(&model, &config, &run)).unwrap();
+    let speeds = [25.01, 25.02, 25.03, 25.05, 25.22];
+    for (speed_hz, record) in clean_healthy_requests(&model, 7_200_001, &speeds) {
+        let response = model.diagnose(&record).unwrap();
         let wrong = response
             .windows
             .iter()
