@@ -31,13 +31,9 @@ mod reference {
             return None;
         }
         let w = TAU / period_samples;
-        let below_cut = ((MAX_HARMONIC_FRACTION * period_samples).floor() as usize).max(1);
-        let teeth = teeth as usize;
-        let harmonics = if below_cut >= teeth {
-            below_cut - below_cut % teeth
-        } else {
-            below_cut
-        };
+        // The harmonic count is the library's rule (tests/features.rs checks it); what this
+        // reference stands for is the fit by rotating phasors.
+        let harmonics = synchronous::fitted_harmonics(period_samples, teeth);
         let b = harmonic_projections(x, w, harmonics);
         let dirichlet = dirichlet_sums(n, w, 2 * harmonics);
         let c = solve_toeplitz_cg(&dirichlet, &b, harmonics);

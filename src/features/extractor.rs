@@ -474,8 +474,8 @@ impl FeatureExtractor {
         sample_rate_hz: f64,
         shaft_speed_hz: f64,
     ) -> Option<(SynchronousFit, f64)> {
+        let teeth = self.config.pinion_teeth;
         if self.config.synchronous_method == SynchronousMethod::OrderTracking {
-            let teeth = self.config.pinion_teeth;
             let noise = self.config.noise_estimate.reader(true);
             if let Some(t) =
                 tracked_synchronous_part_with(x, sample_rate_hz, shaft_speed_hz, teeth, noise)
@@ -485,7 +485,6 @@ impl FeatureExtractor {
         }
         let noise = self.config.noise_estimate.reader(false);
         let original = noise.map(|read| (read, x.to_vec()));
-        let teeth = self.config.pinion_teeth;
         let mut fit = synchronous_part_to_mesh_in_place(x, sample_rate_hz / shaft_speed_hz, teeth)?;
         if let Some((read, original)) = original {
             read(&mut fit, &original, x);

@@ -268,8 +268,8 @@ pub struct SelectionConfig {
     /// Smallest gain in cross-validated accuracy that counts as an improvement.
     pub min_gain: f64,
     /// Features kept instead of selected, by the names the training report gives them
-    /// (`gear_y.ind.tsa_excess`); empty: forward selection picks them. The C x gamma grid still
-    /// runs again on them. For a recipe whose features were settled on more runs than one
+    /// (`gear_y.ind.tsa_excess`); empty: forward selection picks them. Read only with `enabled`
+    /// (off keeps every candidate). The C x gamma grid still runs again on them. For a recipe whose features were settled on more runs than one
     /// selection sees (one step's gain of 0.2 % in cross-validation is 2 or 3 of its windows).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub features: Vec<String>,
