@@ -9,7 +9,7 @@ use gearbox_diag::learn::score::predict_rows;
 use gearbox_diag::learn::train::{fit_model, StageTimings};
 use gearbox_diag::learn::{
     group_k_fold, train, ClassSpec, DiagnoseBody, DiagnoseError, DiagnoseReply, DiagnoseRequest,
-    DiagnosisModel, LearnError, Stage, TrainingConfig,
+    DiagnosisModel, LearnError, Stage, TrainingConfig, Verdict,
 };
 use gearbox_diag::learn::{Dataset, RunSpec};
 use ndarray::Array2;
@@ -506,6 +506,18 @@ fn clean_healthy_requests(
     seed: u64,
     speeds: &[f64],
 ) -> Vec<(f64, DiagnoseRequest)> {
+    requests_at(model, seed, 0.0, None, speeds)
+}
+
+/// [`clean_healthy_requests`] for the recipe's class of `crack_depth_mm`, with white noise at
+/// `snr_db` if given.
+fn requests_at(
+    model: &DiagnosisModel,
+    seed: u64,
+    crack_depth_mm: f64,
+    snr_db: Option<f64>,
+    speeds: &[f64],
+) -> Vec<(f64, DiagnoseRequest)> {
     let mut config = model.payload().training.config.clone();
     config.seed = seed;
     config.record_s = 1.0;
@@ -514,18 +526,84 @@ fn clean_healthy_requests(
     config.variation.speed_drift = [0.0, 0.0];
     let healthy = plan_runs(&config)
         .into_iter()
-        .find(|r| r.crack_depth_mm == 0.0)
+        .find(|r| r.crack_depth_mm == crack_depth_mm)
         .unwrap();
     speeds
         .iter()
         .map(|&speed_hz| {
             let mut run = healthy.clone();
             run.operating_point.input_speed_hz = speed_hz;
-            run.snr_db = None;
+            run.snr_db = snr_db;
             run.windows_alone = false;
             (speed_hz, request(model, &config, &run))
         })
         .collect()
+}
+
+/// `request` with a tone of `share_db` of each channel's power (about its mean) at `tone_hz`
+/// added, as mains hum or another machine's line adds one.
+fn with_tone(mut request: DiagnoseRequest, tone_hz: f64, share_db: f64) -> DiagnoseRequest {
+    let fs = request.sample_rate_hz.unwrap();
+    for channel in &mut request.channels {
+        let x = &mut channel.samples;
+        let mean = x.iter().sum::<f64>() / x.len() as f64;
+        let power = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / x.len() as f64;
+        let amplitude = (2.0 * power * 10f64.powf(share_db / 10.0)).sqrt();
+        for (t, v) in x.iter_mut().enumerate() {
+            *v += amplitude * (std::f64::consts::TAU * tone_hz * t as f64 / fs).sin();
+        }
+    }
+    request
+}
+
+#[test]
+fn mains_hum_does_not_hide_a_crack_and_strong_hum_is_warned() {
+    // The default model reads the noise with the residual's lines capped: a tone the average
+    // removes is not taken for noise the average kept, which with the in-band level hid 1.3 mm
+    // cracks at -20 dB (docs/evaluation.md, "A tone in the record"). From -15 dB the verdict
+    // carries a warning that names the tone: at -10 dB its leak into the average turns clean
+    // healthy records cracked.
+    let model = gearbox_diag::learn::default_model();
+    let tone_warning = |r: &DiagnoseRequest| {
+        let response = model.diagnose(r).unwrap();
+        let warned = response
+            .warnings
+            .iter()
+            .find(|w| w.contains("steady tone"))
+            .cloned();
+        (response.verdict, warned)
+    };
+    // At 10 dB, where the tone raised the in-band level by a seventh: the December 25 model
+    // missed every one of these cracks at 31.3 Hz.
+    for (speed_hz, record) in requests_at(&model, 7_000_003, 1.3, Some(10.0), &[27.0, 31.3]) {
+        let (verdict, _) = tone_warning(&record);
+        assert_eq!(
+            verdict,
+            Verdict::Cracked,
+            "1.3 mm at 10 dB, {speed_hz} Hz, no tone"
+        );
+        for hz in [50.0, 1234.5] {
+            let (verdict, warned) = tone_warning(&with_tone(record.clone(), hz, -20.0));
+            assert_eq!(
+                verdict,
+                Verdict::Cracked,
+                "{speed_hz} Hz, a {hz} Hz tone at -20 dB"
+            );
+            assert_eq!(warned, None, "{hz} Hz at -20 dB");
+        }
+    }
+    for (speed_hz, record) in clean_healthy_requests(&model, 7_000_003, &[27.0, 31.3]) {
+        let (verdict, warned) = tone_warning(&record);
+        assert_eq!(
+            (verdict, warned),
+            (Verdict::Healthy, None),
+            "{speed_hz} Hz, no tone"
+        );
+        let (_, warned) = tone_warning(&with_tone(record, 50.0, -10.0));
+        let warned = warned.unwrap_or_else(|| panic!("{speed_hz} Hz: hum at -10 dB not warned"));
+        assert!(warned.contains("near 50 Hz"), "{warned}");
+        assert!(warned.contains("% of its power"), "{warned}");
+    }
 }
 
 #[test]

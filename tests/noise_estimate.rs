@@ -3,7 +3,9 @@
 //! it as noise, while the default residual estimate does; on white noise the two agree. Noise
 //! rolled off above 0.4 of the rate (as a DAQ's anti-alias filter leaves a sensor's) is denser
 //! in the fitted band than its power spread to the Nyquist frequency: the in-band estimate
-//! reads it there, and reads white noise as the residual does.
+//! reads it there, and reads white noise as the residual does. The in-band level with its
+//! lines capped reads every record without lines as the in-band level does, bit for bit, and a
+//! tone as the floor beneath it.
 
 use std::f64::consts::TAU;
 
@@ -113,6 +115,32 @@ fn the_in_band_level_reads_white_noise_as_the_residual_and_filtered_noise_where_
 }
 
 #[test]
+fn capping_the_lines_changes_nothing_without_them_and_leaves_a_tone_out() {
+    let in_band = |x: &[f64]| noise_of(NoiseEstimate::InBand, x).residual_noise_power;
+    let capped = |x: &[f64]| noise_of(NoiseEstimate::InBandLinesCapped, x).residual_noise_power;
+    for x in [record(0.2, 0.0, 9), filtered_record(0.2, 10)] {
+        assert_eq!(capped(&x).to_bits(), in_band(&x).to_bits());
+    }
+    // The tone of `a_tone_raises_the_residual_estimate_but_not_the_floor`, 50 times the noise's
+    // power.
+    let quiet = record(0.05, 0.0, 2);
+    let loud = record(0.05, 0.05 * 100f64.sqrt(), 2);
+    let rise = in_band(&loud) / in_band(&quiet);
+    assert!(rise > 20.0, "the in-band level counts the tone: {rise}");
+    let rise = capped(&loud) / capped(&quiet);
+    assert!(
+        rise > 1.0 && rise < 1.1,
+        "capped, a few bins beside it count: {rise}"
+    );
+    // The asynchronous share is the fit's, a measured share: the tone is in it.
+    let (a, b) = (
+        noise_of(NoiseEstimate::InBand, &loud),
+        noise_of(NoiseEstimate::InBandLinesCapped, &loud),
+    );
+    assert_eq!(a.asynchronous_fraction, b.asynchronous_fraction);
+}
+
+#[test]
 fn the_averaged_record_is_the_same_whichever_estimate_is_read() {
     let x = record(0.05, 0.3, 3);
     let averaged = |estimate| {
@@ -137,6 +165,7 @@ fn the_averaged_record_is_the_same_whichever_estimate_is_read() {
     assert_ne!(plain, x, "the record was averaged");
     assert_eq!(plain, floor);
     assert_eq!(plain, averaged(NoiseEstimate::InBand));
+    assert_eq!(plain, averaged(NoiseEstimate::InBandLinesCapped));
 }
 
 #[test]
@@ -157,10 +186,12 @@ fn the_floor_without_the_plain_fit_and_the_in_band_level_without_an_average_are_
         };
         assert!(err.contains("noise_estimate"), "{err}");
         // The in-band level reads an order-tracked residual too; it needs an average.
-        let in_band = FeatureConfig {
-            noise_estimate: NoiseEstimate::InBand,
-            ..config.clone()
-        };
-        assert_eq!(in_band.build().is_ok(), synchronous_average);
+        for noise_estimate in [NoiseEstimate::InBand, NoiseEstimate::InBandLinesCapped] {
+            let in_band = FeatureConfig {
+                noise_estimate,
+                ..config.clone()
+            };
+            assert_eq!(in_band.build().is_ok(), synchronous_average);
+        }
     }
 }

@@ -53,6 +53,7 @@ mod reference {
             harmonics,
             noise_power: residual / (n as f64 - kept).max(1.0) * kept / n as f64,
             asynchronous_fraction: if energy > 0.0 { residual / energy } else { 0.0 },
+            strongest_line: None,
         })
     }
 
@@ -525,6 +526,7 @@ fn reference_windows(
                     revolutions: fit.revolutions,
                     asynchronous_fraction: fit.asynchronous_fraction,
                     residual_noise_power: fit.noise_power * outside_mesh,
+                    strongest_line: fit.strongest_line,
                 }
             })
             .collect()

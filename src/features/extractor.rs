@@ -29,13 +29,14 @@ use super::indicators::{
 };
 use super::kde::{BandwidthRule, KdeEstimator, KdeEvaluator, KdeScratch};
 use super::legendre::LegendreProjection;
-use super::noise_floor::{broadband_noise, in_band_noise, NoiseReader};
+use super::noise_floor::{broadband_noise, in_band_capped_noise, in_band_noise, NoiseReader};
 use super::order_tracking::tracked_synchronous_part_with;
 use super::phase_space::PhaseSpaceMethod;
 use super::spectrum::PaddedSpectrum;
 use super::statistics::{Statistic, Statistics};
 use super::synchronous::{
-    refine_shaft_speed, refine_shaft_speed_in, synchronous_part_to_mesh_in_place, SynchronousFit,
+    refine_shaft_speed, refine_shaft_speed_in, synchronous_part_to_mesh_in_place, ResidualLine,
+    SynchronousFit,
 };
 use super::window::{FeatureError, SampleRate, Window};
 
@@ -162,7 +163,7 @@ pub struct FeatureConfig {
     /// How the noise-aware indicators estimate the noise the average leaves (default
     /// `residual`, what the shipped models were trained with; `broadband_floor` is blind to
     /// tones, `in_band` reads noise rolled off by an anti-alias filter where the average meets
-    /// it, see [`super::noise_floor`]).
+    /// it, `in_band_lines_capped` likewise but blind to tones, see [`super::noise_floor`]).
     #[serde(skip_serializing_if = "NoiseEstimate::is_residual")]
     pub noise_estimate: NoiseEstimate,
 }
@@ -184,6 +185,11 @@ pub enum NoiseEstimate {
     /// noise rolled off by a DAQ's anti-alias filter is read where the average meets it. An
     /// order-tracked record reads it over its angle-domain residual.
     InBand,
+    /// The in-band level with the residual's lines capped
+    /// ([`super::noise_floor::in_band_capped_noise`]): white noise reads as `in_band`, a tone
+    /// that is no shaft harmonic (which the average removes) as a few bins of the floor beneath
+    /// it.
+    InBandLinesCapped,
 }
 
 impl NoiseEstimate {
@@ -199,6 +205,7 @@ impl NoiseEstimate {
             NoiseEstimate::Residual => None,
             NoiseEstimate::BroadbandFloor => (!tracked).then_some(broadband_noise as NoiseReader),
             NoiseEstimate::InBand => Some(in_band_noise),
+            NoiseEstimate::InBandLinesCapped => Some(in_band_capped_noise),
         }
     }
 }
@@ -270,10 +277,14 @@ impl FeatureConfig {
                 "broadband_floor needs synchronous_average = true with the harmonic_fit method",
             ));
         }
-        if self.noise_estimate == NoiseEstimate::InBand && !self.synchronous_average {
+        let in_band = matches!(
+            self.noise_estimate,
+            NoiseEstimate::InBand | NoiseEstimate::InBandLinesCapped
+        );
+        if in_band && !self.synchronous_average {
             return Err(FeatureError::config(
                 "noise_estimate",
-                "in_band needs synchronous_average = true",
+                "in_band and in_band_lines_capped need synchronous_average = true",
             ));
         }
         self.phase_space.check()?;
@@ -326,6 +337,9 @@ pub struct ChannelNoise {
     /// Power per sample of the noise left in the averaged record outside the mesh harmonics,
     /// i.e. the noise's expected share of a window's mesh-synchronous residual.
     pub residual_noise_power: f64,
+    /// The strongest narrow line the noise reader capped, if it caps lines
+    /// ([`NoiseEstimate::InBandLinesCapped`]): a steady tone that is no shaft harmonic.
+    pub strongest_line: Option<ResidualLine>,
 }
 
 /// Names of [`noise_aware`]'s features, in order.
@@ -462,6 +476,7 @@ impl FeatureExtractor {
                     revolutions: fit.revolutions,
                     asynchronous_fraction: fit.asynchronous_fraction,
                     residual_noise_power: fit.noise_power * outside_mesh,
+                    strongest_line: fit.strongest_line,
                 })
             })
             .collect()

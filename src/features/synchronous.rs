@@ -50,6 +50,20 @@ pub struct SynchronousFit {
     /// It assumes the asynchronous part is white noise (true of sensor noise; a plant's other
     /// shafts add to it, which makes the estimate conservative).
     pub noise_power: f64,
+    /// The strongest narrow line of what the fit left, where a noise reader that caps lines
+    /// found one ([`super::noise_floor::in_band_capped_noise`]); `None` from the fit itself.
+    pub strongest_line: Option<ResidualLine>,
+}
+
+/// A narrow line in what the synchronous fit left: a steady tone that is no shaft harmonic
+/// (mains hum, another machine), which the average removes but which leaks into it when strong.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ResidualLine {
+    /// Its frequency as a fraction of the sample rate, to the noise reader's spectral bin
+    /// (about 20 Hz at 20 kHz on a 1 s record).
+    pub frequency_fraction: f64,
+    /// Its power above the floor beneath it, over the channel's power about its mean.
+    pub share: f64,
 }
 
 /// Replaces `x` by its revolution-synchronous part (see the module docs).
@@ -110,6 +124,7 @@ pub fn synchronous_part_to_mesh_in_place(
         harmonics,
         noise_power: residual / (n as f64 - kept).max(1.0) * kept / n as f64,
         asynchronous_fraction: if energy > 0.0 { residual / energy } else { 0.0 },
+        strongest_line: None,
     })
 }
 

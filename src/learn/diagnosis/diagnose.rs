@@ -21,6 +21,7 @@ use super::response::{Anomaly, DiagnoseReply, DiagnoseResponse, Timing, Verdict,
 use super::response::{SpeedDrift, SpeedSource};
 use super::rules::{combine_windows, decide_class, median};
 use super::speed::{averaged_speed_hz, ChosenSpeed};
+use super::tone::tone_warning;
 use crate::features::synchronous::MAX_SPEED_CORRECTION;
 use crate::features::ChannelNoise;
 use crate::features::{ExtractScratch, SampleRate, Window};
@@ -117,6 +118,7 @@ impl DiagnosisModel {
         let mut warnings = record.warnings;
         let snr = record_snr(&noise);
         warnings.extend(snr.as_ref().and_then(noisy_record_warning));
+        warnings.extend(rate.hz().and_then(|fs| tone_warning(names, &noise, fs)));
         if let Some(threshold) = self.healthy_only().map(|h| h.summary.threshold) {
             let scores: Vec<f64> = features
                 .iter()

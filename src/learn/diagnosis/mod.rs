@@ -14,6 +14,7 @@
 //!   mesh lines or from a tachometer channel;
 //! - [`noise`]: the record's noise level from its synchronous average, and the warning a noisy
 //!   record's verdict carries;
+//! - [`tone`]: the warning a record with a strong steady tone (mains hum) earns;
 //! - [`rules`]: the verdict rule and the combination of windows, which training and evaluation
 //!   score with too;
 //! - [`response`]: the answer, with the [`Verdict`] of the record and of each window.
@@ -30,6 +31,7 @@ pub mod response;
 pub mod rules;
 pub mod samples;
 pub mod speed;
+pub mod tone;
 
 pub use contract::{ContractChannel, InputContract, MAX_SAMPLES_PER_CHANNEL};
 pub use request::{ChannelRecord, DiagnoseBody, DiagnoseError, DiagnoseRequest, MAX_BATCH_RECORDS};
