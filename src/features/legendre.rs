@@ -48,7 +48,7 @@ pub fn legendre(n: usize, u: f64) -> f64 {
     cur
 }
 
-/// Evaluates the Legendre series sum_k coeffs[k] P_k(u).
+/// Evaluates the Legendre series `sum_k coeffs[k] P_k(u)`.
 pub fn legendre_series(coeffs: &[f64], u: f64) -> f64 {
     let (mut prev, mut cur) = (0.0, 1.0);
     let mut sum = 0.0;

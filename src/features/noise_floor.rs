@@ -50,8 +50,8 @@ const NEIGHBOURHOOD_BINS: usize = 16;
 
 /// The white-noise variance per sample that would give `residual`'s Welch spectrum its median
 /// level over the bins up to `max_frequency_fraction` of the sample rate (Hann segments of a
-/// quarter of the record, at most [`MAX_SEGMENT_SAMPLES`], overlapping by half). `None` for a
-/// record whose quarter is shorter than [`MIN_SEGMENT_SAMPLES`] (under 128 samples).
+/// quarter of the record, at most `MAX_SEGMENT_SAMPLES`, overlapping by half). `None` for a
+/// record whose quarter is shorter than `MIN_SEGMENT_SAMPLES` (under 128 samples).
 ///
 /// Normalised so that white noise of variance s^2 reads s^2 (up to the median's bias, under
 /// 3 % for two dozen segments and under 1 % for a 1 s record's 38).
@@ -70,7 +70,7 @@ pub fn in_band_variance(residual: &[f64], max_frequency_fraction: f64) -> Option
 }
 
 /// [`in_band_variance`] with each bin counted at most [`LINE_CAP`] times the median of the bins
-/// within [`NEIGHBOURHOOD_BINS`] of it: the same bits when no bin stands that high.
+/// within `NEIGHBOURHOOD_BINS` of it: the same bits when no bin stands that high.
 pub fn in_band_capped_variance(residual: &[f64], max_frequency_fraction: f64) -> Option<f64> {
     in_band_capped(residual, max_frequency_fraction).map(|(variance, _)| variance)
 }
@@ -365,7 +365,10 @@ mod tests {
                 sorted.sort_by(f64::total_cmp);
                 let median = sorted[sorted.len() / 2];
                 let top = sorted[sorted.len() - 1];
-                assert!(top < 0.75 * LINE_CAP * median, "n {n}, seed {seed}: {top} / {median}");
+                assert!(
+                    top < 0.75 * LINE_CAP * median,
+                    "n {n}, seed {seed}: {top} / {median}"
+                );
             }
         }
     }

@@ -126,7 +126,7 @@ fn kernel() -> &'static [f64] {
 /// The band-limited value of `x` at fractional sample position `t` (windowed sinc, 64 taps).
 ///
 /// Beyond the record's ends the end samples are repeated, so the first and last
-/// [`HALF_TAPS`] samples carry an edge error; inside, the error for a sine up to 0.4 of the
+/// `HALF_TAPS` samples carry an edge error; inside, the error for a sine up to 0.4 of the
 /// rate is about 1e-4 of its amplitude (tested).
 pub fn interpolate(x: &[f64], t: f64) -> f64 {
     let n = x.len();
@@ -209,7 +209,7 @@ pub fn track_shaft_phase(
 
 /// A first phase estimate (revolutions per sample) from short segments: in each (two
 /// revolutions, half overlapping), the speed whose mesh harmonics hold the most power
-/// ([`segment_speed`]); the speeds are joined linearly between segment centres and integrated.
+/// (`segment_speed`); the speeds are joined linearly between segment centres and integrated.
 /// It gets the drift to about 1e-4 of the speed, which puts every mesh line of the first
 /// resampled record inside its +-0.5 order band.
 pub fn coarse_phase(x: &[f64], sample_rate_hz: f64, shaft_speed_hz: f64, teeth: u32) -> Vec<f64> {

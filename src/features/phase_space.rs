@@ -374,7 +374,7 @@ pub fn differentiate(x: &[f64], dt: f64, out: &mut [f64]) {
     }
 }
 
-/// Second derivative of `x` into `out`: (x[i+1] - 2 x[i] + x[i-1]) / dt^2 inside, second-order
+/// Second derivative of `x` into `out`: `(x[i+1] - 2 x[i] + x[i-1]) / dt^2` inside, second-order
 /// one-sided (2, -5, 4, -1) stencils at the ends.
 ///
 /// # Panics

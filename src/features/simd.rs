@@ -16,7 +16,7 @@ thread_local! {
     static PORTABLE_ONLY: Cell<bool> = const { Cell::new(false) };
 }
 
-/// Runs `f` with the kernels of [`avx_dispatch!`] taking their baseline copy on this thread
+/// Runs `f` with the kernels of `avx_dispatch!` taking their baseline copy on this thread
 /// (to compare the two copies).
 pub fn portable_only<R>(f: impl FnOnce() -> R) -> R {
     /// Restores the thread's setting, also when `f` panics.

@@ -5,7 +5,7 @@
 //! endpoint); unknown fields are rejected, so a typo is an error and not a silently ignored
 //! setting. The defaults are the shipped recipe itself: `models/default.toml` is compiled in
 //! and [`TrainingConfig::default`] parses it, so the file and the code cannot differ (a field
-//! a text leaves out is taken from it; inside a section, from that section's own `Default`). [`TrainingConfig::validate`] checks the whole
+//! a text leaves out is taken from it; inside a section, from that section's own `Default`). `TrainingConfig::validate` checks the whole
 //! configuration once; everything downstream trusts it.
 
 use std::collections::BTreeMap;

@@ -1,14 +1,14 @@
 //! Training from labelled recordings: a manifest of measured CSV files in, a [`Dataset`] out.
 //!
 //! The other source of a dataset beside the simulator ([`super::scenario`]); everything after
-//! the dataset is the same code ([`fit_model`]: Fisher candidates, the C x gamma grid by group
+//! the dataset is the same code ([`fit_model`](crate::learn::train::fit_model): Fisher candidates, the C x gamma grid by group
 //! k-fold, forward selection, Platt scaling, the held-out quality gate). Here:
 //!
 //! 1. `reading`: every manifest entry is parsed ([`crate::recordings`], errors name file and
 //!    line) and its columns mapped;
 //! 2. `features`: each recording is cut into non-overlapping windows of
 //!    [`RecordingsSource::window_samples`] samples (the tail is dropped) and every window goes
-//!    through the same [`FeatureExtractor`](crate::features::FeatureExtractor) as simulated data;
+//!    through the same [`FeatureExtractor`] as simulated data;
 //! 3. the runs of the dataset are the recordings and its cross-validation groups are the
 //!    manifest `group`s (a recording without one is its own group), so one load never sits in
 //!    both the training and the test side of a fold; the held-out groups
@@ -76,7 +76,7 @@ pub fn read_recordings(
         .collect()
 }
 
-/// The dataset of a set of recordings, and the configuration [`fit_model`] is to use with it
+/// The dataset of a set of recordings, and the configuration [`fit_model`](crate::learn::train::fit_model) is to use with it
 /// (classes from the labels, the depth regressor off unless every fault has a depth).
 pub fn recorded_dataset(
     config: &TrainingConfig,

@@ -1,7 +1,7 @@
 //! Training a healthy-only model (issue 16): the healthy training windows in, a scorer, its
 //! alarm threshold and the rates it reached out.
 //!
-//! Stages, after the dataset is extracted as for a classifier ([`super::train`]):
+//! Stages, after the dataset is extracted as for a classifier ([`super::train`](mod@super::train)):
 //! 1. `selection`: the columns [`HealthyOnlyConfig::features`] names, on every channel;
 //! 2. `grid_search` (here: calibration): out-of-fold scores of the healthy training windows,
 //!    folds by run or recording group, each fold's scorer and median/MAD standardiser fitted

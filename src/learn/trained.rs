@@ -1,5 +1,5 @@
 //! What a training produces, whichever learner made it: the model with its report
-//! ([`TrainOutcome`]), the report's parts, and the pieces both learners ([`super::train`] for
+//! ([`TrainOutcome`]), the report's parts, and the pieces both learners ([`super::train`](mod@super::train) for
 //! classifiers, [`super::train_healthy`] for healthy-only models) finish a model with.
 
 use serde::{Deserialize, Serialize};

@@ -260,7 +260,7 @@ const TRIM_THRESHOLD_BYTES: i32 = 8 * 1024 * 1024;
 /// diagnosis frees a few hundred kilobytes of buffers per record: every request then shrank
 /// its worker's arena and faulted the pages back in on the next one (page faults and TLB
 /// shootdowns were a fifth of the server's time under window load). With 8 MiB the arenas keep
-/// their working set; the trim after a burst of large bodies ([`release_free_memory`]) still
+/// their working set; the trim after a burst of large bodies (`release_free_memory`) still
 /// returns everything free. The build before this setting, under `scripts/load-bench` with and
 /// without `GLIBC_TUNABLES=glibc.malloc.trim_threshold=8388608`: 1,704 -> 2,887 windows/s and
 /// 180 -> 234 records/s (docs/api.md).

@@ -56,7 +56,7 @@ pub enum UploadError {
     /// Two `manifest` parts.
     #[error("two parts are named `manifest`; send one")]
     TwoManifests,
-    /// A manifest part over [`MAX_MANIFEST_BYTES`].
+    /// A manifest part over `MAX_MANIFEST_BYTES`.
     #[error("the manifest part exceeds {MAX_MANIFEST_BYTES} bytes")]
     ManifestTooLarge,
     /// A manifest part that is not text.

@@ -63,7 +63,7 @@ pub struct DiagnoseRequest {
 
 /// The body of `POST /diagnose`: one record, or `{"records": [...]}`.
 ///
-/// Parsed in one pass through [`RawBody`], which knows every field of both shapes, so unknown
+/// Parsed in one pass through `RawBody`, which knows every field of both shapes, so unknown
 /// fields are rejected and a body that mixes the shapes gets a message saying so.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged, try_from = "RawBody")]

@@ -42,7 +42,7 @@ impl PartialEq<&str> for Verdict {
     }
 }
 
-/// The answer to a [`DiagnoseBody`]: one response, or `{"results": [...]}` in record order.
+/// The answer to a [`DiagnoseBody`](super::DiagnoseBody): one response, or `{"results": [...]}` in record order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum DiagnoseReply {
