@@ -557,12 +557,12 @@ fn with_tone(mut request: DiagnoseRequest, tone_hz: f64, share_db: f64) -> Diagn
 }
 
 #[test]
-fn mains_hum_does_not_hide_a_crack_and_strong_hum_is_warned() {
+fn mains_hum_neither_hides_a_crack_nor_makes_one_and_strong_hum_is_warned() {
     // The default model reads the noise with the residual's lines capped: a tone the average
     // removes is not taken for noise the average kept, which with the in-band level hid 1.3 mm
-    // cracks at -20 dB (docs/evaluation.md, "A tone in the record"). From -15 dB the verdict
-    // carries a warning that names the tone: at -10 dB its leak into the average turns clean
-    // healthy records cracked.
+    // cracks at -20 dB (docs/evaluation.md, "A tone in the record"); and a strong tone is taken
+    // out before the average, whose leak into it at -10 dB turned clean healthy records cracked.
+    // From -15 dB the verdict carries a warning that names the tone.
     let model = gearbox_diag::learn::default_model();
     let tone_warning = |r: &DiagnoseRequest| {
         let response = model.diagnose(r).unwrap();
@@ -573,8 +573,8 @@ fn mains_hum_does_not_hide_a_crack_and_strong_hum_is_warned() {
             .cloned();
         (response.verdict, warned)
     };
-    // At 10 dB, where the tone raised the in-band level by a seventh: the December 25 model
-    // missed every one of these cracks at 31.3 Hz.
+    // At 10 dB, where the tone raised the in-band level by a seventh: the morning's model of
+    // December 25 missed the crack at 27 Hz.
     for (speed_hz, record) in requests_at(&model, 7_000_003, 1.3, Some(10.0), &[27.0, 31.3]) {
         let (verdict, _) = tone_warning(&record);
         assert_eq!(
@@ -592,6 +592,8 @@ fn mains_hum_does_not_hide_a_crack_and_strong_hum_is_warned() {
             assert_eq!(warned, None, "{hz} Hz at -20 dB");
         }
     }
+    // Clean, where the leak of hum at -10 dB is all the residual holds: the model before tones
+    // were taken out called these cracked (healthy 0.46 at 31.3 Hz).
     for (speed_hz, record) in clean_healthy_requests(&model, 7_000_003, &[27.0, 31.3]) {
         let (verdict, warned) = tone_warning(&record);
         assert_eq!(
@@ -599,10 +601,16 @@ fn mains_hum_does_not_hide_a_crack_and_strong_hum_is_warned() {
             (Verdict::Healthy, None),
             "{speed_hz} Hz, no tone"
         );
-        let (_, warned) = tone_warning(&with_tone(record, 50.0, -10.0));
+        let (verdict, warned) = tone_warning(&with_tone(record, 50.0, -10.0));
+        assert_eq!(
+            verdict,
+            Verdict::Healthy,
+            "{speed_hz} Hz with hum at -10 dB"
+        );
         let warned = warned.unwrap_or_else(|| panic!("{speed_hz} Hz: hum at -10 dB not warned"));
         assert!(warned.contains("near 50 Hz"), "{warned}");
         assert!(warned.contains("% of its power"), "{warned}");
+        assert!(warned.contains("taken out"), "{warned}");
     }
 }
 

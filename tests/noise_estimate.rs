@@ -127,17 +127,82 @@ fn capping_the_lines_changes_nothing_without_them_and_leaves_a_tone_out() {
     let loud = record(0.05, 0.05 * 100f64.sqrt(), 2);
     let rise = in_band(&loud) / in_band(&quiet);
     assert!(rise > 20.0, "the in-band level counts the tone: {rise}");
+    // Capped, and then taken out before the average (it holds 13 % of the channel's power, over
+    // the removal share): the noise reads as without it.
     let rise = capped(&loud) / capped(&quiet);
+    assert!((rise - 1.0).abs() < 0.05, "capped and taken out: {rise}");
+    // The asynchronous share is the fit's, a measured share: the tone is in it until it is
+    // taken out.
+    let share = |estimate, x: &[f64]| noise_of(estimate, x).asynchronous_fraction;
+    let with_tone = share(NoiseEstimate::InBand, &loud);
     assert!(
-        rise > 1.0 && rise < 1.1,
-        "capped, a few bins beside it count: {rise}"
+        with_tone > 10.0 * share(NoiseEstimate::InBand, &quiet),
+        "{with_tone}"
     );
-    // The asynchronous share is the fit's, a measured share: the tone is in it.
-    let (a, b) = (
-        noise_of(NoiseEstimate::InBand, &loud),
-        noise_of(NoiseEstimate::InBandLinesCapped, &loud),
+    let ratio = share(NoiseEstimate::InBandLinesCapped, &loud)
+        / share(NoiseEstimate::InBandLinesCapped, &quiet);
+    assert!((ratio - 1.0).abs() < 0.05, "{ratio}");
+}
+
+/// The average of `x` (one channel at [`SHAFT_HZ`]) and what was found, with `estimate`.
+fn average_of(estimate: NoiseEstimate, x: &[f64]) -> (Vec<f64>, ChannelNoise) {
+    let config = FeatureConfig {
+        synchronous_average: true,
+        noise_estimate: estimate,
+        ..FeatureConfig::default()
+    };
+    let mut channels = vec![x.to_vec()];
+    let rate = SampleRate::from_option(Some(FS)).unwrap();
+    let noise = config
+        .build()
+        .unwrap()
+        .prepare_record(&mut channels, rate, Some(SHAFT_HZ))
+        .unwrap()[0];
+    (channels.remove(0), noise)
+}
+
+#[test]
+fn a_strong_tone_is_taken_out_before_the_average_and_a_weak_one_left() {
+    // Hum at 50 Hz, 0.4 order from the second shaft harmonic at 31.3 Hz, with 30 times the
+    // noise's power: over 31 revolutions it leaks into the orders beside it.
+    let quiet = record(0.02, 0.0, 4);
+    let hum = |amplitude: f64| -> Vec<f64> {
+        quiet
+            .iter()
+            .enumerate()
+            .map(|(t, v)| v + amplitude * (TAU * 50.0 * t as f64 / FS + 0.4).sin())
+            .collect()
+    };
+    let loud = hum(0.02 * 60f64.sqrt());
+    let distance = |a: &[f64], b: &[f64]| {
+        a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>() / a.len() as f64
+    };
+    let (reference, _) = average_of(NoiseEstimate::InBandLinesCapped, &quiet);
+    let (kept, _) = average_of(NoiseEstimate::InBand, &loud);
+    let (taken_out, noise) = average_of(NoiseEstimate::InBandLinesCapped, &loud);
+    let (leak, left) = (
+        distance(&kept, &reference),
+        distance(&taken_out, &reference),
     );
-    assert_eq!(a.asynchronous_fraction, b.asynchronous_fraction);
+    assert!(leak > 1e-6, "the tone leaks into the plain average: {leak}");
+    assert!(
+        left < leak / 100.0,
+        "taken out, a hundredth of the leak is left: {left} vs {leak}"
+    );
+    let line = noise.strongest_line.expect("the tone is named");
+    assert!(line.removed);
+    assert!(
+        (line.frequency_fraction * FS - 50.0).abs() < 2.0,
+        "{line:?}"
+    );
+    // The tone's share of the channel's power: its 0.012 against the signal's 0.8 (40 harmonics
+    // falling as 1 / k, amplitude 1).
+    assert!(line.share > 0.01 && line.share < 0.02, "{line:?}");
+    // The same tone a hundred times weaker (under the removal share): left in, and the average
+    // hardly moved by it.
+    let (faint, noise) = average_of(NoiseEstimate::InBandLinesCapped, &hum(0.002 * 6f64.sqrt()));
+    assert!(noise.strongest_line.is_none_or(|l| !l.removed), "{noise:?}");
+    assert!(distance(&faint, &reference) < leak / 100.0);
 }
 
 #[test]
@@ -165,7 +230,9 @@ fn the_averaged_record_is_the_same_whichever_estimate_is_read() {
     assert_ne!(plain, x, "the record was averaged");
     assert_eq!(plain, floor);
     assert_eq!(plain, averaged(NoiseEstimate::InBand));
-    assert_eq!(plain, averaged(NoiseEstimate::InBandLinesCapped));
+    // With the lines capped, a tone this strong (5 % of the power) is taken out before the
+    // average (`a_strong_tone_is_taken_out_before_the_average_and_a_weak_one_left`).
+    assert_ne!(plain, averaged(NoiseEstimate::InBandLinesCapped));
 }
 
 #[test]

@@ -38,6 +38,7 @@ use super::synchronous::{
     refine_shaft_speed, refine_shaft_speed_in, synchronous_part_to_mesh_in_place, ResidualLine,
     SynchronousFit,
 };
+use super::tones::remove_tones;
 use super::window::{FeatureError, SampleRate, Window};
 
 /// Which feature sets the extractor produces.
@@ -188,7 +189,8 @@ pub enum NoiseEstimate {
     /// The in-band level with the residual's lines capped
     /// ([`super::noise_floor::in_band_capped_noise`]): white noise reads as `in_band`, a tone
     /// that is no shaft harmonic (which the average removes) as a few bins of the floor beneath
-    /// it.
+    /// it; a strong tone is also taken out of the record before the plain fit's average
+    /// ([`super::tones`]).
     InBandLinesCapped,
 }
 
@@ -500,9 +502,13 @@ impl FeatureExtractor {
         }
         let noise = self.config.noise_estimate.reader(false);
         let original = noise.map(|read| (read, x.to_vec()));
-        let mut fit = synchronous_part_to_mesh_in_place(x, sample_rate_hz / shaft_speed_hz, teeth)?;
-        if let Some((read, original)) = original {
+        let period = sample_rate_hz / shaft_speed_hz;
+        let mut fit = synchronous_part_to_mesh_in_place(x, period, teeth)?;
+        if let Some((read, mut original)) = original {
             read(&mut fit, &original, x);
+            if self.config.noise_estimate == NoiseEstimate::InBandLinesCapped {
+                fit = remove_tones(x, &mut original, fit, period, teeth, read);
+            }
         }
         Some((fit, shaft_speed_hz))
     }

@@ -19,6 +19,8 @@
 //!   from the mesh lines, the record resampled at uniform shaft angle.
 //! - [`noise_floor`]: the broadband level of the average's residual, blind to its tones (an
 //!   optional noise estimate for the noise-aware indicators).
+//! - [`tones`]: strong steady tones that are no shaft harmonic, found among the residual's
+//!   lines, taken out of a record before its average.
 //! - [`indicators`]: FM0, FM4, NA4, energy ratio and sideband level.
 //! - [`simd`]: the hot kernels' AVX copies, picked at run time (the same bits as the baseline).
 //! - [`extractor`]: [`FeatureConfig`] -> [`FeatureExtractor`], one window in, one named
@@ -36,6 +38,7 @@ pub mod spectrum;
 pub mod speed;
 pub mod statistics;
 pub mod synchronous;
+pub mod tones;
 pub mod window;
 
 pub use extractor::{

@@ -236,6 +236,7 @@ pub fn in_band_capped_noise(fit: &mut SynchronousFit, original: &[f64], averaged
         .map(|(frequency_fraction, line_power)| ResidualLine {
             frequency_fraction,
             share: line_power / power,
+            removed: false,
         });
 }
 
@@ -271,6 +272,11 @@ fn residual_level(
 ) -> Option<f64> {
     let residual: Vec<f64> = original.iter().zip(averaged).map(|(x, s)| x - s).collect();
     read(&residual, MAX_HARMONIC_FRACTION)
+}
+
+/// The width of one bin of the Welch spectrum read from `n` samples, as a fraction of the rate.
+pub fn welch_bin_fraction(n: usize) -> f64 {
+    1.0 / prev_power_of_two(n / 4).clamp(MIN_SEGMENT_SAMPLES, MAX_SEGMENT_SAMPLES) as f64
 }
 
 fn prev_power_of_two(n: usize) -> usize {

@@ -64,6 +64,8 @@ pub struct ResidualLine {
     pub frequency_fraction: f64,
     /// Its power above the floor beneath it, over the channel's power about its mean.
     pub share: f64,
+    /// Whether it was taken out of the record before the average ([`super::tones`]).
+    pub removed: bool,
 }
 
 /// Replaces `x` by its revolution-synchronous part (see the module docs).

@@ -2,21 +2,21 @@
 //!
 //! A tone that is no harmonic of the pinion shaft (mains hum, another machine's line) averages
 //! out over the revolutions, and a model whose noise reader caps the residual's lines
-//! (`features.noise_estimate = "in_band_lines_capped"`) does not take it for noise. But over a
-//! record of finite length a strong tone still leaks into the shaft orders beside it, which are
-//! not mesh orders, and reads as a modulation once per revolution, as a crack does: simulated
-//! clean healthy records at 31.3 Hz with 50 Hz hum at -10 dB of each channel's power were called
-//! cracked (3 of 3, `scripts/sensor-glitches`), while at -20 dB every record was answered
-//! rightly. The verdict is still given, with this warning from [`TONE_WARNING_SHARE`] of a
-//! channel's power on.
+//! (`features.noise_estimate = "in_band_lines_capped"`) does not take it for noise. Over a
+//! record of finite length a strong tone still leaks into the shaft orders beside it, which
+//! read as a crack's modulation (clean healthy records at 31.3 Hz with 50 Hz hum at -10 dB of
+//! each channel's power were called cracked, `scripts/sensor-glitches`), so such a model takes
+//! it out of the record before the average ([`crate::features::tones`]). The verdict then
+//! stands, but a plant wants to know its sensor chain picks up hum: from [`TONE_WARNING_SHARE`]
+//! of a channel's power on, the response says which channel, the tone's frequency and its share.
 
 use crate::features::ChannelNoise;
 
 use super::noise::MIN_JUDGED_REVOLUTIONS;
 
 /// Share of a channel's power in one steady tone from which the verdict is warned: -15 dB,
-/// between the -20 dB tones every record was answered rightly with and the -10 dB hum that
-/// turned clean healthy records cracked.
+/// between the -20 dB tones every record was answered rightly with even before tones were taken
+/// out and the -10 dB hum that then turned clean healthy records cracked.
 pub const TONE_WARNING_SHARE: f64 = 0.03;
 
 /// The warning for the strongest tone of the record's channels (`names` in the order of
@@ -35,11 +35,16 @@ pub fn tone_warning(
         .filter_map(|(name, n)| Some((name, n.strongest_line?)))
         .filter(|(_, line)| line.share >= TONE_WARNING_SHARE)
         .max_by(|a, b| a.1.share.total_cmp(&b.1.share))?;
+    let what = if line.removed {
+        "it was taken out of the record before the average, as well as a tone can be"
+    } else {
+        "the average removes most of it, but a tone this strong leaks into it and can read as \
+         damage"
+    };
     Some(format!(
         "channel `{name}` holds a steady tone near {:.0} Hz that is no harmonic of the pinion \
-         shaft, with {:.1} % of its power (mains hum, another machine): the average removes most \
-         of it, but a tone this strong leaks into it and can read as damage; keep it out of the \
-         signal (cabling, grounding, a notch filter in the DAQ) and measure again",
+         shaft, with {:.1} % of its power (mains hum, another machine): {what}; keep it out of \
+         the signal (cabling, grounding, a notch filter in the DAQ) for a firmer verdict",
         line.frequency_fraction * sample_rate_hz,
         100.0 * line.share
     ))
@@ -56,6 +61,7 @@ mod tests {
             strongest_line: line.map(|(frequency_fraction, share)| ResidualLine {
                 frequency_fraction,
                 share,
+                removed: true,
             }),
             ..ChannelNoise::default()
         }
@@ -72,6 +78,7 @@ mod tests {
         assert!(warning.contains("`gear_y`"), "{warning}");
         assert!(warning.contains("near 1234 Hz"), "{warning}");
         assert!(warning.contains("9.1 %"), "{warning}");
+        assert!(warning.contains("taken out"), "{warning}");
     }
 
     #[test]
