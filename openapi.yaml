@@ -748,7 +748,7 @@ components:
         warnings:
           type: array
           items: {type: string}
-          description: 'Why the verdict may be less sure than its probabilities say, in words: the speed corrected or drifting, spikes, features outside the training range, a noisy record (starts `the record is noisy:`, below 22.5 dB SNR after averaging, 4 revolutions or more), channels ignored. Left out when there are none.'
+          description: 'Why the verdict may be less sure than its probabilities say, in words: the speed corrected or drifting, spikes, features outside the training range, a noisy record (starts `the record is noisy:`, below 22.5 dB SNR after averaging, 4 revolutions or more), a steady tone that is no shaft harmonic with 3 % of a channel''s power or more, taken out before the average (starts `channel `NAME` holds a steady tone near`; models that read the noise with lines capped, the default''s), channels ignored. Left out when there are none.'
         snr_db:
           type: number
           minimum: -60
