@@ -32,7 +32,7 @@ pub const MAX_TONES: usize = 4;
 pub const MIN_TONE_REVOLUTIONS: f64 = 4.0;
 
 /// Zero padding of the transform a tone's frequency is first read from.
-const PADDING: usize = 4;
+const PADDING: usize = 2;
 
 /// Takes the strong tones out of a channel averaged by `fit`: `averaged` its synchronous part,
 /// `original` the channel before the fit (both replaced by the channel without the tones and its
@@ -85,7 +85,8 @@ pub fn remove_tones(
 /// The frequency, as a fraction of the rate, of the strongest line of `residual` within
 /// `halfwidth` of `guess`: the largest bin of its transform zero-padded `PADDING` times, then
 /// the peak of its spectrum between that bin's neighbours (golden-section search; the main lobe
-/// of a record of n samples is 2 / n wide, eight padded bins).
+/// of a record of n samples is 2 / n wide, at least four padded bins, so the search stays on
+/// it).
 pub fn refine_tone(residual: &[f64], guess: f64, halfwidth: f64) -> f64 {
     let n = residual.len();
     let size = n.next_power_of_two() * PADDING;
@@ -109,8 +110,9 @@ pub fn refine_tone(residual: &[f64], guess: f64, halfwidth: f64) -> f64 {
     let ratio = (5f64.sqrt() - 1.0) / 2.0;
     let (mut c, mut d) = (b - ratio * (b - a), a + ratio * (b - a));
     let (mut pc, mut pd) = (power(c), power(d));
-    // Each step keeps 0.618 of the interval: 30 steps bring two padded bins to 1e-6 of one.
-    for _ in 0..30 {
+    // Each step keeps 0.618 of the interval: 20 steps bring two padded bins to 1e-4 of one
+    // (3e-5 Hz on a 1 s record at 20 kHz).
+    for _ in 0..20 {
         if pc > pd {
             b = d;
             (d, pd) = (c, pc);
