@@ -573,8 +573,8 @@ fn mains_hum_neither_hides_a_crack_nor_makes_one_and_strong_hum_is_warned() {
             .cloned();
         (response.verdict, warned)
     };
-    // At 10 dB, where the tone raised the in-band level by a seventh: the morning's model of
-    // December 25 missed the crack at 27 Hz.
+    // At 10 dB, where a tone at -20 dB holds a tenth of the noise's power and the in-band level
+    // counted it as noise: the morning's model of December 25 missed the crack at 27 Hz.
     for (speed_hz, record) in requests_at(&model, 7_000_003, 1.3, Some(10.0), &[27.0, 31.3]) {
         let (verdict, _) = tone_warning(&record);
         assert_eq!(
