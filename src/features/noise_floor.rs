@@ -22,8 +22,8 @@
 //! [`LINE_CAP`] times the median of its neighbourhood: no bin of white noise stands that high,
 //! so white noise (filtered or not) reads exactly the in-band level, while a tone, which the
 //! average removes, counts as a few bins of the floor beneath it rather than as noise the
-//! average kept (a tone at -10 dB of a channel's power at 10 dB raised the in-band level 2.3
-//! times).
+//! average kept (a tone at -10 dB of a channel's power holds as much as the noise of a 10 dB
+//! record, so the in-band level counted it as twice the noise).
 
 use std::f64::consts::TAU;
 
