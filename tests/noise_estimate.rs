@@ -35,17 +35,7 @@ fn record(sigma: f64, tone: f64, seed: u64) -> Vec<f64> {
 }
 
 fn noise_of(estimate: NoiseEstimate, x: &[f64]) -> ChannelNoise {
-    let config = FeatureConfig {
-        synchronous_average: true,
-        noise_estimate: estimate,
-        ..FeatureConfig::default()
-    };
-    let extractor = config.build().unwrap();
-    let mut channels = vec![x.to_vec()];
-    let rate = SampleRate::from_option(Some(FS)).unwrap();
-    extractor
-        .prepare_record(&mut channels, rate, Some(SHAFT_HZ))
-        .unwrap()[0]
+    average_of(estimate, x).1
 }
 
 #[test]
@@ -208,21 +198,7 @@ fn a_strong_tone_is_taken_out_before_the_average_and_a_weak_one_left() {
 #[test]
 fn the_averaged_record_is_the_same_whichever_estimate_is_read() {
     let x = record(0.05, 0.3, 3);
-    let averaged = |estimate| {
-        let config = FeatureConfig {
-            synchronous_average: true,
-            noise_estimate: estimate,
-            ..FeatureConfig::default()
-        };
-        let mut channels = vec![x.clone()];
-        let rate = SampleRate::from_option(Some(FS)).unwrap();
-        config
-            .build()
-            .unwrap()
-            .prepare_record(&mut channels, rate, Some(SHAFT_HZ))
-            .unwrap();
-        channels.remove(0)
-    };
+    let averaged = |estimate| average_of(estimate, &x).0;
     let (plain, floor) = (
         averaged(NoiseEstimate::Residual),
         averaged(NoiseEstimate::BroadbandFloor),
