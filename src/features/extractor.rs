@@ -200,6 +200,12 @@ impl NoiseEstimate {
         *self == NoiseEstimate::Residual
     }
 
+    /// Whether a strong tone found among the residual's lines is taken out before the plain
+    /// fit's average ([`super::tones`]): only a reader that caps lines finds them.
+    pub fn takes_out_tones(self) -> bool {
+        self == NoiseEstimate::InBandLinesCapped
+    }
+
     /// What reads the noise into a fit in place of its residual estimate (`None`: the fit's
     /// own); `tracked` for an order-tracked record, which the broadband floor does not read.
     pub fn reader(self, tracked: bool) -> Option<NoiseReader> {
@@ -506,7 +512,7 @@ impl FeatureExtractor {
         let mut fit = synchronous_part_to_mesh_in_place(x, period, teeth)?;
         if let Some((read, mut original)) = original {
             read(&mut fit, &original, x);
-            if self.config.noise_estimate == NoiseEstimate::InBandLinesCapped {
+            if self.config.noise_estimate.takes_out_tones() {
                 fit = remove_tones(x, &mut original, fit, period, teeth, read);
             }
         }

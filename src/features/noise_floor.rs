@@ -224,20 +224,21 @@ pub fn in_band_capped_noise(fit: &mut SynchronousFit, original: &[f64], averaged
         line = found;
         Some(variance)
     });
-    let n = original.len() as f64;
-    let mean = original.iter().sum::<f64>() / n;
-    let power = original
-        .iter()
-        .map(|v| (v - mean) * (v - mean))
-        .sum::<f64>()
-        / n;
-    fit.strongest_line = line
-        .filter(|_| power > 0.0)
-        .map(|(frequency_fraction, line_power)| ResidualLine {
+    // The channel's power is read only for a line found (most records hold none).
+    fit.strongest_line = line.and_then(|(frequency_fraction, line_power)| {
+        let n = original.len() as f64;
+        let mean = original.iter().sum::<f64>() / n;
+        let power = original
+            .iter()
+            .map(|v| (v - mean) * (v - mean))
+            .sum::<f64>()
+            / n;
+        (power > 0.0).then_some(ResidualLine {
             frequency_fraction,
             share: line_power / power,
             removed: false,
-        });
+        })
+    });
 }
 
 /// The in-band noise power from the residual's level as `read` gives it.

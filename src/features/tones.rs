@@ -6,8 +6,8 @@
 //! revolution, as it reads a crack (clean healthy records with 50 Hz hum at -10 dB of each
 //! channel's power were called cracked, `scripts/sensor-glitches`). A model whose noise reader
 //! caps the residual's lines finds such a tone as the strongest capped line
-//! ([`super::synchronous::ResidualLine`]); here its frequency is refined on the residual (a
-//! zero-padded transform, then the peak of its spectrum between the transform's bins), the tone
+//! ([`super::synchronous::ResidualLine`]); here its frequency is refined on the residual (its
+//! padded spectrum, then the peak of its spectrum between that one's bins), the tone
 //! fitted by least squares and subtracted from the record, and the record averaged again. A
 //! simulated record holds no line that strong (its own lines hold under 1e-4 of a channel's
 //! power, white noise none above the cap), so training records, and a model trained on them,
@@ -18,7 +18,7 @@ use std::f64::consts::TAU;
 use rustfft::num_complex::Complex;
 
 use super::noise_floor::{welch_bin_fraction, NoiseReader};
-use super::spectrum::with_planner;
+use super::spectrum::PaddedSpectrum;
 use super::synchronous::{synchronous_part_to_mesh_in_place, SynchronousFit};
 
 /// Share of a channel's power from which its residual's strongest line is taken out: -23 dB.
@@ -30,9 +30,6 @@ pub const MAX_TONES: usize = 4;
 /// Fewest revolutions of a record whose tones are taken out: a window sent alone spans too few
 /// spectral bins to tell a tone from the signal's own lines.
 pub const MIN_TONE_REVOLUTIONS: f64 = 4.0;
-
-/// Zero padding of the transform a tone's frequency is first read from.
-const PADDING: usize = 2;
 
 /// Takes the strong tones out of a channel averaged by `fit`: `averaged` its synchronous part,
 /// `original` the channel before the fit (both replaced by the channel without the tones and its
@@ -83,24 +80,17 @@ pub fn remove_tones(
 }
 
 /// The frequency, as a fraction of the rate, of the strongest line of `residual` within
-/// `halfwidth` of `guess`: the largest bin of its transform zero-padded `PADDING` times, then
-/// the peak of its spectrum between that bin's neighbours (golden-section search; the main lobe
-/// of a record of n samples is 2 / n wide, at least four padded bins, so the search stays on
-/// it).
+/// `halfwidth` of `guess`: the largest bin of its padded spectrum ([`PaddedSpectrum`], the speed
+/// stages' own: Hann-windowed, zero-padded at least 4 times), then the peak of its plain
+/// spectrum between that bin's neighbours (golden-section search; the main lobe of a record of
+/// n samples is 2 / n wide, at least eight padded bins, so the search stays on it).
 pub fn refine_tone(residual: &[f64], guess: f64, halfwidth: f64) -> f64 {
-    let n = residual.len();
-    let size = n.next_power_of_two() * PADDING;
-    let mut buffer: Vec<Complex<f64>> = residual
-        .iter()
-        .map(|&v| Complex::new(v, 0.0))
-        .chain(std::iter::repeat(Complex::new(0.0, 0.0)))
-        .take(size)
-        .collect();
-    with_planner(|p| p.plan_fft_forward(size)).process(&mut buffer);
+    let spectrum = PaddedSpectrum::of(residual);
+    let size = spectrum.size;
     let to_bin = |f: f64| (f * size as f64).round().clamp(1.0, (size / 2 - 1) as f64) as usize;
     let (low, high) = (to_bin(guess - halfwidth), to_bin(guess + halfwidth));
     let peak = (low..=high.max(low))
-        .max_by(|&a, &b| buffer[a].norm_sqr().total_cmp(&buffer[b].norm_sqr()))
+        .max_by(|&a, &b| spectrum.power[a].total_cmp(&spectrum.power[b]))
         .unwrap_or(low);
     let power = |f: f64| dtft(residual, f).norm_sqr();
     let (mut a, mut b) = (
@@ -111,7 +101,7 @@ pub fn refine_tone(residual: &[f64], guess: f64, halfwidth: f64) -> f64 {
     let (mut c, mut d) = (b - ratio * (b - a), a + ratio * (b - a));
     let (mut pc, mut pd) = (power(c), power(d));
     // Each step keeps 0.618 of the interval: 20 steps bring two padded bins to 1e-4 of one
-    // (3e-5 Hz on a 1 s record at 20 kHz).
+    // (2e-5 Hz on a 1 s record at 20 kHz).
     for _ in 0..20 {
         if pc > pd {
             b = d;
