@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
+use crate::learn::diagnosis::sample_arrays;
 use crate::learn::{default_model, DiagnoseBody, DiagnosisModel};
 use crate::model_io::ModelFileIo;
 
@@ -39,7 +40,7 @@ pub fn run(args: &DiagnoseArgs) -> Result<(), String> {
             .map_err(|e| format!("cannot read {}: {e}", args.input.display()))?;
     }
     let body: DiagnoseBody =
-        serde_json::from_slice(&text).map_err(|e| format!("invalid request: {e}"))?;
+        sample_arrays::from_slice(&text).map_err(|e| format!("invalid request: {e}"))?;
     let reply = model.diagnose_body(&body).map_err(|e| e.to_string())?;
     let mut out = std::io::BufWriter::new(std::io::stdout().lock());
     let written = if args.pretty {

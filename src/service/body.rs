@@ -21,6 +21,7 @@ use tokio::time::{Instant, Sleep};
 
 use super::config::Limits;
 use super::{AppError, AppState};
+use crate::learn::diagnosis::sample_arrays;
 
 /// What a JSON route expects, in its 415.
 const JSON_EXPECTED: &str = "a JSON body (content-type: application/json)";
@@ -63,7 +64,7 @@ pub fn from_slice<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, AppError> {
     if bytes.iter().all(u8::is_ascii_whitespace) {
         return Err(AppError::EmptyBody);
     }
-    serde_json::from_slice(bytes).map_err(AppError::from_json)
+    sample_arrays::from_slice(bytes).map_err(AppError::from_json)
 }
 
 /// The bytes a body will take: its announced length, `limit_bytes` when it announces none

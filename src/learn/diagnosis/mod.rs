@@ -2,6 +2,7 @@
 //!
 //! - [`request`]: the body (one record or a batch) and [`DiagnoseError`], why one is refused;
 //! - [`samples`]: a channel's samples, a JSON array or base64 of little-endian doubles;
+//! - [`sample_arrays`]: the arrays read ahead of serde (the fast path of the body's parse);
 //! - [`contract`]: the model's [`InputContract`], checked once against a request, which comes
 //!   out as a [`PreparedRecord`](contract::PreparedRecord) (channels in order, units converted,
 //!   resampled, at least one window);
@@ -29,6 +30,7 @@ pub mod request;
 pub mod resample;
 pub mod response;
 pub mod rules;
+pub mod sample_arrays;
 pub mod samples;
 pub mod speed;
 pub mod tone;

@@ -74,6 +74,9 @@ impl<'de> Visitor<'de> for SamplesVisitor {
     }
 
     fn visit_str<E: de::Error>(self, text: &str) -> Result<Vec<f64>, E> {
+        if let Some(lifted) = super::sample_arrays::take(text) {
+            return Ok(lifted);
+        }
         from_base64(text).map_err(E::custom)
     }
 }
