@@ -664,3 +664,82 @@ fn clean_healthy_records_just_above_the_lowest_trained_speed_read_healthy() {
         );
     }
 }
+
+#[test]
+fn a_steady_tone_does_not_mislead_the_speed_read_from_the_record() {
+    // Sent without its speed, a record's speed is read from its comb of mesh lines; a tone is
+    // one line however strong: below the lowest mesh line (50 Hz), between them (1234.5 Hz,
+    // up to half the channel's power) or halfway between two (the 3/2 comb's place).
+    let model = gearbox_diag::learn::default_model();
+    for (depth_mm, snr_db, want) in [
+        (0.0, None, Verdict::Healthy),
+        (0.0, Some(10.0), Verdict::Healthy),
+        (3.1, Some(10.0), Verdict::Cracked),
+    ] {
+        for (speed_hz, record) in requests_at(&model, 7_000_005, depth_mm, snr_db, &[27.0, 31.3]) {
+            let mesh_hz = 19.0 * speed_hz;
+            for (tone_hz, share_db) in [
+                (50.0, -10.0),
+                (1234.5, -10.0),
+                (1234.5, 0.0),
+                (1.5 * mesh_hz, -10.0),
+            ] {
+                let mut toned = with_tone(record.clone(), tone_hz, share_db);
+                toned.shaft_speed_hz = None;
+                let case = format!(
+                    "{depth_mm} mm, {snr_db:?} dB, {speed_hz} Hz, {tone_hz} Hz at {share_db} dB"
+                );
+                let response = model
+                    .diagnose(&toned)
+                    .unwrap_or_else(|e| panic!("{case}: refused: {e}"));
+                let used = response.shaft_speed.unwrap();
+                assert!(
+                    (used.hz / speed_hz - 1.0).abs() < 1e-4,
+                    "{case}: read at {} Hz",
+                    used.hz
+                );
+                assert_eq!(response.verdict, want, "{case}");
+            }
+        }
+    }
+}
+
+#[test]
+fn another_machines_mesh_lines_do_not_overrule_a_given_speed_the_record_confirms() {
+    // A neighbouring gearbox 8 % slower puts a comb of lines (three, each a third of the
+    // channel's power) into a 10 dB record at 27 Hz. Around the given speed (+-10 %) that comb
+    // outscored the record's own, so the given speed "lost" to it and the record was refused
+    // as unlike the training at 24.84 Hz. The record's own lines confirm the given speed: it
+    // is kept, with a warning naming the other comb. Sent without a speed, the record is
+    // never given a wrong verdict.
+    let model = gearbox_diag::learn::default_model();
+    for (depth_mm, want) in [(0.0, Verdict::Healthy), (3.1, Verdict::Cracked)] {
+        for (speed_hz, record) in requests_at(&model, 7_000_005, depth_mm, Some(10.0), &[27.0]) {
+            let other_hz = 0.92 * 19.0 * speed_hz;
+            let mut toned = record;
+            for h in 1..=3 {
+                toned = with_tone(toned, f64::from(h) * other_hz, -3.0);
+            }
+            let response = model.diagnose(&toned).unwrap_or_else(|e| {
+                panic!("{depth_mm} mm, speed given: refused: {e}");
+            });
+            let used = response.shaft_speed.unwrap();
+            assert_eq!(used.hz, speed_hz, "{depth_mm} mm");
+            assert_eq!(response.verdict, want, "{depth_mm} mm");
+            assert!(
+                response
+                    .warnings
+                    .iter()
+                    .any(|w| w.contains("strongest comb") && w.contains("24.84")),
+                "{:?}",
+                response.warnings
+            );
+            toned.shaft_speed_hz = None;
+            if let Ok(unsent) = model.diagnose(&toned) {
+                assert_eq!(unsent.verdict, want, "{depth_mm} mm, speed omitted");
+                let read_hz = unsent.shaft_speed.unwrap().hz;
+                assert!((read_hz / speed_hz - 1.0).abs() < 1e-4, "read at {read_hz}");
+            }
+        }
+    }
+}

@@ -9,7 +9,10 @@
 //! - a **given** speed is searched around ([`SpeedPrior::Given`], +-10 %): within
 //!   [`MAX_SPEED_CORRECTION`] of the record's mesh lines it is kept and refined per channel by
 //!   the synchronous step (source `given`, or `refined` if that moved it); farther off, the
-//!   record's speed wins, with a warning naming both (source `estimated`);
+//!   record's speed wins, with a warning naming both (source `estimated`), unless the record's
+//!   lines make a comb at the given speed too, as long as the stronger one, nearly as strong
+//!   and not its shaft harmonics (another machine's mesh outscored the record's own): then the
+//!   given speed is kept, with a warning naming the other comb;
 //! - **no speed**: the model's trained range widened by 20 % is searched (source `estimated`);
 //!   a model that knows no trained range refuses (`MissingShaftSpeed`) rather than guess. When
 //!   that speed's parts drift or no comb is credible, and most parts, each searched over the
@@ -106,6 +109,17 @@ pub const MIN_DRIFT_PART_S: f64 = 0.25;
 /// At most this many parts (quarters: a sinusoid of one period per record, whatever its phase,
 /// moves between them; halves miss one whose halves balance).
 const MAX_DRIFT_PARTS: usize = 4;
+
+/// Prominence of its strongest line, relative to the winning comb's, from which a comb at a
+/// given speed stands for the record's own mesh ([`Search::comb_at_given`]): 10 dB. Another
+/// machine's mesh is a peer of the record's own; the lines a clean record holds between its
+/// mesh lines (the two shafts' harmonics, a crack's sidebands) are weaker.
+const OWN_COMB_PROMINENCE: f64 = 0.1;
+
+/// How close to a whole shaft order of the winning comb's speed a comb's mesh line may lie and
+/// still be read as the winner's shaft harmonic ([`Search::comb_at_given`]): twice the
+/// spread of two combs' speeds read to about 1e-4, at the twentieth order.
+const SHAFT_ORDER_TOLERANCE: f64 = 0.02;
 
 fn relative(a: f64, b: f64) -> f64 {
     (a / b - 1.0).abs()
@@ -454,8 +468,35 @@ impl Search<'_> {
         }
     }
 
-    /// A given speed, kept if the mesh lines confirm it, else replaced by theirs; with the
-    /// reason to doubt both if those lines are a faster or a slower shaft's
+    /// A credible comb of mesh lines within [`MAX_SPEED_CORRECTION`] of a given speed that
+    /// explains as many mesh harmonics as `winner`, the stronger comb the search found farther
+    /// off, with lines nearly as strong ([`OWN_COMB_PROMINENCE`]) and not the winner's shaft
+    /// harmonics: a neighbouring machine's gear
+    /// mesh (a few lines, each stronger than the record's own) took the search, and a plant that
+    /// sent its right speed got a refusal (tests/learn.rs, the interfering comb). A clean
+    /// record shows lines at every shaft harmonic of its speed `f`, so near a given speed a few
+    /// per cent off, at `k f / T`, they make a comb as long as the mesh comb (the given speed is
+    /// then wrong, and loses).
+    fn comb_at_given(&self, given: f64, winner: &SpeedEstimate) -> Option<SpeedEstimate> {
+        let near = SpeedPrior::Range {
+            lo_hz: given * (1.0 - MAX_SPEED_CORRECTION),
+            hi_hz: given * (1.0 + MAX_SPEED_CORRECTION),
+        };
+        self.run(near, Some(given))
+            .ok()
+            .filter(|e| relative(e.shaft_speed_hz, given) <= MAX_SPEED_CORRECTION)
+            .filter(|e| {
+                e.lines >= winner.lines && e.prominence >= OWN_COMB_PROMINENCE * winner.prominence
+            })
+            .filter(|e| {
+                let orders = f64::from(self.teeth) * e.shaft_speed_hz / winner.shaft_speed_hz;
+                (orders - orders.round()).abs() > SHAFT_ORDER_TOLERANCE
+            })
+    }
+
+    /// A given speed, kept if the mesh lines confirm it (the strongest comb near it, or else a
+    /// credible comb at it: [`Self::comb_at_given`]), else replaced by theirs; with the reason
+    /// to doubt both if those lines are a faster or a slower shaft's
     /// ([`SpeedEstimate::multiple_refusal`]).
     fn around_given(
         &self,
@@ -472,6 +513,23 @@ impl Search<'_> {
                 given_hz: Some(given),
             };
             return Ok((chosen, doubt));
+        }
+        if let Some(own) = self.comb_at_given(given, &e) {
+            warnings.push(format!(
+                "the strongest comb of mesh lines in the record is at {:.4} Hz, {:+.2} % from \
+                 shaft_speed_hz {given} Hz, but the record's lines confirm the given speed too \
+                 (another machine's mesh can be the stronger); the given speed is used, so \
+                 check it if this gearbox may run at {:.4} Hz",
+                e.shaft_speed_hz,
+                100.0 * (e.shaft_speed_hz / given - 1.0),
+                e.shaft_speed_hz
+            ));
+            let chosen = ChosenSpeed {
+                hz: given,
+                source: SpeedSource::Given,
+                given_hz: Some(given),
+            };
+            return Ok((chosen, own.multiple_refusal(SpeedPrior::Given(given))));
         }
         warnings.push(format!(
             "shaft_speed_hz {given} Hz is {:+.2} % off the {:.4} Hz the mesh lines of the record \
