@@ -261,11 +261,11 @@ pub fn find_spikes(samples: &[f64]) -> Option<Spikes> {
     if scale == 0.0 {
         return None;
     }
-    let median = median_of(samples.iter().map(|s| s / scale).collect());
+    let median = median_of(samples.iter().map(|s| s / scale));
     let scaled: Vec<f64> = samples.iter().map(|s| s / scale - median).collect();
     let energy: f64 = scaled.iter().map(|d| d * d).sum();
     let rms = (energy / scaled.len() as f64).sqrt();
-    let mad = median_of(scaled.iter().map(|d| d.abs()).collect());
+    let mad = median_of(scaled.iter().map(|d| d.abs()));
     let sigma = (1.4826 * mad).max(SIGMA_FLOOR_OF_RMS * rms);
     let limit = OUTLIER_SIGMAS * sigma;
     let mut spikes = scaled.iter().enumerate().filter(|(_, d)| d.abs() > limit);
@@ -283,10 +283,27 @@ pub fn find_spikes(samples: &[f64]) -> Option<Spikes> {
     })
 }
 
-fn median_of(mut values: Vec<f64>) -> f64 {
-    let mid = values.len() / 2;
-    let (_, m, _) = values.select_nth_unstable_by(mid, f64::total_cmp);
-    *m
+/// The upper median of `values` in `f64::total_cmp`'s order, selected on integer keys of that
+/// order (made once per value, where the comparator made two per comparison: the two medians of
+/// each channel were about a third of the contract's checks in a profile of `cargo bench
+/// --bench diagnose -- record_1s/prepare`).
+fn median_of(values: impl Iterator<Item = f64>) -> f64 {
+    let mut keys: Vec<i64> = values.map(total_order_key).collect();
+    let mid = keys.len() / 2;
+    let (_, m, _) = keys.select_nth_unstable(mid);
+    from_total_order_key(*m)
+}
+
+/// An integer that orders as `f64::total_cmp` orders `v`: the bits, with all but the sign
+/// flipped for negative values.
+fn total_order_key(v: f64) -> i64 {
+    let bits = v.to_bits() as i64;
+    bits ^ ((((bits >> 63) as u64) >> 1) as i64)
+}
+
+/// The value of a [`total_order_key`] (the flip is its own inverse).
+fn from_total_order_key(key: i64) -> f64 {
+    f64::from_bits((key ^ ((((key >> 63) as u64) >> 1) as i64)) as u64)
 }
 
 #[cfg(test)]
@@ -299,6 +316,29 @@ mod tests {
         (0..n)
             .map(|i| (i as f64 * 0.3).sin() * 5.0 + rng.gen_range(-1.0..1.0))
             .collect()
+    }
+
+    #[test]
+    fn medians_by_keys_are_total_cmps() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        for n in [1, 2, 3, 10, 101, 1000] {
+            let mut values: Vec<f64> = (0..n).map(|_| rng.gen_range(-1e3..1e3)).collect();
+            values[0] = -0.0;
+            if n > 2 {
+                values[1] = 0.0;
+                values[2] = f64::MIN_POSITIVE / 4.0;
+            }
+            let mut sorted = values.clone();
+            sorted.sort_by(f64::total_cmp);
+            let got = median_of(values.iter().copied());
+            assert_eq!(got.to_bits(), sorted[n / 2].to_bits(), "n {n}");
+            for v in &values {
+                assert_eq!(
+                    from_total_order_key(total_order_key(*v)).to_bits(),
+                    v.to_bits()
+                );
+            }
+        }
     }
 
     #[test]

@@ -1,8 +1,9 @@
 //! A channel's samples in a request: a JSON array of numbers, or the same doubles as base64.
 //!
 //! The array is what a curl script or a spreadsheet export sends. Its 17-digit numbers, the
-//! shortest round trip of a double, are the largest stage of a 1 s record's diagnosis (the exact
-//! parse of about 40,000 of them: `cargo bench --bench diagnose`, `record_1s/parse`). A plant
+//! shortest round trip of a double, are a large stage of a 1 s record's diagnosis (the exact
+//! parse of about 40,000 of them: `cargo bench --bench diagnose`, `record_1s/parse`), read
+//! ahead of serde by [`super::sample_arrays`] and handed over by [`deserialize`]. A plant
 //! system that holds the doubles already can send them as base64 (standard alphabet, padding
 //! optional) of their little-endian IEEE-754 bytes, [`SAMPLE_BYTES`] per sample: a third more
 //! bytes than the doubles, no number to parse, and the same values bit for bit. Both forms
