@@ -471,12 +471,12 @@ impl Search<'_> {
     /// A credible comb of mesh lines within [`MAX_SPEED_CORRECTION`] of a given speed that
     /// explains as many mesh harmonics as `winner`, the stronger comb the search found farther
     /// off, with lines nearly as strong ([`OWN_COMB_PROMINENCE`]) and not the winner's shaft
-    /// harmonics: a neighbouring machine's gear
-    /// mesh (a few lines, each stronger than the record's own) took the search, and a plant that
-    /// sent its right speed got a refusal (tests/learn.rs, the interfering comb). A clean
-    /// record shows lines at every shaft harmonic of its speed `f`, so near a given speed a few
-    /// per cent off, at `k f / T`, they make a comb as long as the mesh comb (the given speed is
-    /// then wrong, and loses).
+    /// harmonics. A neighbouring machine's gear mesh (a few lines, each stronger than the
+    /// record's own) took the search, and a plant that sent its right speed got a refusal
+    /// (tests/learn.rs, the interfering comb). A clean record holds lines between its mesh
+    /// lines (both shafts' harmonics, a crack's sidebands), so near a given speed a few per cent
+    /// off they make combs as long as the mesh comb: weaker ones, or at `k f / T` (its speed
+    /// `f`, `T` teeth) its own shaft harmonics. The given speed is then wrong, and loses.
     fn comb_at_given(&self, given: f64, winner: &SpeedEstimate) -> Option<SpeedEstimate> {
         let near = SpeedPrior::Range {
             lo_hz: given * (1.0 - MAX_SPEED_CORRECTION),
