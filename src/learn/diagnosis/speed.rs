@@ -506,13 +506,13 @@ impl Search<'_> {
         let prior = SpeedPrior::Given(given);
         let e = self.run(prior, Some(given))?;
         let doubt = e.multiple_refusal(prior);
+        let kept = ChosenSpeed {
+            hz: given,
+            source: SpeedSource::Given,
+            given_hz: Some(given),
+        };
         if relative(e.shaft_speed_hz, given) <= MAX_SPEED_CORRECTION {
-            let chosen = ChosenSpeed {
-                hz: given,
-                source: SpeedSource::Given,
-                given_hz: Some(given),
-            };
-            return Ok((chosen, doubt));
+            return Ok((kept, doubt));
         }
         if let Some(own) = self.comb_at_given(given, &e) {
             warnings.push(format!(
@@ -524,12 +524,7 @@ impl Search<'_> {
                 100.0 * (e.shaft_speed_hz / given - 1.0),
                 e.shaft_speed_hz
             ));
-            let chosen = ChosenSpeed {
-                hz: given,
-                source: SpeedSource::Given,
-                given_hz: Some(given),
-            };
-            return Ok((chosen, own.multiple_refusal(SpeedPrior::Given(given))));
+            return Ok((kept, own.multiple_refusal(prior)));
         }
         warnings.push(format!(
             "shaft_speed_hz {given} Hz is {:+.2} % off the {:.4} Hz the mesh lines of the record \
