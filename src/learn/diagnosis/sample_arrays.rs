@@ -364,6 +364,39 @@ mod tests {
     }
 
     #[test]
+    fn a_batch_body_reads_as_serde_reads_it_with_every_channel_lifted() {
+        use super::super::request::{ChannelRecord, DiagnoseBody, DiagnoseRequest};
+        let mut bits = 0x2545_F491_4F6C_DD1D_u64;
+        let mut next = move || {
+            bits ^= bits << 13;
+            bits ^= bits >> 7;
+            bits ^= bits << 17;
+            (bits >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let record = |speed_hz: f64, next: &mut dyn FnMut() -> f64| DiagnoseRequest {
+            sample_rate_hz: Some(20_000.0),
+            shaft_speed_hz: Some(speed_hz),
+            channels: ["pinion_y", "gear_y"]
+                .map(|name| ChannelRecord {
+                    name: name.into(),
+                    quantity: "acceleration".into(),
+                    unit: "m/s^2".into(),
+                    samples: (0..500).map(|t| 30.0 * next() * f64::from(t % 7)).collect(),
+                })
+                .to_vec(),
+        };
+        let body = DiagnoseBody::Batch {
+            records: vec![record(30.0, &mut next), record(27.5, &mut next)],
+        };
+        let json = serde_json::to_vec_pretty(&body).unwrap();
+        let fast: DiagnoseBody = from_slice(&json).unwrap();
+        let plain: DiagnoseBody = serde_json::from_slice(&json).unwrap();
+        assert_eq!(fast, plain);
+        assert_eq!(fast, body);
+        assert_eq!(lift(&json, 7).1.len(), 4);
+    }
+
+    #[test]
     fn a_marker_from_the_client_is_not_taken() {
         // Even with the nonce and index right, a marker in the body is text (it is not an
         // array of the parse), so it is read as base64 and refused.
