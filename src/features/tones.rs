@@ -138,9 +138,12 @@ fn dtft(x: &[f64], fraction: f64) -> Complex<f64> {
 /// squares (cosine and sine together, so a tone of few cycles is fitted as well as a long one).
 pub fn subtract_tone(x: &mut [f64], residual: &[f64], fraction: f64) {
     let w = TAU * fraction;
+    // Each sample's sine and cosine, made once for the fit and the subtraction.
+    let basis: Vec<(f64, f64)> = (0..residual.len())
+        .map(|t| (w * t as f64).sin_cos())
+        .collect();
     let (mut cc, mut cs, mut ss, mut rc, mut rs) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for (t, &r) in residual.iter().enumerate() {
-        let (s, c) = (w * t as f64).sin_cos();
+    for (&r, &(s, c)) in residual.iter().zip(&basis) {
         cc += c * c;
         cs += c * s;
         ss += s * s;
@@ -153,8 +156,7 @@ pub fn subtract_tone(x: &mut [f64], residual: &[f64], fraction: f64) {
     }
     let a = (rc * ss - rs * cs) / det;
     let b = (rs * cc - rc * cs) / det;
-    for (t, v) in x.iter_mut().enumerate() {
-        let (s, c) = (w * t as f64).sin_cos();
+    for (v, &(s, c)) in x.iter_mut().zip(&basis) {
         *v -= a * c + b * s;
     }
 }

@@ -297,13 +297,17 @@ fn median_of(values: impl Iterator<Item = f64>) -> f64 {
 /// An integer that orders as `f64::total_cmp` orders `v`: the bits, with all but the sign
 /// flipped for negative values.
 fn total_order_key(v: f64) -> i64 {
-    let bits = v.to_bits() as i64;
-    bits ^ ((((bits >> 63) as u64) >> 1) as i64)
+    flip_negative(v.to_bits() as i64)
 }
 
 /// The value of a [`total_order_key`] (the flip is its own inverse).
 fn from_total_order_key(key: i64) -> f64 {
-    f64::from_bits((key ^ ((((key >> 63) as u64) >> 1) as i64)) as u64)
+    f64::from_bits(flip_negative(key) as u64)
+}
+
+/// `bits` with all but the sign bit flipped when the sign bit is set.
+fn flip_negative(bits: i64) -> i64 {
+    bits ^ ((((bits >> 63) as u64) >> 1) as i64)
 }
 
 #[cfg(test)]
