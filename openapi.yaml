@@ -93,7 +93,10 @@ paths:
         tachometer speed, a record most of whose windows lie far outside it (more than a quarter
         of a feature's span beyond, for a model trained on 100 runs or more) is a 422
         `outside-training` too: another acquisition chain (a DAQ without an anti-alias filter),
-        sensor or noise level than trained; the detail names the feature furthest out.
+        sensor or noise level than trained; the detail names the feature furthest out. A record
+        holding mesh harmonics folded into its band from above the Nyquist frequency (a
+        converter without an anti-alias filter), sent to a model trained through filters only,
+        is a 422 `outside-training` as well; the detail names the strongest fold.
       parameters:
         - $ref: '#/components/parameters/ModelName'
       requestBody:
@@ -582,7 +585,7 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     Unprocessable:
-      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound, spikes that dominate a record, a dead channel, a stretch of held values or a clipped channel; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines; `speed-drift` for a record whose speed changes within it more than order tracking can follow; `outside-training` for a record most of whose windows lie outside the range the model was trained on, at a given speed outside the trained speeds, or far outside it at any given speed); the detail says what is needed.
+      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound, spikes that dominate a record, a dead channel, a stretch of held values or a clipped channel; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines; `speed-drift` for a record whose speed changes within it more than order tracking can follow; `outside-training` for a record most of whose windows lie outside the range the model was trained on, at a given speed outside the trained speeds, or far outside it at any given speed, or one holding mesh harmonics folded by a converter without an anti-alias filter); the detail says what is needed.
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}

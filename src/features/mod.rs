@@ -19,6 +19,8 @@
 //!   from the mesh lines, the record resampled at uniform shaft angle.
 //! - [`noise_floor`]: the broadband level of the average's residual, blind to its tones (an
 //!   optional noise estimate for the noise-aware indicators).
+//! - [`aliasing`]: the mesh harmonics a converter without an anti-alias filter folds into the
+//!   band, looked for where the speed puts them.
 //! - [`tones`]: strong steady tones that are no shaft harmonic, found among the residual's
 //!   lines, taken out of a record before its average.
 //! - [`indicators`]: FM0, FM4, NA4, energy ratio and sideband level.
@@ -26,6 +28,7 @@
 //! - [`extractor`]: [`FeatureConfig`] -> [`FeatureExtractor`], one window in, one named
 //!   feature vector out.
 
+pub mod aliasing;
 pub mod extractor;
 pub mod indicators;
 pub mod kde;

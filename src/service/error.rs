@@ -298,8 +298,9 @@ impl AppError {
 
 /// Values no sensor reports are `implausible-record`, a record without a readable (or a
 /// credible read) speed `no-mesh-line`, one unlike the training at a given speed outside the
-/// trained speeds, or far from it at any given speed, `outside-training`; every other refusal of a
-/// record is `unprocessable-input`.
+/// trained speeds, or far from it at any given speed, or from a chain the model never met (mesh
+/// harmonics folded by a converter without an anti-alias filter), `outside-training`; every
+/// other refusal of a record is `unprocessable-input`.
 fn diagnose_kind(e: &DiagnoseError) -> Kind {
     match e {
         DiagnoseError::ImplausibleValue { .. }
@@ -314,9 +315,9 @@ fn diagnose_kind(e: &DiagnoseError) -> Kind {
         DiagnoseError::SpeedDrift { .. } | DiagnoseError::SpeedNotTracked { .. } => {
             Kind::SpeedDrift
         }
-        DiagnoseError::OutsideTraining { .. } | DiagnoseError::UnlikeTraining { .. } => {
-            Kind::OutsideTraining
-        }
+        DiagnoseError::OutsideTraining { .. }
+        | DiagnoseError::UnlikeTraining { .. }
+        | DiagnoseError::Aliased { .. } => Kind::OutsideTraining,
         DiagnoseError::InRecord { source, .. } => diagnose_kind(source),
         _ => Kind::Unprocessable,
     }

@@ -2,7 +2,7 @@
 //! model's rate and brought down to it here, as an outsider's DAQ would. Decimated through a
 //! low-pass filter of our own (a windowed sinc, not the simulator's DAQ) they are diagnosed as
 //! usual; decimated without one (a plain DAQ that keeps every fourth sample, folding the band
-//! above the model's Nyquist frequency into it) they lie far outside the training and are
+//! above the model's Nyquist frequency into it) they hold folded mesh harmonics and are
 //! refused, 422 `outside-training`, not answered with a verdict the model would guess.
 //!
 //! A DAQ at 25.6 or 51.2 kHz, rates vibration systems use, is no integer multiple of the model's
@@ -91,7 +91,7 @@ async fn a_filtered_chain_is_diagnosed_and_an_unfiltered_one_is_refused() {
 
         let plain = decimated(&record, None);
         let r = server.post_json("/diagnose", "/diagnose", &plain).await;
-        r.assert_problem(422, "far outside the range the model was trained on");
+        r.assert_problem(422, "folded into its band from above the Nyquist frequency");
         assert_eq!(
             r.problem_type(),
             "urn:gearbox-diag:problem:outside-training",
@@ -99,7 +99,11 @@ async fn a_filtered_chain_is_diagnosed_and_an_unfiltered_one_is_refused() {
             r.body
         );
         let detail = r.body["detail"].as_str().unwrap();
-        for part in ["without an anti-alias filter", "furthest: `", "of its span"] {
+        for part in [
+            "without an anti-alias filter",
+            "mesh harmonic",
+            "anti_alias_attenuation_db",
+        ] {
             assert!(detail.contains(part), "{depth} mm: {detail}");
         }
     }

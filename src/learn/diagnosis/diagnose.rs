@@ -78,6 +78,7 @@ impl DiagnosisModel {
         let contract = self.input_contract();
         let mut record = contract.prepare(request, self.payload().feature_config.pinion_teeth)?;
         let chosen = self.choose_shaft_speed(&mut record)?;
+        self.check_folded_mesh_lines(&record)?;
         let rate = SampleRate::from_option(contract.sample_rate_hz)
             .expect("the contract's rate was checked when the model was loaded");
         let noise = self.prepare_record(&mut record, rate);

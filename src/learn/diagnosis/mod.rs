@@ -13,6 +13,8 @@
 //!   record through the model ([`crate::learn::model`]);
 //! - [`speed`](mod@speed): the shaft speed a record is diagnosed at: given, refined, read from its
 //!   mesh lines or from a tachometer channel;
+//! - [`aliasing`]: the refusal of a record whose mesh harmonics a converter without an
+//!   anti-alias filter folded into its band;
 //! - [`noise`]: the record's noise level from its synchronous average, and the warning a noisy
 //!   record's verdict carries;
 //! - [`tone`]: the warning a record with a strong steady tone (mains hum) earns;
@@ -22,6 +24,7 @@
 //!
 //! [`DiagnosisModel`]: crate::learn::DiagnosisModel
 
+pub mod aliasing;
 pub mod contract;
 pub mod diagnose;
 pub mod noise;

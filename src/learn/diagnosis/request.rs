@@ -341,6 +341,40 @@ pub enum DiagnoseError {
         /// The record's warnings so far.
         warnings: Vec<String>,
     },
+    /// The record holds mesh harmonics folded from above the Nyquist frequency, as a converter
+    /// without an anti-alias filter samples them, where the model was trained on filtered
+    /// records only ([`crate::learn::diagnosis::aliasing`]). Clean healthy records of such a DAQ
+    /// were called cracked, the folded lines read as a crack's excess (docs/evaluation.md,
+    /// section 8, "Another acquisition chain").
+    #[error(
+        "the record holds {lines} mesh harmonics folded into its band from above the Nyquist \
+         frequency ({sample_rate_hz} / 2 Hz), as a converter without an anti-alias filter \
+         samples them: the strongest, mesh harmonic {harmonic} at {from_hz:.0} Hz, reads at \
+         {at_hz:.1} Hz with {share_percent:.2} % of the channels' power, at the shaft speed of \
+         {shaft_speed_hz:.4} Hz; the model was trained on records through an anti-alias filter \
+         ({min_attenuation_db} dB or more), and folded lines read as a crack's, so no verdict \
+         is given: sample through an anti-alias filter with its passband edge below half the \
+         rate, or train a model on this chain (POST /admin/retrain, \
+         variation.anti_alias_attenuation_db)"
+    )]
+    Aliased {
+        /// Folded mesh harmonics standing out.
+        lines: usize,
+        /// The most prominent one: its mesh harmonic number.
+        harmonic: u32,
+        /// Its frequency before folding, Hz.
+        from_hz: f64,
+        /// Where it reads in the record, Hz.
+        at_hz: f64,
+        /// Its share of the channels' power (mean over the channels), per cent.
+        share_percent: f64,
+        /// The speed the folds were looked for at, Hz.
+        shaft_speed_hz: f64,
+        /// The record's rate (the model's), Hz.
+        sample_rate_hz: f64,
+        /// The weakest anti-alias filter the model was trained through, dB.
+        min_attenuation_db: f64,
+    },
     /// A tachometer channel that gives no speed.
     #[error("channel `{channel}` (tachometer): {reason}")]
     BadTachometer {
@@ -567,6 +601,7 @@ impl DiagnoseError {
             E::SpeedNotCredible { .. } => "SpeedNotCredible",
             E::OutsideTraining { .. } => "OutsideTraining",
             E::UnlikeTraining { .. } => "UnlikeTraining",
+            E::Aliased { .. } => "Aliased",
             E::BadTachometer { .. } => "BadTachometer",
             E::TooShort { .. } => "TooShort",
             E::LengthMismatch { .. } => "LengthMismatch",
