@@ -5,7 +5,10 @@
 
 use std::sync::atomic::AtomicBool;
 
-use gearbox_diag::learn::diagnosis::aliasing::MIN_FOLDED_LINES;
+use gearbox_diag::features::aliasing::folded_mesh_lines;
+use gearbox_diag::features::spectrum::PaddedSpectrum;
+use gearbox_diag::features::speed::{spectra_of, MIN_LINE_PROMINENCE};
+use gearbox_diag::learn::diagnosis::aliasing::{MIN_FOLDED_LINES, MIN_FOLDED_SHARE};
 use gearbox_diag::learn::scenario::{add_noise, plan_runs, record_request, simulate_runs};
 use gearbox_diag::learn::{
     DiagnoseError, DiagnoseRequest, DiagnosisModel, TrainingConfig, Verdict,
@@ -106,4 +109,44 @@ fn a_model_trained_on_unfiltered_runs_too_does_not_refuse_folds() {
             "{what}"
         );
     }
+}
+
+/// The folds `folded_mesh_lines` finds standing in `request`, at its true speed.
+fn standing_folds(model: &DiagnosisModel, request: &DiagnoseRequest) -> usize {
+    let channels: Vec<&[f64]> = request.channels.iter().map(|c| &c.samples[..]).collect();
+    let spectra = spectra_of(&channels).unwrap();
+    let shaft = request.shaft_speed_hz.unwrap() / request.sample_rate_hz.unwrap();
+    let teeth = f64::from(model.payload().feature_config.pinion_teeth);
+    folded_mesh_lines(&spectra, teeth * shaft, shaft, MIN_FOLDED_SHARE)
+        .standing(MIN_LINE_PROMINENCE)
+        .count()
+}
+
+#[test]
+fn folds_stand_three_times_the_rule_without_a_filter_and_none_through_20_db() {
+    let model = gearbox_diag::learn::default_model();
+    for (what, request) in healthy_records(&model, Some(0.0), &SPEEDS_HZ) {
+        let folds = standing_folds(&model, &request);
+        assert!(folds >= 3 * MIN_FOLDED_LINES, "{what}: {folds}");
+    }
+    for (what, request) in healthy_records(&model, Some(20.0), &SPEEDS_HZ) {
+        assert_eq!(standing_folds(&model, &request), 0, "{what}, 20 dB filter");
+    }
+}
+
+#[test]
+fn at_some_speeds_every_fold_lies_on_a_shaft_order_and_none_is_looked_at() {
+    // A 1 s record at 20 kHz: the positions depend on the speed and the length alone.
+    let spectra = [PaddedSpectrum::of(&vec![0.0; 20_000])];
+    let looked = |speed_hz: f64| {
+        let shaft = speed_hz / 20_000.0;
+        folded_mesh_lines(&spectra, 19.0 * shaft, shaft, 0.0).looked
+    };
+    // 791 shaft orders to the rate: every fold is a whole shaft order.
+    assert_eq!(looked(20_000.0 / 791.0), 0);
+    assert!(looked(30.29) > 20);
+    let blind = (2500..=3500)
+        .filter(|c| looked(f64::from(*c) / 100.0) == 0)
+        .count();
+    assert!((30..=100).contains(&blind), "{blind} of 1001 speeds");
 }

@@ -16,8 +16,8 @@
 //! harmonic that its line could be taken for the fold ([`GUARD_BINS`]; a crack's sidebands
 //! stand on every shaft order near the mesh lines). Every fold from one multiple of the rate
 //! lies the same distance from the shaft orders (`j` times the mesh frequency is a whole shaft
-//! order), so at some speeds all of them are too near to look at: about one speed in ten for a
-//! 1 s record at 20 kHz, fewer as records grow. A window sent alone has lobes wider than the
+//! order), so at some speeds all of them are too near to look at: about one speed in sixteen
+//! for a 1 s record at 20 kHz (`tests/aliasing.rs`), fewer as records grow. A window sent alone has lobes wider than the
 //! shaft's spacing, so no position is looked at.
 
 use super::spectrum::PaddedSpectrum;

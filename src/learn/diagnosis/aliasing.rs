@@ -18,13 +18,13 @@ use crate::learn::model::DiagnosisModel;
 use super::contract::PreparedRecord;
 use super::DiagnoseError;
 
-/// Folded mesh harmonics that make a record refused: every healthy record of the default
-/// gearbox through a plain converter held 13 or more at any noise level, none through a filter
-/// of 20 dB or more (`tests/aliasing.rs`).
+/// Folded mesh harmonics that make a record refused: healthy records of the default gearbox
+/// through a plain converter hold three times as many, none through a 20 dB filter
+/// (`tests/aliasing.rs`).
 pub const MIN_FOLDED_LINES: usize = 4;
 
-/// Share of a channel's power from which a folded line counts (-30 dB): a plain converter's
-/// folds held up to 4 % each, a 20 dB filter's under 0.02 %.
+/// Share of a channel's power from which a folded line counts (-30 dB): through a filter of
+/// 20 dB the folds are weaker again by its attenuation.
 pub const MIN_FOLDED_SHARE: f64 = 1e-3;
 
 /// Weakest anti-alias filter of a model's training runs from which its records are checked, dB.
