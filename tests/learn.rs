@@ -743,3 +743,30 @@ fn another_machines_mesh_lines_do_not_overrule_a_given_speed_the_record_confirms
         }
     }
 }
+
+#[test]
+fn a_record_read_beyond_the_trained_speeds_by_more_than_the_margin_gets_no_verdict() {
+    // Healthy records 0-5 % below the default model's 25-35 Hz were called cracked with most
+    // of their windows inside the training range (docs/evaluation.md, "Outside the training").
+    // 3.2 % below, given or read from the record, the record is refused; 1.2 % below it is
+    // answered.
+    let model = gearbox_diag::learn::default_model();
+    let records = requests_at(&model, 7_000_009, 0.0, None, &[24.2, 24.7]);
+    let (_, mut beyond) = records[0].clone();
+    for given in [true, false] {
+        if !given {
+            beyond.shaft_speed_hz = None;
+        }
+        match model.diagnose(&beyond) {
+            Err(e @ DiagnoseError::BeyondTrainedSpeeds { .. }) => {
+                let text = e.to_string();
+                assert!(text.contains("below the speeds"), "{text}");
+                assert!(text.contains("25-35 Hz"), "{text}");
+            }
+            other => panic!("given {given}: {other:?}"),
+        }
+    }
+    let (_, near) = &records[1];
+    let response = model.diagnose(near).unwrap();
+    assert_eq!(response.verdict, Verdict::Healthy);
+}

@@ -316,6 +316,7 @@ fn diagnose_kind(e: &DiagnoseError) -> Kind {
             Kind::SpeedDrift
         }
         DiagnoseError::OutsideTraining { .. }
+        | DiagnoseError::BeyondTrainedSpeeds { .. }
         | DiagnoseError::UnlikeTraining { .. }
         | DiagnoseError::Aliased { .. } => Kind::OutsideTraining,
         DiagnoseError::InRecord { source, .. } => diagnose_kind(source),

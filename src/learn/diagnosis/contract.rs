@@ -156,6 +156,23 @@ impl InputContract {
         hi > 0.0 && !(lo..=hi).contains(&shaft_speed_hz)
     }
 
+    /// How far a shaft speed lies outside the trained speeds, relative to the nearer end, and
+    /// on which side (`true`: above); `None` inside them or for a model trained without known
+    /// speeds.
+    pub fn beyond_trained_speeds(&self, shaft_speed_hz: f64) -> Option<(f64, bool)> {
+        let [lo, hi] = self.trained_speed_hz;
+        if !(hi > 0.0 && lo > 0.0) {
+            return None;
+        }
+        if shaft_speed_hz < lo {
+            Some((1.0 - shaft_speed_hz / lo, false))
+        } else if shaft_speed_hz > hi {
+            Some((shaft_speed_hz / hi - 1.0, true))
+        } else {
+            None
+        }
+    }
+
     /// One-line description of what the model needs, for error messages.
     pub fn describe(&self) -> String {
         let channels: Vec<String> = self

@@ -78,6 +78,7 @@ impl DiagnosisModel {
         let contract = self.input_contract();
         let mut record = contract.prepare(request, self.payload().feature_config.pinion_teeth)?;
         let chosen = self.choose_shaft_speed(&mut record)?;
+        check_speed_margin(chosen, contract)?;
         self.check_folded_mesh_lines(&record)?;
         let rate = SampleRate::from_option(contract.sample_rate_hz)
             .expect("the contract's rate was checked when the model was loaded");
@@ -364,6 +365,42 @@ impl<'m> RangeCheck<'m> {
     }
 }
 
+/// How far beyond its trained speeds a model reads a record (relative to the nearer end): the
+/// default model's healthy records 0-5 % below its 25-35 Hz read healthy down to 2.5 % below
+/// and cracked from 2.7 % on, with most of their windows inside the training range, so no
+/// check of the windows could refuse them (docs/evaluation.md, section 8, "Outside the
+/// training").
+pub const MAX_SPEED_EXTRAPOLATION: f64 = 0.02;
+
+/// [`DiagnoseError::BeyondTrainedSpeeds`] for a record read at a speed more than
+/// [`MAX_SPEED_EXTRAPOLATION`] outside the model's trained speeds, from any source.
+fn check_speed_margin(
+    chosen: Option<ChosenSpeed>,
+    contract: &InputContract,
+) -> Result<(), DiagnoseError> {
+    let Some(c) = chosen else {
+        return Ok(());
+    };
+    match contract.beyond_trained_speeds(c.hz) {
+        Some((beyond, above)) if beyond > MAX_SPEED_EXTRAPOLATION => {
+            Err(DiagnoseError::BeyondTrainedSpeeds {
+                shaft_speed_hz: c.hz,
+                speed_from: match c.source {
+                    SpeedSource::Given | SpeedSource::Refined => "given",
+                    SpeedSource::Estimated => "read from the record",
+                    SpeedSource::Tachometer => "the tachometer's",
+                }
+                .to_owned(),
+                side: if above { "above" } else { "below" }.to_owned(),
+                beyond_percent: 100.0 * beyond,
+                trained_speed_hz: contract.trained_speed_hz,
+                margin_percent: 100.0 * MAX_SPEED_EXTRAPOLATION,
+            })
+        }
+        _ => Ok(()),
+    }
+}
+
 /// The record's features, checked against what the model knows: a record most of whose windows
 /// lie outside the training range is refused when its speed says why. Read at an estimated
 /// speed, it was most likely read at a wrong one: the comb search keeps to the trained range
@@ -481,6 +518,36 @@ mod tests {
             trained_speed_hz,
             ..crate::learn::default_model().input_contract().clone()
         }
+    }
+
+    #[test]
+    fn speeds_beyond_the_margin_of_the_trained_ones_are_refused_from_any_source() {
+        let contract = trained(TRAINED);
+        let sources = [
+            SpeedSource::Given,
+            SpeedSource::Refined,
+            SpeedSource::Estimated,
+            SpeedSource::Tachometer,
+        ];
+        for source in sources {
+            for hz in [25.0, 30.0, 35.0, 24.51, 35.69] {
+                assert!(
+                    check_speed_margin(at(hz, source), &contract).is_ok(),
+                    "{hz}"
+                );
+            }
+            for (hz, side) in [(24.49, "below"), (20.0, "below"), (35.71, "above")] {
+                let err = check_speed_margin(at(hz, source), &contract).unwrap_err();
+                let DiagnoseError::BeyondTrainedSpeeds { side: s, .. } = &err else {
+                    panic!("{err:?}");
+                };
+                assert_eq!(s, side);
+                assert!(err.to_string().contains("25-35 Hz"), "{err}");
+            }
+        }
+        assert!(check_speed_margin(None, &contract).is_ok());
+        let unknown = trained([0.0, 0.0]);
+        assert!(check_speed_margin(at(3.0, SpeedSource::Given), &unknown).is_ok());
     }
 
     #[test]

@@ -280,6 +280,36 @@ pub enum DiagnoseError {
         /// Windows in the record.
         windows: usize,
     },
+    /// The speed the record is read at lies more than [`MAX_SPEED_EXTRAPOLATION`] outside the
+    /// speeds the model was trained on, whatever its windows look like: healthy records of a
+    /// plant 3-5 % slower than the default model's 25-35 Hz came back cracked with most of
+    /// their windows inside the training range (docs/evaluation.md section 8, "Outside the
+    /// training").
+    ///
+    /// [`MAX_SPEED_EXTRAPOLATION`]: crate::learn::diagnosis::diagnose::MAX_SPEED_EXTRAPOLATION
+    #[error(
+        "the record's shaft speed, {shaft_speed_hz:.4} Hz ({speed_from}), lies \
+         {beyond_percent:.1} % {side} the speeds the model was trained on ({}-{} Hz), more \
+         than the {margin_percent} % it is trusted beyond them (a model extrapolating in its \
+         speed took healthy records for cracked ones), so no verdict is given: train a model \
+         on this plant's operating range (POST /admin/retrain, operating.speed_hz)",
+        trained_speed_hz[0],
+        trained_speed_hz[1]
+    )]
+    BeyondTrainedSpeeds {
+        /// The speed the record was read at, Hz.
+        shaft_speed_hz: f64,
+        /// Where it came from ("given", "read from the record", "the tachometer's").
+        speed_from: String,
+        /// "below" or "above".
+        side: String,
+        /// How far beyond the nearer end, per cent of that end.
+        beyond_percent: f64,
+        /// Input speeds the model was trained on, Hz.
+        trained_speed_hz: [f64; 2],
+        /// How far beyond them a record is still read, per cent.
+        margin_percent: f64,
+    },
     /// Most windows' features lie outside everything the model was trained on at a speed the
     /// plant gave outside the trained speeds: the model would extrapolate in its operating point
     /// (healthy records of a plant running 5-20 % slower than the default model's 25-35 Hz, sent
@@ -600,6 +630,7 @@ impl DiagnoseError {
             E::SpeedNotTracked { .. } => "SpeedNotTracked",
             E::SpeedNotCredible { .. } => "SpeedNotCredible",
             E::OutsideTraining { .. } => "OutsideTraining",
+            E::BeyondTrainedSpeeds { .. } => "BeyondTrainedSpeeds",
             E::UnlikeTraining { .. } => "UnlikeTraining",
             E::Aliased { .. } => "Aliased",
             E::BadTachometer { .. } => "BadTachometer",
