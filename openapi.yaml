@@ -87,9 +87,11 @@ paths:
         mesh lines fill only every second (third, ...) harmonic of the best comb found, or
         stand halfway between its harmonics too: those are the lines of a shaft turning that
         many times faster, or half as fast, as the searched range allows (the detail names the
-        likely speed). At a given or tachometer speed outside the trained speeds, a record most
-        of whose windows lie outside the training range is a 422 `outside-training`: the model
-        would extrapolate in its operating point, so a verdict would be a guess. At any given or
+        likely speed). A record read at a speed (given, read from it or a tachometer's) more
+        than 2 % outside the trained speeds is a 422 `outside-training`: the model would
+        extrapolate in its operating point, so a verdict would be a guess. Within 2 % outside
+        them, at a given or tachometer speed, a record most of whose windows lie outside the
+        training range is a 422 `outside-training` too. At any given or
         tachometer speed, a record most of whose windows lie far outside it (more than a quarter
         of a feature's span beyond, for a model trained on 100 runs or more) is a 422
         `outside-training` too: another acquisition chain (a DAQ without an anti-alias filter),
@@ -585,7 +587,7 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     Unprocessable:
-      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound, spikes that dominate a record, a dead channel, a stretch of held values or a clipped channel; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines; `speed-drift` for a record whose speed changes within it more than order tracking can follow; `outside-training` for a record most of whose windows lie outside the range the model was trained on, at a given speed outside the trained speeds, or far outside it at any given speed, or one holding mesh harmonics folded by a converter without an anti-alias filter); the detail says what is needed.
+      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound, spikes that dominate a record, a dead channel, a stretch of held values or a clipped channel; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines; `speed-drift` for a record whose speed changes within it more than order tracking can follow; `outside-training` for a record read more than 2 % outside the trained speeds, or most of whose windows lie outside the range the model was trained on at a given speed outside the trained speeds, or far outside it at any given speed, or one holding mesh harmonics folded by a converter without an anti-alias filter); the detail says what is needed.
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}

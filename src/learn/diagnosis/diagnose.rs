@@ -78,7 +78,6 @@ impl DiagnosisModel {
         let contract = self.input_contract();
         let mut record = contract.prepare(request, self.payload().feature_config.pinion_teeth)?;
         let chosen = self.choose_shaft_speed(&mut record)?;
-        check_speed_margin(chosen, contract)?;
         self.check_folded_mesh_lines(&record)?;
         let rate = SampleRate::from_option(contract.sample_rate_hz)
             .expect("the contract's rate was checked when the model was loaded");
@@ -122,6 +121,7 @@ impl DiagnosisModel {
         warnings.extend(snr.as_ref().and_then(noisy_record_warning));
         warnings.extend(rate.hz().and_then(|fs| tone_warning(names, &noise, fs)));
         if let Some(threshold) = self.healthy_only().map(|h| h.summary.threshold) {
+            check_speed_margin(chosen, contract, &warnings)?;
             let scores: Vec<f64> = features
                 .iter()
                 .filter_map(|f| self.anomaly_score(f))
@@ -366,17 +366,20 @@ impl<'m> RangeCheck<'m> {
 }
 
 /// How far beyond its trained speeds a model reads a record (relative to the nearer end): the
-/// default model's healthy records 0-5 % below its 25-35 Hz read healthy down to 2.5 % below
-/// and cracked from 2.7 % on, with most of their windows inside the training range, so no
-/// check of the windows could refuse them (docs/evaluation.md, section 8, "Outside the
-/// training").
+/// default model called 8 of 40 clean healthy records 0-5 % below its 25-35 Hz cracked, and 29
+/// of 40 at 10 dB, most of their windows inside the training range, so no check of the windows
+/// refused them (docs/evaluation.md, section 8, "Outside the training"). Checked after the
+/// windows' checks (`check_credible`), whose refusals say more (a speed read at a multiple,
+/// a tachometer's doubt).
 pub const MAX_SPEED_EXTRAPOLATION: f64 = 0.02;
 
 /// [`DiagnoseError::BeyondTrainedSpeeds`] for a record read at a speed more than
-/// [`MAX_SPEED_EXTRAPOLATION`] outside the model's trained speeds, from any source.
+/// [`MAX_SPEED_EXTRAPOLATION`] outside the model's trained speeds, from any source
+/// (`warnings`: the record's so far, which may say why the speed is off).
 fn check_speed_margin(
     chosen: Option<ChosenSpeed>,
     contract: &InputContract,
+    warnings: &[String],
 ) -> Result<(), DiagnoseError> {
     let Some(c) = chosen else {
         return Ok(());
@@ -395,6 +398,7 @@ fn check_speed_margin(
                 beyond_percent: 100.0 * beyond,
                 trained_speed_hz: contract.trained_speed_hz,
                 margin_percent: 100.0 * MAX_SPEED_EXTRAPOLATION,
+                warnings: warnings.to_vec(),
             })
         }
         _ => Ok(()),
@@ -443,6 +447,7 @@ fn check_credible(
             });
         }
     }
+    check_speed_margin(chosen, contract, warnings)?;
     check_far(chosen, range, warnings)
 }
 
@@ -532,12 +537,12 @@ mod tests {
         for source in sources {
             for hz in [25.0, 30.0, 35.0, 24.51, 35.69] {
                 assert!(
-                    check_speed_margin(at(hz, source), &contract).is_ok(),
+                    check_speed_margin(at(hz, source), &contract, &[]).is_ok(),
                     "{hz}"
                 );
             }
             for (hz, side) in [(24.49, "below"), (20.0, "below"), (35.71, "above")] {
-                let err = check_speed_margin(at(hz, source), &contract).unwrap_err();
+                let err = check_speed_margin(at(hz, source), &contract, &[]).unwrap_err();
                 let DiagnoseError::BeyondTrainedSpeeds { side: s, .. } = &err else {
                     panic!("{err:?}");
                 };
@@ -545,9 +550,9 @@ mod tests {
                 assert!(err.to_string().contains("25-35 Hz"), "{err}");
             }
         }
-        assert!(check_speed_margin(None, &contract).is_ok());
+        assert!(check_speed_margin(None, &contract, &[]).is_ok());
         let unknown = trained([0.0, 0.0]);
-        assert!(check_speed_margin(at(3.0, SpeedSource::Given), &unknown).is_ok());
+        assert!(check_speed_margin(at(3.0, SpeedSource::Given), &unknown, &[]).is_ok());
     }
 
     #[test]

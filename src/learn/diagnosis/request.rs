@@ -292,9 +292,10 @@ pub enum DiagnoseError {
          {beyond_percent:.1} % {side} the speeds the model was trained on ({}-{} Hz), more \
          than the {margin_percent} % it is trusted beyond them (a model extrapolating in its \
          speed took healthy records for cracked ones), so no verdict is given: train a model \
-         on this plant's operating range (POST /admin/retrain, operating.speed_hz)",
+         on this plant's operating range (POST /admin/retrain, operating.speed_hz){}",
         trained_speed_hz[0],
-        trained_speed_hz[1]
+        trained_speed_hz[1],
+        notes(warnings)
     )]
     BeyondTrainedSpeeds {
         /// The speed the record was read at, Hz.
@@ -309,6 +310,8 @@ pub enum DiagnoseError {
         trained_speed_hz: [f64; 2],
         /// How far beyond them a record is still read, per cent.
         margin_percent: f64,
+        /// The record's warnings so far.
+        warnings: Vec<String>,
     },
     /// Most windows' features lie outside everything the model was trained on at a speed the
     /// plant gave outside the trained speeds: the model would extrapolate in its operating point
