@@ -17,8 +17,8 @@
 //! stand on every shaft order near the mesh lines). Every fold from one multiple of the rate
 //! lies the same distance from the shaft orders (`j` times the mesh frequency is a whole shaft
 //! order), so at some speeds all of them are too near to look at: about one speed in sixteen
-//! for a 1 s record at 20 kHz (`tests/aliasing.rs`), fewer as records grow. A window sent alone has lobes wider than the
-//! shaft's spacing, so no position is looked at.
+//! for a 1 s record at 20 kHz (`tests/aliasing.rs`), fewer as records grow. A window sent alone
+//! has lobes wider than the shaft's spacing, so no position is looked at.
 
 use super::spectrum::PaddedSpectrum;
 
@@ -87,7 +87,7 @@ impl FoldedMeshLines {
 /// folded, in `spectra` (one per channel, all of one length, as the speed search made them),
 /// whose lines hold `min_share` of the channels' power or more; `mesh_fraction` is the mesh
 /// frequency over the rate, `shaft_fraction` the pinion's. The floor under a line, a median, is
-/// read only for those: a filtered record has none, and costs a few microseconds.
+/// read only for those, so a filtered record needs none.
 pub fn folded_mesh_lines(
     spectra: &[PaddedSpectrum],
     mesh_fraction: f64,

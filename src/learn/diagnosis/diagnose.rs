@@ -557,11 +557,17 @@ mod tests {
 
     #[test]
     fn half_the_windows_or_fewer_outside_keep_the_answer_from_any_source() {
-        for hz in [21.0, 30.0] {
+        // Inside the trained speeds, or within MAX_SPEED_EXTRAPOLATION of them (24.6 Hz); 21 Hz
+        // is refused by the margin whatever its windows.
+        for hz in [24.6, 30.0] {
             let sources = GIVEN.iter().chain([&SpeedSource::Estimated]);
             for c in sources.map(|&s| at(hz, s)).chain([None]) {
                 assert!(check_credible(c, &trained(TRAINED), &near(10, 20), &[]).is_ok());
             }
+        }
+        for &s in GIVEN.iter().chain([&SpeedSource::Estimated]) {
+            let err = check_credible(at(21.0, s), &trained(TRAINED), &near(10, 20), &[]);
+            assert_eq!(err.unwrap_err().kind(), "BeyondTrainedSpeeds");
         }
     }
 
