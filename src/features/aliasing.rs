@@ -106,7 +106,7 @@ pub fn folded_mesh_lines(
     let lobe = 2.0 * bin;
     let lowest = (1.0 - PASSBAND_FRACTION) / mesh_fraction;
     let highest = MAX_FOLDED_FROM / mesh_fraction;
-    let totals: Vec<f64> = spectra.iter().map(|s| lane_sum(&s.power)).collect();
+    let totals: Vec<f64> = spectra.iter().map(|s| super::sum(&s.power)).collect();
     let mut looked = 0;
     let mut lines = Vec::new();
     for j in (lowest.ceil() as u32).max(1)..=(highest.floor() as u32) {
@@ -191,20 +191,6 @@ impl Peak {
             0.0
         }
     }
-}
-
-/// Sum of `x` over eight lanes (a serial sum of a 1 s record's 65,536 bins cost more than the
-/// rest of the search).
-fn lane_sum(x: &[f64]) -> f64 {
-    let mut lanes = [0.0; 8];
-    let chunks = x.chunks_exact(8);
-    let tail: f64 = chunks.remainder().iter().sum();
-    for c in chunks {
-        for (l, v) in lanes.iter_mut().zip(c) {
-            *l += v;
-        }
-    }
-    lanes.iter().sum::<f64>() + tail
 }
 
 /// `peak` over the median of the bins about `lo..=hi` ([`FLOOR_HALF_BINS`] each side).

@@ -152,8 +152,7 @@ impl InputContract {
     /// Whether a shaft speed lies outside the speeds the model was trained on (never for a
     /// model trained without known speeds, `[0, 0]`).
     pub fn outside_trained_speeds(&self, shaft_speed_hz: f64) -> bool {
-        let [lo, hi] = self.trained_speed_hz;
-        hi > 0.0 && !(lo..=hi).contains(&shaft_speed_hz)
+        self.beyond_trained_speeds(shaft_speed_hz).is_some()
     }
 
     /// How far a shaft speed lies outside the trained speeds, relative to the nearer end, and
@@ -161,7 +160,7 @@ impl InputContract {
     /// speeds.
     pub fn beyond_trained_speeds(&self, shaft_speed_hz: f64) -> Option<(f64, bool)> {
         let [lo, hi] = self.trained_speed_hz;
-        if !(hi > 0.0 && lo > 0.0) {
+        if hi <= 0.0 {
             return None;
         }
         if shaft_speed_hz < lo {
