@@ -26,7 +26,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use gearbox_diag::dynamics::SpeedProfile;
 use gearbox_diag::features::{ExtractScratch, SampleRate, Window};
 use gearbox_diag::learn::diagnosis::samples;
-use gearbox_diag::learn::scenario::{plan_runs, record_request, simulate_runs};
+use gearbox_diag::learn::scenario::{plan_runs, record_request, simulate_one};
 use gearbox_diag::learn::{default_model, DiagnoseBody, DiagnosisModel, TrainingConfig};
 use gearbox_diag::service::body;
 use gearbox_diag::service::diagnose::diagnose_bytes;
@@ -72,14 +72,8 @@ fn body_sampled_at(
             phase_rad: 0.0,
         };
     }
-    let records = simulate_runs(
-        &config,
-        std::slice::from_ref(&run),
-        &|_| {},
-        &AtomicBool::new(false),
-    )
-    .unwrap();
-    let request = record_request(&config, &run, &records[0], model.input_contract());
+    let record = simulate_one(&config, &run).unwrap();
+    let request = record_request(&config, &run, &record, model.input_contract());
     serde_json::to_vec(&request).unwrap()
 }
 

@@ -3,13 +3,11 @@
 //! refused (`DiagnoseError::Aliased`), the same runs through a filter are answered, and a model
 //! that met unfiltered runs in training is not asked to refuse them.
 
-use std::sync::atomic::AtomicBool;
-
 use gearbox_diag::features::aliasing::folded_mesh_lines;
 use gearbox_diag::features::spectrum::PaddedSpectrum;
 use gearbox_diag::features::speed::{spectra_of, MIN_LINE_PROMINENCE};
 use gearbox_diag::learn::diagnosis::aliasing::{MIN_FOLDED_LINES, MIN_FOLDED_SHARE};
-use gearbox_diag::learn::scenario::{add_noise, plan_runs, record_request, simulate_runs};
+use gearbox_diag::learn::scenario::{add_noise, plan_runs, record_request, simulate_one};
 use gearbox_diag::learn::{
     DiagnoseError, DiagnoseRequest, DiagnosisModel, TrainingConfig, Verdict,
 };
@@ -39,15 +37,9 @@ fn healthy_records(
     for &speed_hz in speeds_hz {
         let mut run = healthy.clone();
         run.operating_point.input_speed_hz = speed_hz;
-        let records = simulate_runs(
-            &config,
-            std::slice::from_ref(&run),
-            &|_| {},
-            &AtomicBool::new(false),
-        )
-        .unwrap();
+        let clean = simulate_one(&config, &run).unwrap();
         for snr_db in [None, Some(10.0)] {
-            let mut record = records[0].clone();
+            let mut record = clean.clone();
             if let Some(db) = snr_db {
                 add_noise(&mut record, db, &run);
             }

@@ -4,7 +4,9 @@ use std::sync::atomic::AtomicBool;
 
 use gearbox_diag::features::FeatureSet;
 use gearbox_diag::learn::grid::StandardisedFolds;
-use gearbox_diag::learn::scenario::{extract_dataset, plan_runs, record_request, simulate_runs};
+use gearbox_diag::learn::scenario::{
+    extract_dataset, plan_runs, record_request, simulate_one, simulate_runs,
+};
 use gearbox_diag::learn::score::predict_rows;
 use gearbox_diag::learn::train::{fit_model, StageTimings};
 use gearbox_diag::learn::{
@@ -50,14 +52,8 @@ fn tiny_model() -> DiagnosisModel {
 }
 
 fn request(model: &DiagnosisModel, config: &TrainingConfig, run: &RunSpec) -> DiagnoseRequest {
-    let records = simulate_runs(
-        config,
-        std::slice::from_ref(run),
-        &|_| {},
-        &AtomicBool::new(false),
-    )
-    .unwrap();
-    record_request(config, run, &records[0], model.input_contract())
+    let record = simulate_one(config, run).unwrap();
+    record_request(config, run, &record, model.input_contract())
 }
 
 #[test]

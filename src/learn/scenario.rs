@@ -253,6 +253,18 @@ pub fn simulate_run(
     })
 }
 
+/// One run's clean record as [`simulate_runs`] makes it, with no progress to report and no
+/// cancellation: the single record a test or a benchmark builds a request from.
+pub fn simulate_one(config: &TrainingConfig, run: &RunSpec) -> Result<Record, LearnError> {
+    let mut records = simulate_runs(
+        config,
+        std::slice::from_ref(run),
+        &|_| {},
+        &AtomicBool::new(false),
+    )?;
+    Ok(records.remove(0))
+}
+
 /// Adds Gaussian noise at `snr_db` to every channel (seeded by the run and the level): white,
 /// or through the run's anti-alias filter when the run says so ([`RunSpec::filtered_noise`]).
 pub fn add_noise(record: &mut Record, snr_db: f64, run: &RunSpec) {
