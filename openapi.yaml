@@ -98,7 +98,13 @@ paths:
         sensor or noise level than trained; the detail names the feature furthest out. A record
         holding mesh harmonics folded into its band from above the Nyquist frequency (a
         converter without an anti-alias filter), sent to a model trained through filters only,
-        is a 422 `outside-training` as well; the detail names the strongest fold.
+        is a 422 `outside-training` as well; the detail names the strongest fold. A noisy
+        record (its noisiest channel below 22.5 dB once averaged over its revolutions, the
+        level below which answers carry the `the record is noisy:` warning) that reads as
+        healthy or as the model's shallowest crack is a 422 `too-noisy`: at such noise the
+        model tells neither from the other, so either verdict would be a guess; the detail
+        gives the record length that would average it to a firm verdict. A noisy record that
+        reads as a deeper crack is answered, with the warning.
       parameters:
         - $ref: '#/components/parameters/ModelName'
       requestBody:
@@ -587,7 +593,7 @@ components:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}
     Unprocessable:
-      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound, spikes that dominate a record, a dead channel, a stretch of held values or a clipped channel; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines; `speed-drift` for a record whose speed changes within it more than order tracking can follow; `outside-training` for a record read more than 2 % outside the trained speeds, or most of whose windows lie outside the range the model was trained on at a given speed outside the trained speeds, or far outside it at any given speed, or one holding mesh harmonics folded by a converter without an anti-alias filter); the detail says what is needed.
+      description: Well-formed JSON the server cannot use (wrong shape, unknown field, or input the model or simulator cannot take; `implausible-record` for samples beyond their quantity's physical bound, spikes that dominate a record, a dead channel, a stretch of held values or a clipped channel; `no-mesh-line` for a record whose shaft speed cannot be read from its mesh lines; `speed-drift` for a record whose speed changes within it more than order tracking can follow; `outside-training` for a record read more than 2 % outside the trained speeds, or most of whose windows lie outside the range the model was trained on at a given speed outside the trained speeds, or far outside it at any given speed, or one holding mesh harmonics folded by a converter without an anti-alias filter; `too-noisy` for a record too noisy to tell a healthy pinion from the model's shallowest crack, which reads as one of them); the detail says what is needed.
       content:
         application/problem+json:
           schema: {$ref: '#/components/schemas/Problem'}

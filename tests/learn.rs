@@ -766,3 +766,53 @@ fn a_record_read_beyond_the_trained_speeds_by_more_than_the_margin_gets_no_verdi
     let response = model.diagnose(near).unwrap();
     assert_eq!(response.verdict, Verdict::Healthy);
 }
+
+#[test]
+fn a_noisy_record_gets_a_verdict_only_when_it_reads_as_a_deeper_crack() {
+    // At 5 dB the default model took healthy 1 s records for 1.3 mm cracks and 1.3 mm cracks
+    // for healthy ones, each with a probability near 1, but told the deeper cracks from both
+    // (docs/evaluation.md, "Too noisy to tell"). A healthy record at 5 dB is refused with the
+    // record length that would average it to a firm verdict; the same run at 10 dB is not
+    // noisy, and a 3.1 mm crack at 5 dB is still called cracked, with the noisy warning.
+    let model = gearbox_diag::learn::default_model();
+    let (_, healthy) = &requests_at(&model, 7_000_011, 0.0, Some(5.0), &[30.0])[0];
+    match model.diagnose(healthy) {
+        Err(
+            e @ DiagnoseError::TooNoisy {
+                needed_record_s: Some(needed_s),
+                deeper_percent,
+                revolutions,
+                ..
+            },
+        ) => {
+            let text = e.to_string();
+            assert!(text.contains("from a 1.3 mm crack"), "{text}");
+            assert!(!text.contains("the record is noisy:"), "{text}");
+            // About 20 dB averaged over 30 revolutions: 3 dB above 22.5 dB takes 3-4 times as
+            // many, which is what 4 s records at 5 dB reach.
+            assert!((2.0..6.0).contains(&needed_s), "{needed_s} s: {text}");
+            assert!((revolutions - 30.0).abs() < 1.0, "{revolutions}");
+            assert!(deeper_percent < 50.0, "{deeper_percent}");
+        }
+        other => panic!("{other:?}"),
+    }
+    let (_, quieter) = &requests_at(&model, 7_000_011, 0.0, Some(10.0), &[30.0])[0];
+    let response = model.diagnose(quieter).unwrap();
+    assert_eq!(response.verdict, Verdict::Healthy);
+    let (_, cracked) = &requests_at(&model, 7_000_011, 3.1, Some(5.0), &[30.0])[0];
+    let response = model.diagnose(cracked).unwrap();
+    assert_eq!(
+        response.verdict,
+        Verdict::Cracked,
+        "{:?}",
+        response.warnings
+    );
+    assert!(
+        response
+            .warnings
+            .iter()
+            .any(|w| w.starts_with("the record is noisy:")),
+        "{:?}",
+        response.warnings
+    );
+}

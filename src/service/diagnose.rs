@@ -80,7 +80,14 @@ async fn diagnose(
             let _reservation = reservation;
             diagnose_bytes(&active.model, &bytes, cancel)
         })
-        .await??;
+        .await?
+        .inspect_err(|e| {
+            // A record refused as too noisy is a noisy record too (the counter's point is the
+            // sensors, not the verdicts).
+            if matches!(e, AppError::Diagnose(d) if d.kind() == "TooNoisy") {
+                state.metrics.observe_noisy_refusal();
+            }
+        })?;
     let mut count = |r: &DiagnoseResponse| {
         let noisy = r
             .warnings

@@ -183,6 +183,9 @@ pub enum Kind {
     /// a given speed outside the trained speeds, or far outside it at any given speed or with
     /// none needed.
     OutsideTraining,
+    /// 422 `too-noisy`: a noisy record that reads as healthy or as the shallowest crack, which
+    /// the model cannot tell apart at its noise.
+    TooNoisy,
     /// 409 `conflict`.
     Conflict,
     /// 507 `insufficient-storage`: the disk or the quota is full.
@@ -207,7 +210,8 @@ impl Kind {
             | Kind::ImplausibleRecord
             | Kind::NoMeshLine
             | Kind::SpeedDrift
-            | Kind::OutsideTraining => StatusCode::UNPROCESSABLE_ENTITY,
+            | Kind::OutsideTraining
+            | Kind::TooNoisy => StatusCode::UNPROCESSABLE_ENTITY,
             Kind::BodyTooLarge => StatusCode::PAYLOAD_TOO_LARGE,
             Kind::BodyTimeout => StatusCode::REQUEST_TIMEOUT,
             Kind::Overloaded | Kind::TooManyAuthFailures => StatusCode::TOO_MANY_REQUESTS,
@@ -245,6 +249,7 @@ impl Kind {
             Kind::NoMeshLine => "no-mesh-line",
             Kind::SpeedDrift => "speed-drift",
             Kind::OutsideTraining => "outside-training",
+            Kind::TooNoisy => "too-noisy",
             Kind::Conflict => "conflict",
             Kind::InsufficientStorage => "insufficient-storage",
             Kind::StorageUnavailable => "storage-unavailable",
@@ -299,8 +304,9 @@ impl AppError {
 /// Values no sensor reports are `implausible-record`, a record without a readable (or a
 /// credible read) speed `no-mesh-line`, one unlike the training at a given speed outside the
 /// trained speeds, or far from it at any given speed, or from a chain the model never met (mesh
-/// harmonics folded by a converter without an anti-alias filter), `outside-training`; every
-/// other refusal of a record is `unprocessable-input`.
+/// harmonics folded by a converter without an anti-alias filter), `outside-training`, a noisy
+/// one whose verdict the noise decides `too-noisy`; every other refusal of a record is
+/// `unprocessable-input`.
 fn diagnose_kind(e: &DiagnoseError) -> Kind {
     match e {
         DiagnoseError::ImplausibleValue { .. }
@@ -319,6 +325,7 @@ fn diagnose_kind(e: &DiagnoseError) -> Kind {
         | DiagnoseError::BeyondTrainedSpeeds { .. }
         | DiagnoseError::UnlikeTraining { .. }
         | DiagnoseError::Aliased { .. } => Kind::OutsideTraining,
+        DiagnoseError::TooNoisy { .. } => Kind::TooNoisy,
         DiagnoseError::InRecord { source, .. } => diagnose_kind(source),
         _ => Kind::Unprocessable,
     }

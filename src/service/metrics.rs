@@ -108,6 +108,11 @@ impl Metrics {
         *lock(&self.noisy) += u64::from(noisy);
     }
 
+    /// Counts a record refused as too noisy to tell healthy from a shallow crack.
+    pub fn observe_noisy_refusal(&self) {
+        *lock(&self.noisy) += 1;
+    }
+
     /// Counts a retrain job reaching a final state.
     pub fn observe_job(&self, state: &'static str) {
         *lock(&self.jobs).entry(state).or_default() += 1;
@@ -160,9 +165,9 @@ impl Metrics {
         )?;
         writeln!(
             out,
-            "# HELP gearbox_noisy_records_total Diagnosed records warned as noisy (SNR after \
-             averaging below {NOISY_AVERAGED_SNR_DB} dB): a rising share points at a failing \
-             sensor or mounting."
+            "# HELP gearbox_noisy_records_total Records found noisy (SNR after averaging below \
+             {NOISY_AVERAGED_SNR_DB} dB), answered with a warning or refused as too-noisy: a \
+             rising share points at a failing sensor or mounting."
         )?;
         writeln!(out, "# TYPE gearbox_noisy_records_total counter")?;
         writeln!(out, "gearbox_noisy_records_total {}", *lock(&self.noisy))?;

@@ -250,7 +250,7 @@ fn noisy_snr_db(body: &Value) -> Option<f64> {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_noisy_record_is_answered_with_a_warning_that_it_is_noisy() {
+async fn a_noisy_record_is_warned_and_refused_unless_it_reads_as_a_deeper_crack() {
     let server = Server::start(config("plausible-noise")).await;
     // (duration, SNR, warned, range the per-sample figure must read in): what decides is the
     // SNR after averaging, so a 4 s record at 5 dB (four times the revolutions of a 1 s one) is
@@ -272,6 +272,24 @@ async fn a_noisy_record_is_answered_with_a_warning_that_it_is_noisy() {
                 .await;
             let r = server.post_json("/diagnose", "/diagnose", &noisy).await;
             let what = format!("{duration_s} s at {snr} dB, {depth} mm");
+            if warned && depth == 0.0 {
+                // Healthy at this noise reads as healthy or as a 1.3 mm crack alike: refused,
+                // with the record length that would average it to a firm verdict.
+                r.assert_problem(
+                    422,
+                    "too noisy to tell a healthy pinion from a 1.3 mm crack",
+                );
+                assert_eq!(r.problem_type(), "urn:gearbox-diag:problem:too-noisy");
+                assert!(
+                    r.body["detail"]
+                        .as_str()
+                        .unwrap()
+                        .contains(" s at this speed"),
+                    "{what}: {}",
+                    r.body
+                );
+                continue;
+            }
             assert_eq!(r.status, 200, "{what}: {}", r.body);
             assert_numbers(&r.body);
             let read = r.body["snr_db"].as_f64().unwrap();
@@ -296,7 +314,7 @@ async fn a_noisy_record_is_answered_with_a_warning_that_it_is_noisy() {
             }
         }
     }
-    // Both 1 s records at 5 dB were counted as noisy, no other.
+    // Both 1 s records at 5 dB were counted as noisy, the refused one too, no other.
     let metrics = server.get("/metrics").await;
     let text = metrics.body.as_str().unwrap();
     assert!(text.contains("gearbox_noisy_records_total 2\n"), "{text}");

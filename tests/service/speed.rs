@@ -341,7 +341,9 @@ async fn a_record_whose_speed_drifts_is_order_tracked_or_refused_never_called_cr
         .await;
     r.assert_problem(422, "parts give");
     assert_eq!(r.problem_type(), "urn:gearbox-diag:problem:speed-drift");
-    // Steady records, down to 5 dB, healthy or cracked, are not refused.
+    // Steady records, down to 5 dB, healthy or cracked, are not refused for their speed (a
+    // healthy 1 s record at 5 dB is too noisy to tell from a 1.3 mm crack: that refusal is
+    // the noise's, not the speed's).
     for (depth, snr, seed) in [
         (0.0, None, 1),
         (0.0, Some(5.0), 2),
@@ -352,7 +354,12 @@ async fn a_record_whose_speed_drifts_is_order_tracked_or_refused_never_called_cr
         let r = server
             .post_json("/diagnose", "/diagnose", &with_speed(&body, None))
             .await;
-        assert_eq!(r.status, 200, "{depth} mm at {snr:?} dB: {}", r.body);
+        let noise = r.status == 422 && r.problem_type() == "urn:gearbox-diag:problem:too-noisy";
+        assert!(
+            r.status == 200 || (noise && depth == 0.0),
+            "{depth} mm at {snr:?} dB: {}",
+            r.body
+        );
     }
     server.shutdown().await;
 }

@@ -154,6 +154,12 @@ impl DiagnosisModel {
             ));
         }
         let response = self.combine(&predictions, &warnings, contract.window_s);
+        self.check_noisy_verdict(
+            snr.as_ref(),
+            &response.probabilities,
+            record.shaft_speed_hz,
+            &warnings,
+        )?;
         let t2 = Instant::now();
         Ok(DiagnoseResponse {
             shaft_speed: chosen.map(|c| c.used(&noise, record.drift)),

@@ -17,6 +17,7 @@
 //!   anti-alias filter folded into its band;
 //! - [`noise`]: the record's noise level from its synchronous average, and the warning a noisy
 //!   record's verdict carries;
+//! - [`noisy`]: the refusal of a noisy record that reads as healthy or as the shallowest crack;
 //! - [`tone`]: the warning a record with a strong steady tone (mains hum) earns;
 //! - [`rules`]: the verdict rule and the combination of windows, which training and evaluation
 //!   score with too;
@@ -28,6 +29,7 @@ pub mod aliasing;
 pub mod contract;
 pub mod diagnose;
 pub mod noise;
+pub mod noisy;
 pub mod plausibility;
 pub mod request;
 pub mod resample;

@@ -408,6 +408,46 @@ pub enum DiagnoseError {
         /// The weakest anti-alias filter the model was trained through, dB.
         min_attenuation_db: f64,
     },
+    /// A noisy record ([`crate::learn::diagnosis::noise::is_noisy`]) that reads as healthy or
+    /// as the model's shallowest crack, by a model simulated with deeper ones
+    /// ([`crate::learn::diagnosis::noisy`]): at such noise the default model took a third of
+    /// healthy 1 s records for cracked and missed half the 1.3 mm cracks, each with a
+    /// probability near 1, while it still told the deeper cracks from both (docs/evaluation.md,
+    /// section 8, "Too noisy to tell").
+    #[error(
+        "the record is too noisy to tell a healthy pinion from a {shallowest_mm} mm crack: the \
+         shaft-synchronous part of its noisiest channel is {averaged_snr_db:.1} dB above the \
+         rest once averaged over its {revolutions:.1} revolutions, below the {threshold_db} dB \
+         from which this model tells them apart, so no verdict is given; the model gives a \
+         crack of {deeper_mm} mm or deeper {deeper_percent:.0} % (it reads such cracks apart \
+         from these at this noise); send a record of {needed_revolutions:.0} revolutions or \
+         more{} (averaging gains 3 dB as the revolutions double), or mount the sensor nearer \
+         the mesh{}",
+        needed_record_s.map(|s| format!(", {s:.1} s at this speed")).unwrap_or_default(),
+        notes(warnings)
+    )]
+    TooNoisy {
+        /// The noisiest channel's SNR once averaged, dB.
+        averaged_snr_db: f64,
+        /// Averaged SNR below which a record is noisy, dB.
+        threshold_db: f64,
+        /// Revolutions the record holds.
+        revolutions: f64,
+        /// The model's shallowest crack class.
+        shallowest_class: String,
+        /// Its depth, mm.
+        shallowest_mm: f64,
+        /// The next deeper class's depth, mm.
+        deeper_mm: f64,
+        /// The record's probability of the deeper classes together, per cent.
+        deeper_percent: f64,
+        /// Revolutions that would average the record to 3 dB above the threshold.
+        needed_revolutions: f64,
+        /// The record length that holds them at the record's speed, s.
+        needed_record_s: Option<f64>,
+        /// The record's other warnings.
+        warnings: Vec<String>,
+    },
     /// A tachometer channel that gives no speed.
     #[error("channel `{channel}` (tachometer): {reason}")]
     BadTachometer {
@@ -636,6 +676,7 @@ impl DiagnoseError {
             E::BeyondTrainedSpeeds { .. } => "BeyondTrainedSpeeds",
             E::UnlikeTraining { .. } => "UnlikeTraining",
             E::Aliased { .. } => "Aliased",
+            E::TooNoisy { .. } => "TooNoisy",
             E::BadTachometer { .. } => "BadTachometer",
             E::TooShort { .. } => "TooShort",
             E::LengthMismatch { .. } => "LengthMismatch",

@@ -95,6 +95,21 @@ pub struct SpeedErrorRow {
     /// why records were refused, not only how many.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub refusals: BTreeMap<String, usize>,
+    /// The records by true crack depth (mm, as text: "0" healthy), so a report says which
+    /// depths were missed or refused, not only how many records.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub by_depth: BTreeMap<String, DepthOutcomes>,
+}
+
+/// What became of the records of one true crack depth in a row of section 8.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct DepthOutcomes {
+    /// Records of this depth.
+    pub records: usize,
+    /// Those called cracked.
+    pub called_cracked: usize,
+    /// Those refused.
+    pub refused: usize,
 }
 
 impl SpeedErrorRow {
@@ -227,6 +242,16 @@ fn row(
             .count(),
         max_speed_error: outcomes.iter().fold(0.0, |m, (_, _, e)| m.max(*e)),
         drift: 0.0,
+        by_depth: runs
+            .iter()
+            .zip(&outcomes)
+            .fold(BTreeMap::new(), |mut m, (run, (_, v, _))| {
+                let d: &mut DepthOutcomes = m.entry(run.crack_depth_mm.to_string()).or_default();
+                d.records += 1;
+                d.called_cracked += usize::from(*v == Ok(true));
+                d.refused += usize::from(v.is_err());
+                m
+            }),
         refusals: outcomes.iter().filter_map(|(_, v, _)| v.err()).fold(
             BTreeMap::new(),
             |mut m, kind| {
