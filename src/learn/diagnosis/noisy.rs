@@ -1,17 +1,18 @@
 //! The refusal of a noisy record whose verdict the noise would decide.
 //!
 //! Below [`NOISY_AVERAGED_SNR_DB`] once averaged, the default model could no longer tell a
-//! healthy pinion from its shallowest crack: of 40 fresh healthy 1 s records at 5 dB (about
-//! 20 dB averaged) it called 14 cracked and of 40 with a 1.3 mm crack it called 21 healthy, each
-//! with a record probability near 1, so no probability threshold separates them. It still told
-//! the deeper cracks from both: every record of 2.2 mm and deeper was called cracked, the
-//! deeper classes' probability at least 0.44, while no healthy or 1.3 mm record gave them more
-//! than 0.49 (docs/evaluation.md, section 8, **Too noisy to tell**, gives the command). A noisy
-//! record is therefore answered only when it reads as a deeper crack; otherwise it is refused,
-//! 422 `too-noisy`, with what the record does say and the record length that would average it
-//! to a firm verdict (4 s records at 5 dB read 26 dB averaged and scored 96 %). A model with a
-//! single crack class, or trained on recordings (whose separability at noise nothing here
-//! measured), keeps the warning alone.
+//! healthy pinion from its shallowest crack: answered with the warning alone, fresh 1 s records
+//! at 5 dB (about 20 dB averaged; 3 seeds of 40 runs per class) had 40 of 120 healthy ones
+//! called cracked and 56 of 480 cracks missed, at least 54 of them 1.3 mm ones, and a scratch
+//! run found the wrong verdicts as sure as the right ones, so no probability threshold separates
+//! them. The deeper cracks it still told from both: refused as below, no record is wrong, and
+//! 118 of 120 2.2 mm records and every deeper one are called cracked (docs/evaluation.md,
+//! section 8, **Too noisy to tell**, gives the command). A noisy record is therefore answered
+//! only when it reads as a deeper crack; otherwise it is refused, 422 `too-noisy`, with what the
+//! record does say and the record length that would average it to a firm verdict (4 s records
+//! at 5 dB read about 26 dB averaged and scored 97.5 % on 200 records). A model with a single
+//! crack class, or trained on recordings (whose separability at noise nothing here measured),
+//! keeps the warning alone.
 
 use std::collections::BTreeMap;
 
@@ -21,11 +22,11 @@ use super::noise::{is_noisy, ChannelSnr, NOISY_AVERAGED_SNR_DB, NOISY_WARNING_ST
 use super::DiagnoseError;
 
 /// Probability of the crack classes deeper than the shallowest, together, from which a noisy
-/// record is answered (the 2.2 mm records at 5 dB: 39 of 40 above it).
+/// record is answered (the 2.2 mm records at 5 dB: 118 of 120 above it).
 pub const NOISY_DEEPER_PROBABILITY: f64 = 0.5;
 
-/// How far above [`NOISY_AVERAGED_SNR_DB`] the refusal's advice aims, dB: the averaged SNR of a
-/// 4 s record at 5 dB, the shortest that scored as at 10 dB.
+/// How far above [`NOISY_AVERAGED_SNR_DB`] the refusal's advice aims, dB: about the averaged SNR
+/// of a 4 s record at 5 dB, which scored about as a 1 s record at 10 dB.
 pub const FIRM_MARGIN_DB: f64 = 3.0;
 
 impl DiagnosisModel {

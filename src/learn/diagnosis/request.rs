@@ -411,9 +411,8 @@ pub enum DiagnoseError {
     /// A noisy record ([`crate::learn::diagnosis::noise::is_noisy`]) that reads as healthy or
     /// as the model's shallowest crack, by a model simulated with deeper ones
     /// ([`crate::learn::diagnosis::noisy`]): at such noise the default model took a third of
-    /// healthy 1 s records for cracked and missed half the 1.3 mm cracks, each with a
-    /// probability near 1, while it still told the deeper cracks from both (docs/evaluation.md,
-    /// section 8, "Too noisy to tell").
+    /// healthy 1 s records for cracked and missed nearly half the 1.3 mm cracks, while it still
+    /// told the deeper cracks from both (docs/evaluation.md, section 8, "Too noisy to tell").
     #[error(
         "the record is too noisy to tell a healthy pinion from a {shallowest_mm} mm crack: the \
          shaft-synchronous part of its noisiest channel is {averaged_snr_db:.1} dB above the \
