@@ -142,3 +142,54 @@ fn at_some_speeds_every_fold_lies_on_a_shaft_order_and_none_is_looked_at() {
         .count();
     assert!((30..=100).contains(&blind), "{blind} of 1001 speeds");
 }
+
+#[test]
+fn gear_sidebands_stand_where_and_as_strong_as_asked() {
+    // The evaluation's stand-in for a real pair's sidebands (`gear_sideband_share`): each line
+    // at j f_m +- k f_g holds the share of the channel's power asked for, and nothing is added
+    // between them.
+    let model = gearbox_diag::learn::default_model();
+    let config = model.payload().training.config.clone();
+    let (_, request) = healthy_records(&model, None, &[30.29]).remove(0);
+    let fs = request.sample_rate_hz.unwrap();
+    let mut record = gearbox_diag::learn::scenario::Record {
+        samples: request.channels.iter().map(|c| c.samples.clone()).collect(),
+    };
+    let before = record.clone();
+    let mut run = plan_runs(&config)
+        .into_iter()
+        .find(|r| r.crack_depth_mm == 0.0)
+        .unwrap();
+    run.operating_point.input_speed_hz = 30.29;
+    let pair = config.resolved_gearbox().unwrap().pair;
+    let share = 2e-3;
+    gearbox_diag::learn::scenario::add_gear_sidebands(&mut record, &run, &pair, fs, share);
+    // The amplitude of the record's line at `hz` (a whole number of cycles need not fit: the
+    // DFT's leakage from the other lines is far below the sideband's).
+    let line = |x: &[f64], hz: f64| {
+        let w = std::f64::consts::TAU * hz / fs;
+        let (re, im) = x.iter().enumerate().fold((0.0, 0.0), |(re, im), (t, v)| {
+            (re + v * (w * t as f64).cos(), im - v * (w * t as f64).sin())
+        });
+        2.0 * (re * re + im * im).sqrt() / x.len() as f64
+    };
+    let mesh_hz = 19.0 * 30.29;
+    let gear_hz = mesh_hz / 48.0;
+    for (x, x0) in record.samples.iter().zip(&before.samples) {
+        let n = x0.len() as f64;
+        let mean = x0.iter().sum::<f64>() / n;
+        let power = x0.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
+        let want = (2.0 * share * power).sqrt();
+        for (j, k) in [(1.0, 1.0), (2.0, -3.0), (6.0, 2.0)] {
+            let added: Vec<f64> = x.iter().zip(x0).map(|(a, b)| a - b).collect();
+            let got = line(&added, j * mesh_hz + k * gear_hz);
+            assert!((got / want - 1.0).abs() < 0.05, "{j} {k}: {got} vs {want}");
+        }
+        let added: Vec<f64> = x.iter().zip(x0).map(|(a, b)| a - b).collect();
+        let between = line(&added, 1.5 * mesh_hz);
+        assert!(
+            between < 0.05 * want,
+            "between the lines: {between} vs {want}"
+        );
+    }
+}

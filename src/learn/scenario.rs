@@ -32,7 +32,7 @@ use crate::dynamics::{
     GearboxSpec, OperatingPoint, ResolvedGearbox, SimulationConfig, SpeedProfile,
 };
 use crate::features::{ExtractScratch, FeatureExtractor, SampleRate};
-use crate::gear::MeshStiffnessTable;
+use crate::gear::{GearPair, Member, MeshStiffnessTable};
 
 /// Stream of the held-out draw (run streams are 1, 2, ...).
 const HOLD_OUT_STREAM: u64 = 0;
@@ -275,6 +275,53 @@ pub fn add_noise(record: &mut Record, snr_db: f64, run: &RunSpec) {
             add_filtered_noise(s, snr_db, &run.anti_alias, &mut rng);
         } else {
             add_white_noise(s, snr_db, &mut rng);
+        }
+    }
+}
+
+/// Mesh harmonics [`add_gear_sidebands`] puts sidebands beside.
+pub const SIDEBAND_HARMONICS: u32 = 6;
+
+/// Gear-shaft orders [`add_gear_sidebands`] puts either side of each.
+pub const SIDEBAND_ORDERS: u32 = 3;
+
+/// Adds to every channel of a constant-speed record the lines a real pair's vibration holds
+/// beside its mesh harmonics and the simulator's does not: at `j f_m +- k f_g` (the mesh and
+/// gear-shaft frequencies at the run's speed) for the first [`SIDEBAND_HARMONICS`] mesh
+/// harmonics below 0.45 of the rate and `k` up to [`SIDEBAND_ORDERS`], each line `share` of
+/// the channel's power about its mean, at a phase fixed by `j` and `k`. Such sidebands stand on
+/// the gear shaft's orders, which the pinion's do not cover: what an outsider's gearbox adds.
+pub fn add_gear_sidebands(
+    record: &mut Record,
+    run: &RunSpec,
+    pair: &GearPair,
+    sample_rate_hz: f64,
+    share: f64,
+) {
+    let shaft_hz = run.operating_point.input_speed_hz;
+    let mesh_hz = f64::from(pair.teeth(Member::Pinion)) * shaft_hz;
+    let gear_hz = mesh_hz / f64::from(pair.teeth(Member::Gear));
+    let lines: Vec<(f64, f64)> = (1..=SIDEBAND_HARMONICS)
+        .filter(|&j| f64::from(j) * mesh_hz < 0.45 * sample_rate_hz)
+        .flat_map(|j| {
+            (1..=SIDEBAND_ORDERS).flat_map(move |k| {
+                [-1.0, 1.0].map(|side| {
+                    let hz = f64::from(j) * mesh_hz + side * f64::from(k) * gear_hz;
+                    (hz, 0.7 * f64::from(j) + side * f64::from(k))
+                })
+            })
+        })
+        .collect();
+    for x in &mut record.samples {
+        let n = x.len().max(1) as f64;
+        let mean = x.iter().sum::<f64>() / n;
+        let power = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
+        let amplitude = (2.0 * share * power).sqrt();
+        for &(hz, phase) in &lines {
+            let step = std::f64::consts::TAU * hz / sample_rate_hz;
+            for (t, v) in x.iter_mut().enumerate() {
+                *v += amplitude * (step * t as f64 + phase).sin();
+            }
         }
     }
 }

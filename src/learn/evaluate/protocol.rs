@@ -44,7 +44,9 @@ use crate::learn::grid::{grid_search, pick, StandardisedFolds};
 use crate::learn::metrics::{ConfusionMatrix, SetMetrics};
 use crate::learn::model::DiagnosisModel;
 use crate::learn::ranking::fisher_scores;
-use crate::learn::scenario::{add_noise, extract_dataset, plan_runs, simulate_runs, Record};
+use crate::learn::scenario::{
+    add_gear_sidebands, add_noise, extract_dataset, plan_runs, simulate_runs, Record,
+};
 use crate::learn::score::{predict_rows, score_outcomes};
 use crate::learn::svm::SvmHyper;
 use crate::learn::train::{fit_model, ClassifierProblem, StageTimings};
@@ -98,6 +100,13 @@ pub struct EvaluationConfig {
     /// sensor's does, when it is not the recipe's (`variation.filtered_noise_fraction`; 1: all).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub filtered_noise_fraction: Option<f64>,
+    /// Sidebands at the gear shaft's orders beside the first mesh harmonics of every
+    /// constant-speed test record of section 8 alone (`evaluate --speed-errors-only`; its
+    /// drifting records keep none), each line this share of the channel's power
+    /// ([`crate::learn::scenario::add_gear_sidebands`]), as a real pair's eccentricity and
+    /// run-out put there and the simulator does not (`None`: none).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gear_sideband_share: Option<f64>,
 }
 
 /// Operating ranges of the test runs; a range left out is the recipe's.
@@ -173,6 +182,7 @@ impl Default for EvaluationConfig {
             operating: None,
             internal_rate_hz: None,
             filtered_noise_fraction: None,
+            gear_sideband_share: None,
         }
     }
 }
@@ -682,9 +692,18 @@ pub fn evaluate_speed_errors(
     let trained = evaluated_config(model, eval)?;
     let config = test_config(&trained, eval);
     let runs = plan_runs(&config);
-    let records = simulate_runs(&config, &runs, &|_| {}, cancel)?;
+    let mut records = simulate_runs(&config, &runs, &|_| {}, cancel)?;
+    if let Some(share) = eval.gear_sideband_share {
+        let pair = config.resolved_gearbox()?.pair;
+        for (record, run) in records.iter_mut().zip(&runs) {
+            add_gear_sidebands(record, run, &pair, config.sample_rate_hz, share);
+        }
+    }
     speed_error_rows(model, &config, &runs, &records, cancel)
 }
+
+/// Largest `gear_sideband_share` taken: 36 lines of it then hold under a fifth of the power.
+const MAX_SIDEBAND_SHARE: f64 = 5e-3;
 
 /// The model's training configuration with every feature set on, once the evaluation settings
 /// are known to fit it.
@@ -720,6 +739,15 @@ fn evaluated_config(
         return Err(LearnError::Config(
             "filtered_noise_fraction must lie in [0, 1]".into(),
         ));
+    }
+    if eval
+        .gear_sideband_share
+        .is_some_and(|f| !(0.0..=MAX_SIDEBAND_SHARE).contains(&f))
+    {
+        return Err(LearnError::Config(format!(
+            "gear_sideband_share must lie in [0, {MAX_SIDEBAND_SHARE}] (a share of a channel's \
+             power per line)"
+        )));
     }
     if let Some(rate) = eval.internal_rate_hz {
         let daq_hz = eval
