@@ -16,6 +16,7 @@ use axum::http::HeaderMap;
 use axum::routing::{post, MethodRouter};
 use axum::Json;
 
+use super::error::Kind;
 use super::models::ModelQuery;
 use super::{body, AppError, AppState};
 use crate::learn::diagnosis::noise::NOISY_WARNING_START;
@@ -84,7 +85,7 @@ async fn diagnose(
         .inspect_err(|e| {
             // A record refused as too noisy is a noisy record too (the counter's point is the
             // sensors, not the verdicts).
-            if matches!(e, AppError::Diagnose(d) if d.kind() == "TooNoisy") {
+            if e.kind() == Kind::TooNoisy {
                 state.metrics.observe_noisy_refusal();
             }
         })?;
