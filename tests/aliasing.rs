@@ -180,12 +180,11 @@ fn gear_sidebands_stand_where_and_as_strong_as_asked() {
         let mean = x0.iter().sum::<f64>() / n;
         let power = x0.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
         let want = (2.0 * share * power).sqrt();
+        let added: Vec<f64> = x.iter().zip(x0).map(|(a, b)| a - b).collect();
         for (j, k) in [(1.0, 1.0), (2.0, -3.0), (6.0, 2.0)] {
-            let added: Vec<f64> = x.iter().zip(x0).map(|(a, b)| a - b).collect();
             let got = line(&added, j * mesh_hz + k * gear_hz);
             assert!((got / want - 1.0).abs() < 0.05, "{j} {k}: {got} vs {want}");
         }
-        let added: Vec<f64> = x.iter().zip(x0).map(|(a, b)| a - b).collect();
         let between = line(&added, 1.5 * mesh_hz);
         assert!(
             between < 0.05 * want,

@@ -292,15 +292,23 @@ impl DaqChain {
     }
 }
 
+/// A signal's power about its mean (0 for no samples): what an SNR, or a line's share of a
+/// channel's power, is measured against.
+pub fn variance(x: &[f64]) -> f64 {
+    if x.is_empty() {
+        return 0.0;
+    }
+    let n = x.len() as f64;
+    let mean = x.iter().sum::<f64>() / n;
+    x.iter().map(|s| (s - mean) * (s - mean)).sum::<f64>() / n
+}
+
 /// Adds white Gaussian noise with variance var(signal) / 10^(snr_db / 10) to one channel.
 pub fn add_white_noise<R: Rng>(samples: &mut [f64], snr_db: f64, rng: &mut R) {
     if samples.is_empty() {
         return;
     }
-    let n = samples.len() as f64;
-    let mean = samples.iter().sum::<f64>() / n;
-    let var = samples.iter().map(|s| (s - mean) * (s - mean)).sum::<f64>() / n;
-    let sigma = (var / 10f64.powf(snr_db / 10.0)).sqrt();
+    let sigma = (variance(samples) / 10f64.powf(snr_db / 10.0)).sqrt();
     for s in samples.iter_mut() {
         let z: f64 = rng.sample(StandardNormal);
         *s += sigma * z;
@@ -334,10 +342,6 @@ pub fn add_filtered_noise<R: Rng>(
     let noise: Vec<f64> = (0..n)
         .map(|i| dot(&taps, &white[i..i + taps.len()]))
         .collect();
-    let variance = |x: &[f64]| {
-        let mean = x.iter().sum::<f64>() / x.len() as f64;
-        x.iter().map(|s| (s - mean) * (s - mean)).sum::<f64>() / x.len() as f64
-    };
     let target = variance(samples) / 10f64.powf(snr_db / 10.0);
     let scale = (target / variance(&noise).max(f64::MIN_POSITIVE)).sqrt();
     for (s, z) in samples.iter_mut().zip(&noise) {

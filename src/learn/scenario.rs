@@ -27,7 +27,7 @@ use super::diagnosis::contract::{quantity_name, si_unit, InputContract};
 use super::diagnosis::request::{ChannelRecord, DiagnoseRequest};
 use super::diagnosis::speed::drift_seen;
 use super::LearnError;
-use crate::dynamics::daq::{add_filtered_noise, add_white_noise, AntiAliasFilter};
+use crate::dynamics::daq::{add_filtered_noise, add_white_noise, variance, AntiAliasFilter};
 use crate::dynamics::{
     GearboxSpec, OperatingPoint, ResolvedGearbox, SimulationConfig, SpeedProfile,
 };
@@ -313,10 +313,7 @@ pub fn add_gear_sidebands(
         })
         .collect();
     for x in &mut record.samples {
-        let n = x.len().max(1) as f64;
-        let mean = x.iter().sum::<f64>() / n;
-        let power = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
-        let amplitude = (2.0 * share * power).sqrt();
+        let amplitude = (2.0 * share * variance(x)).sqrt();
         for &(hz, phase) in &lines {
             let step = std::f64::consts::TAU * hz / sample_rate_hz;
             for (t, v) in x.iter_mut().enumerate() {
